@@ -1,0 +1,37 @@
+"""dije_gym: DIJE (dense image Jacobian estimation) on a simulated humanoid, for Gymnasium.
+
+Importing the package registers ``DIJE/Reach-v0`` and picks a headless OpenGL backend for
+MuJoCo when none is set (see ``dije_gym._gl``).
+"""
+
+from dije_gym._gl import choose_backend
+
+choose_backend()
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
+
+from dije_gym.labels import (  # noqa: E402
+    LABEL_BACKGROUND,
+    LABEL_DISTRACTOR,
+    LABEL_NAMES,
+    LABEL_ROBOT,
+    LABEL_TOOL,
+)
+
+__version__ = "0.1.0"
+
+if "DIJE/Reach-v0" not in registry:
+    register(
+        id="DIJE/Reach-v0",
+        entry_point="dije_gym.envs.reach:ReachEnv",
+        max_episode_steps=600,
+    )
+
+__all__ = [
+    "LABEL_BACKGROUND",
+    "LABEL_DISTRACTOR",
+    "LABEL_NAMES",
+    "LABEL_ROBOT",
+    "LABEL_TOOL",
+    "__version__",
+]

@@ -1,0 +1,7 @@
+"""The DIJE MuJoCo tasks (installed as ``dije_gym.envs``)."""
+
+from dije_gym.envs.distractor import DISTRACTOR_MODES
+from dije_gym.envs.reach import ReachEnv
+from dije_gym.envs.servo_env import ServoEnv
+
+__all__ = ["DISTRACTOR_MODES", "ReachEnv", "ServoEnv"]

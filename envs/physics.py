@@ -1,0 +1,220 @@
+"""The MuJoCo side of every DIJE task: model loading, named accessors, stepping and rendering.
+
+Tasks (``reach.py`` and its siblings) talk to the simulation only through this class, so that
+joint, site and body look-ups are by name, never by magic index (dm_control's physics/task
+split).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from dije_gym._gl import make_renderer
+from dije_gym.labels import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT, LABEL_TOOL
+
+ROBOT_ROOT_BODY = "base"
+DISTRACTOR_PREFIX = "person"
+TOOL_PREFIX = "tool"
+CAMERA_NAME = "head_cam"
+MAX_IMAGE_SIZE = 4096
+ARM_JOINTS = tuple(
+    f"{side}_{joint}"
+    for side in ("l", "r")
+    for joint in (
+        "shoulder_p",
+        "shoulder_r",
+        "shoulder_y",
+        "elbow_p",
+        "elbow_y",
+        "wrist_r",
+        "wrist_p",
+    )
+)
+ROBOT_JOINTS = ("neck_y", "neck_p") + ARM_JOINTS
+
+
+def asset_path(name: str) -> str:
+    """Absolute path of a file shipped in ``dije_gym.assets`` (never relative to the cwd)."""
+    path = resources.files("dije_gym.assets") / name
+    if not path.is_file():
+        raise FileNotFoundError(f"dije_gym asset {name!r} not found at {path}")
+    return str(path)
+
+
+@dataclass
+class FramePoses:
+    """What the renderer and the flow ground truth need of one frame's kinematics."""
+
+    xpos: np.ndarray
+    xmat: np.ndarray
+    geom_xpos: np.ndarray
+    geom_xmat: np.ndarray
+    cam_xpos: np.ndarray
+    cam_xmat: np.ndarray
+    light_xpos: np.ndarray
+    light_xdir: np.ndarray
+
+    @classmethod
+    def capture(cls, data: mujoco.MjData) -> FramePoses:
+        return cls(*(getattr(data, name).copy() for name in cls.__dataclass_fields__))
+
+    def apply(self, data: mujoco.MjData) -> None:
+        for name in self.__dataclass_fields__:
+            getattr(data, name)[:] = getattr(self, name)
+
+
+class HumanoidPhysics:
+    """MuJoCo model + data of a scene, with named accessors and the head-camera renderers.
+
+    Args:
+        scene: file name of the scene MJCF in ``dije_gym.assets``.
+        width, height: head-camera image size in pixels.
+        shadows: render shadows in the colour image (3-30x slower on a CPU).
+        multisample: 4x multisample anti-aliasing of the colour image.
+    """
+
+    def __init__(
+        self,
+        scene: str,
+        width: int,
+        height: int,
+        shadows: bool = False,
+        multisample: bool = False,
+    ) -> None:
+        self.model = mujoco.MjModel.from_xml_path(asset_path(scene))
+        self.data = mujoco.MjData(self.model)
+        self.width, self.height = width, height
+        self.camera_name = CAMERA_NAME
+        self.camera_id = self.model.camera(CAMERA_NAME).id
+        self.body_labels = self._label_bodies()
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
+        # Ground-truth renders must not blend ids or depths across edges: no multisampling, so
+        # a multisampled colour image needs a second GL context (switching costs time).
+        self.model.vis.quality.offsamples = 0
+        self._gt_renderer = make_renderer(self.model, height, width)
+        if multisample:
+            self.model.vis.quality.offsamples = 4
+            self._renderer = make_renderer(self.model, height, width)
+            self.model.vis.quality.offsamples = 0
+        else:
+            self._renderer = self._gt_renderer
+        self._shadows = bool(shadows)
+        self._scene_option = mujoco.MjvOption()
+
+    # -- named accessors -------------------------------------------------------------------
+    def qpos_index(self, joints: list[str] | tuple[str, ...]) -> np.ndarray:
+        return np.array([self.model.joint(j).qposadr[0] for j in joints], dtype=np.intp)
+
+    def dof_index(self, joints: list[str] | tuple[str, ...]) -> np.ndarray:
+        return np.array([self.model.joint(j).dofadr[0] for j in joints], dtype=np.intp)
+
+    def actuator_index(self, joints: list[str] | tuple[str, ...]) -> np.ndarray:
+        """Actuators are named after the joints they drive."""
+        return np.array([self.model.actuator(j).id for j in joints], dtype=np.intp)
+
+    def joint_range(self, joints: list[str] | tuple[str, ...]) -> np.ndarray:
+        return np.array([self.model.joint(j).range for j in joints], dtype=np.float64)
+
+    def site_names(self) -> list[str]:
+        return [self.model.site(i).name for i in range(self.model.nsite)]
+
+    def site_pos(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
+        return (self.data if data is None else data).site(site).xpos.copy()
+
+    # -- labels ----------------------------------------------------------------------------
+    def _label_bodies(self) -> np.ndarray:
+        """One label per body: robot (the tree under ``base``), tool, distractor, background."""
+        model = self.model
+        robot_root = model.body(ROBOT_ROOT_BODY).id
+        labels = np.full(model.nbody, LABEL_BACKGROUND, dtype=np.uint8)
+        for b in range(1, model.nbody):
+            name = model.body(b).name
+            if name.startswith(DISTRACTOR_PREFIX):
+                labels[b] = LABEL_DISTRACTOR
+            elif name.startswith(TOOL_PREFIX):
+                labels[b] = LABEL_TOOL
+            elif model.body_rootid[b] == robot_root:
+                labels[b] = LABEL_ROBOT
+        return labels
+
+    # -- stepping --------------------------------------------------------------------------
+    def step(self, n_substeps: int) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=n_substeps)
+
+    def forward(self) -> None:
+        # After mj_step the kinematics lag qpos by one substep; render and ground truth need them
+        # current (DESIGN.md: the lag alone costs a 0.39 median error against finite differences).
+        mujoco.mj_forward(self.model, self.data)
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised since the last reset, by name."""
+        return {
+            mujoco.mjtWarning(i).name: int(self.data.warning[i].number)
+            for i in range(len(self.data.warning))
+            if self.data.warning[i].number
+        }
+
+    # -- rendering -------------------------------------------------------------------------
+    def render_rgb(self) -> np.ndarray:
+        self._renderer.update_scene(self.data, self.camera_id, self._scene_option)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self._shadows
+        return self._renderer.render()
+
+    def render_depth_segmentation(self, poses: FramePoses | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Depth (H, W) float32 in m along the optical axis and the body id per pixel (-1: none).
+
+        One segmentation pass read back as colour and depth together: ``mujoco.Renderer``
+        would render twice (its depth and segmentation modes are separate), and read-back
+        dominates CPU rendering. ``poses`` renders another frame's kinematics (the previous
+        one, for flow occlusion) and restores the current ones afterwards.
+        """
+        current = FramePoses.capture(self.data) if poses is not None else None
+        if poses is not None:
+            poses.apply(self.data)
+        r = self._gt_renderer
+        try:
+            r.update_scene(self.data, self.camera_id, self._scene_option)
+        finally:
+            if current is not None:
+                current.apply(self.data)
+        scene = r.scene
+        flags = scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        # Private members of mujoco.Renderer: its GL context, viewport and MjrContext.
+        if r._gl_context:
+            r._gl_context.make_current()
+        mujoco.mjr_render(r._rect, scene, r._mjr_context)
+        rgb = np.empty((self.height, self.width, 3), np.uint8)
+        zbuf = np.empty((self.height, self.width), np.float32)
+        mujoco.mjr_readPixels(rgb, zbuf, r._rect, r._mjr_context)
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
+        flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
+
+        segid = rgb[..., 0].astype(np.int32) | (rgb[..., 1].astype(np.int32) << 8) | (
+            rgb[..., 2].astype(np.int32) << 16
+        )
+        lookup = np.full(scene.ngeom + 1, -1, np.int32)
+        for g in scene.geoms[: scene.ngeom]:
+            if g.segid != -1 and g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM):
+                lookup[g.segid + 1] = self.model.geom_bodyid[g.objid]
+        body_id = lookup[np.minimum(segid, scene.ngeom)]
+        # OpenGL's rows run bottom-up; undo the reversed-Z projection as mujoco.Renderer does.
+        extent = self.model.stat.extent
+        znear = np.float32(self.model.vis.map.znear * extent)
+        zfar = np.float32(self.model.vis.map.zfar * extent)
+        c_coef = np.float32(-0.5) * (-(zfar + znear) / (zfar - znear)) - np.float32(0.5)
+        d_coef = np.float32(-0.5) * (-(np.float32(2) * zfar * znear) / (zfar - znear))
+        depth = (d_coef / (zbuf[::-1].astype(np.float64) + c_coef)).astype(np.float32)
+        return depth, np.ascontiguousarray(body_id[::-1])
+
+    def close(self) -> None:
+        for renderer in {id(r): r for r in (self._renderer, self._gt_renderer) if r}.values():
+            renderer.close()
+        self._renderer = self._gt_renderer = None

@@ -1,0 +1,109 @@
+"""``DIJE/Reach-v0``: servo the left wrist, seen by the head camera, onto a target pixel."""
+
+from __future__ import annotations
+
+from dije_gym.envs.distractor import Stage
+from dije_gym.envs.servo_env import ServoEnv
+
+
+class ReachEnv(ServoEnv):
+    r"""
+    ## Description
+    The reaching experiment of the DIJE paper (Toshimitsu et al., section IV): a humanoid upper
+    body (torso on a stand, 2-joint neck, two 7-joint arms) looks at its raised left arm with
+    its head camera and must bring a point of its body, the left wrist by default, onto a
+    target pixel, while a person may move in the background. The agent sees camera images and
+    its own joint motion; exact pixel positions are privileged and only in `info`.
+
+    One step is one camera frame at 30 fps (10 physics steps of 1/300 s). The neck holds the
+    task's viewing angles (`neck_y` 0.85 rad left, `neck_p` 0.3 rad down); joints that are not
+    active hold the task posture.
+
+    ## Action Space
+    `Box(-1, 1, (Nj,), float32)`, one value per active joint (default `l_shoulder_p`,
+    `l_shoulder_r`, `l_shoulder_y`, `l_elbow_p`, the paper's reach joints).
+
+    | Num | Action | Min | Max | Unit |
+    |-----|--------|-----|-----|------|
+    | i | increment of the position target of `active_joints[i]`, times `max_dq` | -1 | 1 | `max_dq` rad / frame |
+
+    The new target is clipped to the joint's range; values outside [-1, 1] are clipped; an
+    action of another shape or with NaN / inf raises `ValueError`.
+
+    ## Observation Space
+    `Dict`:
+
+    | Key | Shape | Dtype | Meaning | Unit |
+    |-----|-------|-------|---------|------|
+    | `image` | (H, W, 3) | uint8 | head-camera RGB frame | - |
+    | `joint_pos` | (Nj,) | float32 | measured angles of the active joints | rad |
+    | `joint_delta` | (Nj,) | float32 | measured joint displacement since the previous frame (zero after reset) | rad / frame |
+    | `target` | (2,) | float32 | target pixel p_target (u column, v row) | px |
+    | `self_point` | (2,) | float32 | pixel of the tracked point at reset (the paper's mouse click); updated when the point is redefined | px |
+
+    Privileged values in `info`: `p_self` (true pixel of the tracked point every frame),
+    `p_target`, `distance_px`, `within_success_px`, `success` / `is_success`, `self_site`,
+    `self_in_view`, `reward_dist`, `reward_success`, `frame`.
+
+    ## Rewards
+    With d the pixel distance between the true p_self and p_target and D the image diagonal:
+
+    - `reward_dist` = -`distance_reward_weight` * d / D
+    - `reward_success` = `success_reward_weight` * [d <= `success_px`]
+
+    and `reward = reward_dist + reward_success` exactly.
+
+    ## Success
+    `info["success"]` is True once d <= `success_px` (6 px at 320 wide, scaled with the width)
+    has held for `success_frames` (10) consecutive frames; it falls back to False as soon as d
+    exceeds `success_px` again, and the count restarts when the target moves.
+
+    ## Starting State
+    The task posture (left arm raised forward and out, elbow bent) with uniform noise in
+    [-`reset_noise_scale`, `reset_noise_scale`] rad on each active joint, position targets at
+    the joint angles. The target is the projection of the tracked site at a random joint
+    configuration within `target_joint_spread` rad of the start (so it is reachable), redrawn
+    until it lies inside a `target_margin` image margin; `reset(options={"target": (u, v)})`
+    sets it instead. The distractor's motion is drawn from the same seed.
+
+    ## Episode End
+    No termination; `gym.make` truncates after 600 frames (20 s). Pass `max_episode_steps`
+    to `gym.make` for other lengths.
+
+    ## Arguments
+    | Argument | Default | Meaning |
+    |----------|---------|---------|
+    | `distractor` | `"none"` | `none`, `walk`, `chair` or `wave` (see `dije_gym.envs.distractor`) |
+    | `width`, `height` | 320, 240 | head-camera image size in px (fovy 49.5 deg) |
+    | `render_mode` | None | `"rgb_array"`: `render()` returns the head-camera frame with + at p_self and x at p_target |
+    | `active_joints` | the 4 reach joints | any distinct subset of the robot's 16 joints |
+    | `max_dq` | 0.05 | rad per frame for an action of 1 |
+    | `self_site` | `"l_wrist"` | the tracked point: any site, e.g. `l_elbow`, `l_hand` |
+    | `success_px`, `success_frames` | 6 * W / 320, 10 | success tolerance (px) and hold (frames) |
+    | `distance_reward_weight`, `success_reward_weight` | 1.0, 1.0 | reward weights |
+    | `target_margin`, `target_joint_spread` | 0.1, 0.5 | target sampling: image margin fraction, joint spread (rad) |
+    | `reset_noise_scale` | 0.05 | rad of start noise on the active joints |
+    | `retarget_every` | None | draw a new target every N frames |
+    | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N the tracked point becomes that site (the paper's wrist-to-elbow click) |
+    | `shadows`, `multisample` | False, False | costlier rendering of the colour image (ground truth is unaffected) |
+
+    ## Version History
+    - v0: initial release.
+    """
+
+    scene_file = "scene.xml"
+    default_active_joints = ("l_shoulder_p", "l_shoulder_r", "l_shoulder_y", "l_elbow_p")
+    default_self_site = "l_wrist"
+    default_redefine_site = "l_elbow"
+    posture = {
+        "neck_y": 0.85,
+        "neck_p": 0.3,
+        "l_shoulder_p": 0.9,
+        "l_shoulder_r": 0.7,
+        "l_elbow_p": 1.1,
+        "r_shoulder_p": 0.1,
+        "r_shoulder_r": 0.1,
+        "r_elbow_p": 0.3,
+    }
+    # The person moves about 1.9 m out along the camera's line of sight to the arm.
+    stage = Stage(viewpoint=(0.1, 0.1), focus=(1.35, 1.5))

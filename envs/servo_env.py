@@ -1,0 +1,324 @@
+"""``ServoEnv``: the task logic shared by the DIJE tasks.
+
+A servo task moves a point of the robot's body (or of a tool it holds), seen by the head
+camera, onto a target pixel, with joint-angle increments of a few active joints. The
+subclasses (``ReachEnv``, ...) fix the scene, the posture, the active joints and the tracked
+point; everything else lives here.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
+from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
+
+FPS = 30
+N_SUBSTEPS = 10
+
+
+def _check_size(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an int number of pixels in 1..{MAX_IMAGE_SIZE}, got {value!r}")
+    if not 1 <= value <= MAX_IMAGE_SIZE:
+        raise ValueError(f"{name} must be in 1..{MAX_IMAGE_SIZE} pixels, got {value}")
+    return int(value)
+
+
+class ServoEnv(gym.Env, EzPickle):
+    """Base of the DIJE servo tasks; see ``ReachEnv`` for the documented interface."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+
+    # Set by subclasses.
+    scene_file: str = "scene.xml"
+    default_active_joints: tuple[str, ...] = ()
+    posture: dict[str, float] = {}
+    default_self_site: str = ""
+    default_redefine_site: str = ""
+    stage: Stage = Stage((0.0, 0.0), (2.0, 0.0))
+
+    def __init__(
+        self,
+        distractor: str = "none",
+        width: int = 320,
+        height: int = 240,
+        render_mode: str | None = None,
+        active_joints: list[str] | tuple[str, ...] | None = None,
+        max_dq: float = 0.05,
+        self_site: str | None = None,
+        success_px: float | None = None,
+        success_frames: int = 10,
+        distance_reward_weight: float = 1.0,
+        success_reward_weight: float = 1.0,
+        target_margin: float = 0.1,
+        target_joint_spread: float = 0.5,
+        reset_noise_scale: float = 0.05,
+        retarget_every: int | None = None,
+        redefine_self_at: int | None = None,
+        redefine_self_site: str | None = None,
+        shadows: bool = False,
+        multisample: bool = False,
+    ) -> None:
+        EzPickle.__init__(
+            self, distractor, width, height, render_mode, active_joints, max_dq, self_site,
+            success_px, success_frames, distance_reward_weight, success_reward_weight,
+            target_margin, target_joint_spread, reset_noise_scale, retarget_every,
+            redefine_self_at, redefine_self_site, shadows, multisample,
+        )
+        self.width = _check_size("width", width)
+        self.height = _check_size("height", height)
+        if distractor not in DISTRACTOR_MODES:
+            raise ValueError(
+                f"unknown distractor mode {distractor!r}; valid modes: {', '.join(DISTRACTOR_MODES)}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None"
+            )
+        joints = tuple(self.default_active_joints if active_joints is None else active_joints)
+        bad = [j for j in joints if j not in ROBOT_JOINTS]
+        if bad or not joints or len(set(joints)) != len(joints):
+            raise ValueError(
+                f"active_joints must be distinct names from {list(ROBOT_JOINTS)}; got {list(joints)}"
+                + (f" (unknown: {bad})" if bad else "")
+            )
+        if not (math.isfinite(max_dq) and max_dq > 0):
+            raise ValueError(f"max_dq must be a positive number of rad per frame, got {max_dq}")
+        for name, value in (("retarget_every", retarget_every), ("redefine_self_at", redefine_self_at)):
+            if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
+                raise ValueError(f"{name} must be None or a positive number of frames, got {value!r}")
+        if not (isinstance(success_frames, (int, np.integer)) and success_frames >= 1):
+            raise ValueError(f"success_frames must be a positive int, got {success_frames!r}")
+
+        self.render_mode = render_mode
+        self.active_joints = joints
+        self.max_dq = float(max_dq)
+        self.success_px = 6.0 * self.width / 320 if success_px is None else float(success_px)
+        self.success_frames = int(success_frames)
+        self.distance_reward_weight = float(distance_reward_weight)
+        self.success_reward_weight = float(success_reward_weight)
+        self.target_margin = float(target_margin)
+        self.target_joint_spread = float(target_joint_spread)
+        self.reset_noise_scale = float(reset_noise_scale)
+        self.retarget_every = retarget_every
+        self.redefine_self_at = redefine_self_at
+
+        self.physics = HumanoidPhysics(self.scene_file, self.width, self.height, shadows, multisample)
+        self.model, self.data = self.physics.model, self.physics.data
+        self.camera_name = self.physics.camera_name
+        sites = self.physics.site_names()
+        self.self_site = self.default_self_site if self_site is None else self_site
+        self.redefine_self_site = (
+            self.default_redefine_site if redefine_self_site is None else redefine_self_site
+        )
+        for name in (self.self_site, self.redefine_self_site):
+            if name not in sites:
+                raise ValueError(f"unknown site {name!r}; valid sites: {sites}")
+        self._initial_self_site = self.self_site
+
+        self._qpos_idx = self.physics.qpos_index(joints)
+        self._dof_idx = self.physics.dof_index(joints)
+        self._act_idx = self.physics.actuator_index(joints)
+        self._range = self.physics.joint_range(joints)
+        self._all_qpos = self.physics.qpos_index(ROBOT_JOINTS)
+        self._all_act = self.physics.actuator_index(ROBOT_JOINTS)
+        self._posture = np.array([self.posture.get(j, 0.0) for j in ROBOT_JOINTS])
+        self.distractor = Distractor(self.model, distractor, self.stage)
+        self._gt = GroundTruthCamera(self.model, self.physics.camera_id, self.width, self.height)
+        self._scratch = mujoco.MjData(self.model)
+
+        nj = len(joints)
+        self.dt = self.model.opt.timestep * N_SUBSTEPS
+        assert abs(self.dt - 1.0 / FPS) < 1e-9, "the scene's timestep must give 30 frames/s"
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(nj,), dtype=np.float32)
+        pixel_high = np.array([self.width - 1, self.height - 1], np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, (self.height, self.width, 3), np.uint8),
+                "joint_pos": spaces.Box(-np.inf, np.inf, (nj,), np.float32),
+                "joint_delta": spaces.Box(-np.inf, np.inf, (nj,), np.float32),
+                "target": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
+                "self_point": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
+            }
+        )
+        self._image: np.ndarray | None = None
+        self._frame = 0
+        self._closed = False
+
+    # -- geometry --------------------------------------------------------------------------
+    def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
+        """Pixel (u, v) of a site in the head camera (float64)."""
+        data = self.data if data is None else data
+        uv, _ = self._gt.project_world(data.site(site).xpos, data)
+        return uv
+
+    def _in_margin(self, uv: np.ndarray) -> bool:
+        mu, mv = self.target_margin * self.width, self.target_margin * self.height
+        return bool(mu <= uv[0] <= self.width - 1 - mu and mv <= uv[1] <= self.height - 1 - mv)
+
+    def _sample_target(self) -> np.ndarray:
+        """Project the tracked site of a random joint configuration near the posture."""
+        scratch = self._scratch
+        lo = np.maximum(self._range[:, 0], self.data.qpos[self._qpos_idx] - self.target_joint_spread)
+        hi = np.minimum(self._range[:, 1], self.data.qpos[self._qpos_idx] + self.target_joint_spread)
+        for _ in range(200):
+            scratch.qpos[:] = self.data.qpos
+            scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
+            scratch.qpos[self._qpos_idx] = self.np_random.uniform(lo, hi)
+            mujoco.mj_kinematics(self.model, scratch)
+            mujoco.mj_camlight(self.model, scratch)
+            uv = self.project_site(self.self_site, scratch)
+            if self._in_margin(uv):
+                return uv.astype(np.float32)
+        raise RuntimeError(
+            f"no reachable target for site {self.self_site!r} inside a {self.target_margin:.0%} "
+            "image margin in 200 draws: widen target_joint_spread or lower target_margin"
+        )
+
+    # -- gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        physics = self.physics
+        mujoco.mj_resetData(self.model, self.data)
+        qpos = self._posture.copy()
+        qpos_active = self._posture[[ROBOT_JOINTS.index(j) for j in self.active_joints]]
+        noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, len(qpos_active))
+        qpos[[ROBOT_JOINTS.index(j) for j in self.active_joints]] = np.clip(
+            qpos_active + noise, self._range[:, 0], self._range[:, 1]
+        )
+        self.data.qpos[self._all_qpos] = qpos
+        self.data.ctrl[self._all_act] = qpos
+        self.distractor.reset(self.np_random)
+        self.distractor.apply(self.data, 0.0)
+        physics.forward()
+        self._frame = 0
+        self.self_site = self._initial_self_site
+        self._prev_poses = FramePoses.capture(self.data)
+        self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
+        self._joint_delta = np.zeros(len(self.active_joints))
+        self._self_point = self.project_site(self.self_site).astype(np.float32)
+        if "target" in options:
+            target = np.asarray(options["target"], dtype=np.float32)
+            if target.shape != (2,) or not self.observation_space["target"].contains(target):
+                raise ValueError(
+                    f"options['target'] must be a pixel (u, v) inside the {self.width}x{self.height} "
+                    f"image, got {options['target']!r}"
+                )
+            self._target = target
+        else:
+            self._target = self._sample_target()
+        self._success_count = 0
+        self._image = physics.render_rgb()
+        return self._obs(), self._info(self._distance())
+
+    def _validate_action(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action has shape {a.shape}, expected {self.action_space.shape}: one value per "
+                f"active joint {list(self.active_joints)}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+        return np.clip(a, -1.0, 1.0)
+
+    def step(self, action):
+        if self._image is None:
+            raise RuntimeError("call reset() before step()")
+        a = self._validate_action(action)
+        ctrl = self.data.ctrl[self._act_idx] + a * self.max_dq
+        self.data.ctrl[self._act_idx] = np.clip(ctrl, self._range[:, 0], self._range[:, 1])
+        self._prev_poses = FramePoses.capture(self.data)
+        self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
+        self.physics.step(N_SUBSTEPS)
+        self._frame += 1
+        self.distractor.apply(self.data, self._frame * self.dt)
+        self.physics.forward()
+        self._joint_delta = self.data.qpos[self._qpos_idx] - self._prev_qpos
+
+        if self.redefine_self_at is not None and self._frame == self.redefine_self_at:
+            self.self_site = self.redefine_self_site
+            self._self_point = self.project_site(self.self_site).astype(np.float32)
+        if self.retarget_every is not None and self._frame % self.retarget_every == 0:
+            self._target = self._sample_target()
+            self._success_count = 0
+        self._image = self.physics.render_rgb()
+
+        distance = self._distance()
+        within = distance <= self.success_px
+        self._success_count = self._success_count + 1 if within else 0
+        info = self._info(distance)
+        reward = info["reward_dist"] + info["reward_success"]
+        return self._obs(), reward, False, False, info
+
+    def _distance(self) -> float:
+        return float(np.linalg.norm(self.project_site(self.self_site) - self._target))
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        box = self.observation_space["self_point"]
+        return {
+            "image": self._image.copy(),
+            "joint_pos": self.data.qpos[self._qpos_idx].astype(np.float32),
+            "joint_delta": self._joint_delta.astype(np.float32),
+            "target": self._target.copy(),
+            "self_point": np.clip(self._self_point, box.low, box.high),
+        }
+
+    def _info(self, distance: float) -> dict[str, Any]:
+        within = distance <= self.success_px
+        success = self._success_count >= self.success_frames
+        p_self = self.project_site(self.self_site)
+        return {
+            "p_self": p_self.astype(np.float32),
+            "p_target": self._target.copy(),
+            "distance_px": distance,
+            "within_success_px": bool(within),
+            "success": bool(success),
+            "is_success": bool(success),
+            "self_site": self.self_site,
+            "self_in_view": bool(0 <= p_self[0] <= self.width - 1 and 0 <= p_self[1] <= self.height - 1),
+            "reward_dist": -self.distance_reward_weight * distance / math.hypot(self.width, self.height),
+            "reward_success": self.success_reward_weight * float(within),
+            "frame": self._frame,
+        }
+
+    def ground_truth(self) -> GroundTruth:
+        """Exact depth, labels, dense Jacobian and flow of the current frame (computed now)."""
+        if self._image is None:
+            raise RuntimeError("call reset() before ground_truth()")
+        physics = self.physics
+        depth, body_id = physics.render_depth_segmentation()
+        prev_depth, prev_body = physics.render_depth_segmentation(self._prev_poses)
+        return self._gt.compute(
+            self.data, depth, body_id, physics.body_labels, self._dof_idx,
+            self._prev_poses, prev_depth, prev_body,
+        )
+
+    def render(self) -> np.ndarray | None:
+        """The head-camera frame with the paper's markers: + at the true p_self, x at the target."""
+        if self.render_mode is None or self._image is None:
+            return None
+        frame = self._image.copy()
+        size = max(4, self.width // 40)
+        p = np.rint(self.project_site(self.self_site)).astype(int)
+        q = np.rint(self._target).astype(int)
+        cv2.drawMarker(frame, tuple(p), (255, 40, 40), cv2.MARKER_CROSS, 2 * size, 2)
+        cv2.drawMarker(frame, tuple(q), (40, 255, 40), cv2.MARKER_TILTED_CROSS, 2 * size, 2)
+        return frame
+
+    def close(self) -> None:
+        if not self._closed:
+            self.physics.close()
+            self._closed = True
