@@ -177,13 +177,13 @@ class Distractor:
         root = (
             np.asarray(self.stage.viewpoint)
             + (1.3 + 0.3 * p["start"]) * self._forward
-            + (0.3 + p["lateral"]) * self._across
+            - (0.2 + p["lateral"]) * self._across
         )
         yaw = np.arctan2(-self._forward[1], -self._forward[0]) + 0.3 * p["yaw"]
         w = 2 * np.pi * t
         wave = np.sin(p["wave_f"] * w)
         angles = {
-            "person_r_shoulder_p": 1.3 + 0.15 * np.sin(p["f2"] * w + p["phi1"]),
+            "person_r_shoulder_p": 1.1 + 0.15 * np.sin(p["f2"] * w + p["phi1"]),
             "person_r_shoulder_r": 0.35 + 0.35 * wave,
             "person_r_elbow": 0.9 + 0.4 * wave,
             "person_l_shoulder_p": 0.1,

@@ -16,7 +16,7 @@ class ReachEnv(ServoEnv):
     its own joint motion; exact pixel positions are privileged and only in `info`.
 
     One step is one camera frame at 30 fps (10 physics steps of 1/300 s). The neck holds the
-    task's viewing angles (`neck_y` 0.85 rad left, `neck_p` 0.3 rad down); joints that are not
+    task's viewing angles (`neck_y` 0.85 rad left, `neck_p` 0.5 rad down, so that the wrist and the elbow are both in view); joints that are not
     active hold the task posture.
 
     ## Action Space
@@ -97,10 +97,10 @@ class ReachEnv(ServoEnv):
     default_redefine_site = "l_elbow"
     posture = {
         "neck_y": 0.85,
-        "neck_p": 0.3,
-        "l_shoulder_p": 0.9,
-        "l_shoulder_r": 0.7,
-        "l_elbow_p": 1.1,
+        "neck_p": 0.5,
+        "l_shoulder_p": 1.0,
+        "l_shoulder_r": 0.6,
+        "l_elbow_p": 0.9,
         "r_shoulder_p": 0.1,
         "r_shoulder_r": 0.1,
         "r_elbow_p": 0.3,

@@ -24,6 +24,11 @@ from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, Huma
 
 FPS = 30
 N_SUBSTEPS = 10
+# Joint limits are soft: a joint can overshoot its range a little under load. The observation
+# bounds leave this margin (rad), and joint_delta is bounded at 1 rad/frame (30 rad/s); values
+# are clipped to the bounds, which only a simulation blow-up would reach.
+JOINT_MARGIN = 0.2
+MAX_JOINT_DELTA = 1.0
 
 
 def _check_size(name: str, value: Any) -> int:
@@ -87,10 +92,12 @@ class ServoEnv(gym.Env, EzPickle):
             )
         joints = tuple(self.default_active_joints if active_joints is None else active_joints)
         bad = [j for j in joints if j not in ROBOT_JOINTS]
-        if bad or not joints or len(set(joints)) != len(joints):
+        if bad:
+            raise ValueError(f"unknown joints {bad} in active_joints; valid joints: {list(ROBOT_JOINTS)}")
+        if not joints or len(set(joints)) != len(joints):
             raise ValueError(
-                f"active_joints must be distinct names from {list(ROBOT_JOINTS)}; got {list(joints)}"
-                + (f" (unknown: {bad})" if bad else "")
+                f"active_joints must be one or more distinct joints of {list(ROBOT_JOINTS)}, "
+                f"got {list(joints)}"
             )
         if not (math.isfinite(max_dq) and max_dq > 0):
             raise ValueError(f"max_dq must be a positive number of rad per frame, got {max_dq}")
@@ -146,8 +153,12 @@ class ServoEnv(gym.Env, EzPickle):
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0, 255, (self.height, self.width, 3), np.uint8),
-                "joint_pos": spaces.Box(-np.inf, np.inf, (nj,), np.float32),
-                "joint_delta": spaces.Box(-np.inf, np.inf, (nj,), np.float32),
+                "joint_pos": spaces.Box(
+                    (self._range[:, 0] - JOINT_MARGIN).astype(np.float32),
+                    (self._range[:, 1] + JOINT_MARGIN).astype(np.float32),
+                    dtype=np.float32,
+                ),
+                "joint_delta": spaces.Box(-MAX_JOINT_DELTA, MAX_JOINT_DELTA, (nj,), np.float32),
                 "target": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
                 "self_point": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
             }
@@ -267,11 +278,16 @@ class ServoEnv(gym.Env, EzPickle):
         return float(np.linalg.norm(self.project_site(self.self_site) - self._target))
 
     def _obs(self) -> dict[str, np.ndarray]:
-        box = self.observation_space["self_point"]
+        space = self.observation_space
+        box = space["self_point"]
         return {
             "image": self._image.copy(),
-            "joint_pos": self.data.qpos[self._qpos_idx].astype(np.float32),
-            "joint_delta": self._joint_delta.astype(np.float32),
+            "joint_pos": np.clip(
+                self.data.qpos[self._qpos_idx], space["joint_pos"].low, space["joint_pos"].high
+            ).astype(np.float32),
+            "joint_delta": np.clip(self._joint_delta, -MAX_JOINT_DELTA, MAX_JOINT_DELTA).astype(
+                np.float32
+            ),
             "target": self._target.copy(),
             "self_point": np.clip(self._self_point, box.low, box.high),
         }

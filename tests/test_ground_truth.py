@@ -1,0 +1,188 @@
+"""Ground truth against independent computations: finite differences, J dq, the previous
+frame's own render, the projected motion of named sites, and the distractor's overlap."""
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import rollout
+from dije_gym import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT
+
+
+def project(model, data, cam_id, points):
+    """Independent pinhole projection (DESIGN.md's formula) of world points (n, 3)."""
+    pos, mat = data.cam_xpos[cam_id], data.cam_xmat[cam_id].reshape(3, 3)
+    pc = (points - pos) @ mat
+    h, w = 240, 320
+    f = (h / 2) / np.tan(np.deg2rad(model.cam_fovy[cam_id]) / 2)
+    z = -pc[:, 2]
+    return np.stack([w / 2 - 0.5 + f * pc[:, 0] / z, h / 2 - 0.5 - f * pc[:, 1] / z], axis=1)
+
+
+def surface_points(env, gt, mask):
+    """World points and body ids of the pixels in ``mask``, from depth (independent code)."""
+    u = env.unwrapped
+    cam = u.model.camera(u.camera_name).id
+    v_idx, u_idx = np.nonzero(mask)
+    f = 120 / np.tan(np.deg2rad(u.model.cam_fovy[cam]) / 2)
+    z = gt.depth[mask].astype(np.float64)
+    pc = np.stack([(u_idx - 159.5) * z / f, -(v_idx - 119.5) * z / f, -z], axis=1)
+    pos, mat = u.data.cam_xpos[cam], u.data.cam_xmat[cam].reshape(3, 3)
+    return pc @ mat.T + pos, gt.body_id[mask], cam
+
+
+@pytest.fixture
+def moved_env(make_reach):
+    env = make_reach(distractor="walk")
+    rollout(env, seed=4, steps=20)
+    return env
+
+
+def test_labels_depth_and_shapes(moved_env):
+    gt = moved_env.unwrapped.ground_truth()
+    assert gt.depth.shape == (240, 320) and gt.depth.dtype == np.float32
+    assert gt.labels.dtype == np.uint8 and gt.body_id.dtype == np.int32
+    assert gt.jacobian.shape == (240, 320, 2, 4) and gt.jacobian.dtype == np.float32
+    assert gt.flow.shape == (240, 320, 2) and gt.flow_valid.dtype == bool
+    labels = set(np.unique(gt.labels))
+    assert {LABEL_BACKGROUND, LABEL_ROBOT, LABEL_DISTRACTOR} <= labels
+    robot = gt.labels == LABEL_ROBOT
+    assert np.all(np.linalg.norm(gt.jacobian[~robot], axis=(-2, -1)) == 0)
+    assert 0.1 < gt.depth[robot].min() and gt.depth[robot].max() < 1.5
+    names = {moved_env.unwrapped.model.body(b).name for b in np.unique(gt.body_id[robot])}
+    assert "l_upper_arm" in names or "l_forearm_link" in names
+
+
+def test_dense_jacobian_matches_finite_differences(moved_env):
+    u = moved_env.unwrapped
+    gt = u.ground_truth()
+    robot = gt.labels == LABEL_ROBOT
+    points, bodies, cam = surface_points(moved_env, gt, robot)
+    keep = np.random.default_rng(0).choice(len(points), size=min(2000, len(points)), replace=False)
+    points, bodies = points[keep], bodies[keep]
+    xpos, xmat = u.data.xpos[bodies], u.data.xmat[bodies].reshape(-1, 3, 3)
+    local = np.einsum("nji,nj->ni", xmat, points - xpos)
+
+    scratch = mujoco.MjData(u.model)
+    eps = 1e-5
+    fd = np.zeros((len(points), 2, len(u.active_joints)))
+    for j, adr in enumerate(u._qpos_idx):
+        uv = []
+        for sign in (1, -1):
+            scratch.qpos[:] = u.data.qpos
+            scratch.mocap_pos[:], scratch.mocap_quat[:] = u.data.mocap_pos, u.data.mocap_quat
+            scratch.qpos[adr] += sign * eps
+            mujoco.mj_kinematics(u.model, scratch)
+            mujoco.mj_camlight(u.model, scratch)
+            moved = np.einsum("nij,nj->ni", scratch.xmat[bodies].reshape(-1, 3, 3), local)
+            uv.append(project(u.model, scratch, cam, moved + scratch.xpos[bodies]))
+        fd[:, :, j] = (uv[0] - uv[1]) / (2 * eps)
+    est = gt.jacobian[robot][keep]
+    moving = np.linalg.norm(fd, axis=(1, 2)) > 1.0  # px/rad: pixels the active joints move
+    rel = np.linalg.norm(est - fd, axis=(1, 2))[moving] / np.linalg.norm(fd, axis=(1, 2))[moving]
+    assert moving.sum() > 500
+    assert np.median(rel) <= 0.01, np.median(rel)
+    assert np.percentile(rel, 90) <= 0.02
+
+
+def test_flow_is_j_times_the_joint_displacement_for_small_motions(make_reach):
+    env = make_reach(distractor="none")
+    env.reset(seed=2)
+    u = env.unwrapped
+    obs, *_ = env.step(np.array([0.2, -0.2, 0.2, 0.2], np.float32))  # ~3 px of flow
+    gt = u.ground_truth()
+    dq = obs["joint_delta"].astype(np.float64)
+    mask = (gt.labels == LABEL_ROBOT) & gt.flow_valid
+    predicted = gt.jacobian[mask] @ dq
+    flow = gt.flow[mask]
+    moving = np.linalg.norm(predicted, axis=1) > 0.5
+    rel = np.linalg.norm(flow - predicted, axis=1)[moving] / np.linalg.norm(predicted, axis=1)[moving]
+    assert moving.sum() > 1000
+    assert np.median(rel) < 0.05, np.median(rel)
+
+
+def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_env):
+    """x - flow, looked up in the previous frame's depth, is the same body-fixed point."""
+    u = moved_env.unwrapped
+    prev_depth, prev_body = u.physics.render_depth_segmentation(u._prev_poses)
+    gt = u.ground_truth()
+    cam = u.model.camera(u.camera_name).id
+    mask = gt.flow_valid & (gt.labels != LABEL_BACKGROUND)
+    v_idx, u_idx = np.nonzero(mask)
+    src_u, src_v = u_idx - gt.flow[mask][:, 0], v_idx - gt.flow[mask][:, 1]
+    z_prev = cv2.remap(prev_depth, src_u.astype(np.float32)[None], src_v.astype(np.float32)[None],
+                       cv2.INTER_NEAREST)[0].astype(np.float64)
+    f = 120 / np.tan(np.deg2rad(u.model.cam_fovy[cam]) / 2)
+    pc = np.stack([(src_u - 159.5) * z_prev / f, -(src_v - 119.5) * z_prev / f, -z_prev], axis=1)
+    poses = u._prev_poses
+    p_prev = pc @ poses.cam_xmat[cam].reshape(3, 3).T + poses.cam_xpos[cam]
+    bodies = gt.body_id[mask]
+    local_prev = np.einsum("nji,nj->ni", poses.xmat[bodies].reshape(-1, 3, 3), p_prev - poses.xpos[bodies])
+    points, _, _ = surface_points(moved_env, gt, mask)
+    local_now = np.einsum("nji,nj->ni", u.data.xmat[bodies].reshape(-1, 3, 3), points - u.data.xpos[bodies])
+    err = np.linalg.norm(local_prev - local_now, axis=1)
+    moving = np.linalg.norm(gt.flow[mask], axis=1) > 0.5
+    assert moving.sum() > 500
+    assert np.median(err[moving]) < 0.005  # m: within a pixel's footprint
+
+
+def test_flow_matches_the_projected_motion_of_named_sites(make_reach):
+    env = make_reach(distractor="none")
+    env.reset(seed=1)
+    u = env.unwrapped
+    errors = []
+    for _ in range(15):
+        before = {s: u.project_site(s) for s in ("l_wrist", "l_elbow")}
+        env.step(np.array([0.5, 0.5, 0.0, -0.5], np.float32))
+        gt = u.ground_truth()
+        for site in before:
+            after = u.project_site(site)
+            col, row = np.rint(after).astype(int)
+            if not (0 <= col < 320 and 0 <= row < 240) or not gt.flow_valid[row, col]:
+                continue
+            motion = after - before[site]
+            assert gt.labels[row, col] == LABEL_ROBOT
+            errors.append(np.linalg.norm(gt.flow[row, col] - motion) / max(np.linalg.norm(motion), 1.0))
+    assert len(errors) >= 15
+    # The visible surface lies a joint sphere's radius (3-4.5 cm) off the site: 15 % slack.
+    assert np.median(errors) < 0.15, np.median(errors)
+
+
+def test_static_scene_has_zero_flow_everywhere(make_reach):
+    env = make_reach(distractor="none")
+    env.reset(seed=0)
+    gt = env.unwrapped.ground_truth()  # previous frame = current frame after reset
+    assert gt.flow_valid.mean() > 0.99
+    assert np.abs(gt.flow).max() < 1e-6
+
+
+def test_occluded_pixels_are_not_valid(make_reach):
+    """Pixels of the walking person that the arm covered a frame ago have no valid flow."""
+    env = make_reach(distractor="walk")
+    env.reset(seed=0)
+    invalid_on_person = 0
+    for _ in range(60):
+        env.step(np.zeros(4, np.float32))
+        gt = env.unwrapped.ground_truth()
+        person = gt.labels == LABEL_DISTRACTOR
+        invalid_on_person += int((person & ~gt.flow_valid).sum())
+        assert np.abs(gt.flow[person & gt.flow_valid]).max(initial=0) < 40
+    assert invalid_on_person > 0
+
+
+def test_walking_person_overlaps_the_moving_arm_in_30_percent_of_frames(make_reach):
+    env = make_reach(distractor="walk")
+    kernel = np.ones((7, 7), np.uint8)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        overlap = 0
+        n = 600
+        for _ in range(n):
+            env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+            gt = env.unwrapped.ground_truth()
+            moving_arm = (gt.labels == LABEL_ROBOT) & (np.linalg.norm(gt.jacobian, axis=(-2, -1)) > 0)
+            near_arm = cv2.dilate(moving_arm.astype(np.uint8), kernel).astype(bool)
+            overlap += bool((near_arm & (gt.labels == LABEL_DISTRACTOR)).any())
+        assert overlap / n >= 0.3, (seed, overlap / n)
