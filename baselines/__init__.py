@@ -3,6 +3,7 @@
 Every controller has ``reset()`` and ``act(obs) -> action``.
 """
 
+from dije_gym.baselines.babble import MotorBabbling
 from dije_gym.baselines.random_policy import RandomPolicy
 
-__all__ = ["RandomPolicy"]
+__all__ = ["MotorBabbling", "RandomPolicy"]

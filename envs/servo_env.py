@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import cv2
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -19,6 +18,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.viz import draw_markers
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
 
@@ -326,13 +326,7 @@ class ServoEnv(gym.Env, EzPickle):
         """The head-camera frame with the paper's markers: + at the true p_self, x at the target."""
         if self.render_mode is None or self._image is None:
             return None
-        frame = self._image.copy()
-        size = max(4, self.width // 40)
-        p = np.rint(self.project_site(self.self_site)).astype(int)
-        q = np.rint(self._target).astype(int)
-        cv2.drawMarker(frame, tuple(p), (255, 40, 40), cv2.MARKER_CROSS, 2 * size, 2)
-        cv2.drawMarker(frame, tuple(q), (40, 255, 40), cv2.MARKER_TILTED_CROSS, 2 * size, 2)
-        return frame
+        return draw_markers(self._image, self.project_site(self.self_site), self._target)
 
     def close(self) -> None:
         if not self._closed:

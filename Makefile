@@ -1,0 +1,29 @@
+# The two set-up commands of the README: `make demo` and `make test` (CI runs `make test`).
+# Both build .venv from scratch when it is missing. torch comes first, pinned to the CPU wheel,
+# so that stable-baselines3's unpinned torch requirement never pulls a multi-GB CUDA build;
+# elsewhere: make test TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cpu"
+PYTHON ?= python3
+VENV ?= .venv
+TORCH_SPEC ?= torch==2.13.0
+BIN := $(VENV)/bin
+
+.PHONY: demo test bench clean
+
+$(BIN)/dije-gym: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --upgrade pip setuptools wheel
+	$(BIN)/pip install $(TORCH_SPEC)
+	$(BIN)/pip install -e ".[rl,dev]"
+	touch $@
+
+demo: $(BIN)/dije-gym
+	$(BIN)/dije-gym demo --out outputs
+
+test: $(BIN)/dije-gym
+	$(BIN)/python -m pytest -q
+
+bench: $(BIN)/dije-gym
+	$(BIN)/dije-gym bench env
+
+clean:
+	rm -rf $(VENV) outputs

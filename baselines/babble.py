@@ -1,0 +1,45 @@
+"""Motor babbling: seeded random joint targets, re-drawn every ``period`` frames.
+
+The paper's robot learns its Jacobian while moving; babbling is that motion without a goal.
+Targets are drawn within ``spread`` rad of the joint angles at reset, so the limb stays near
+where it started, and in view (a lesson of the feasibility prototype).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+
+class MotorBabbling:
+    """Drive the active joints towards random targets (``reset()`` / ``act(obs)``).
+
+    Args:
+        env: the (possibly wrapped) task; its ``max_dq`` scales the actions.
+        seed: seed of the policy's own generator (the env's randomness stays the env's).
+        period: frames between target draws (15 = 0.5 s at 30 fps).
+        spread: half-width (rad) of the uniform target box around the start angles.
+    """
+
+    def __init__(self, env: gym.Env, seed: int | None = None, period: int = 15, spread: float = 0.4):
+        if period < 1 or spread <= 0:
+            raise ValueError(f"period must be >= 1 frame and spread > 0 rad, got {period}, {spread}")
+        self.max_dq = float(env.unwrapped.max_dq)
+        self.action_space = env.action_space
+        self.period, self.spread, self._seed = period, spread, seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self._seed)
+        self._center: np.ndarray | None = None
+        self._frame = 0
+
+    def act(self, obs: dict) -> np.ndarray:
+        q = np.asarray(obs["joint_pos"], np.float64)
+        if self._center is None:
+            self._center = q.copy()
+        if self._frame % self.period == 0:
+            self._target = self._center + self.rng.uniform(-self.spread, self.spread, q.shape)
+        self._frame += 1
+        action = np.clip((self._target - q) / self.max_dq, -1.0, 1.0)
+        return action.astype(self.action_space.dtype)

@@ -1,0 +1,68 @@
+"""``dije-gym bench env``: env steps/s with the head-camera image, beside Gymnasium's
+Reacher-v5 rendering rgb_array at the same size in the same process, and ground-truth time.
+
+Pinned to one CPU core by default (the renderer's threads included) so that the figure does
+not depend on how many cores the machine has.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+
+def _steps_per_second(env: gym.Env, steps: int, render: bool, label: str) -> float:
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    for a in actions[:20]:  # warm-up: GL context, caches
+        env.step(a)
+    start = time.perf_counter()
+    for a in tqdm(actions, desc=label, unit="step", leave=False):
+        _, _, terminated, truncated, _ = env.step(a)
+        if render:
+            env.render()
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: bool = True) -> list[dict]:
+    """Return rows: name, steps/s, ratio to Reacher-v5, and ground-truth ms (DIJE rows)."""
+    if one_core and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    import dije_gym  # noqa: F401  (registers; picks the GL backend)
+
+    reacher = gym.make("Reacher-v5", render_mode="rgb_array", width=width, height=height)
+    rows = [{"env": f"Reacher-v5 (rgb_array, {width}x{height})",
+             "steps_per_s": _steps_per_second(reacher, steps, True, "Reacher-v5")}]
+    reacher.close()
+    for distractor in ("none", "walk"):
+        env = gym.make("DIJE/Reach-v0", distractor=distractor, width=width, height=height,
+                       max_episode_steps=None)
+        sps = _steps_per_second(env, steps, False, f"DIJE/Reach-v0 {distractor}")
+        times = []
+        for _ in range(50):
+            env.step(env.action_space.sample())
+            start = time.perf_counter()
+            env.unwrapped.ground_truth()
+            times.append(time.perf_counter() - start)
+        env.close()
+        rows.append({"env": f"DIJE/Reach-v0 (distractor={distractor}, image {width}x{height})",
+                     "steps_per_s": sps, "ground_truth_ms": 1000 * float(np.median(times))})
+    base = rows[0]["steps_per_s"]
+    for row in rows:
+        row["ratio"] = row["steps_per_s"] / base
+    return rows
+
+
+def format_rows(rows: list[dict]) -> str:
+    lines = ["| env | steps/s | ratio to Reacher-v5 | ground_truth() median ms |", "|---|---|---|---|"]
+    for r in rows:
+        gt = f"{r['ground_truth_ms']:.1f}" if "ground_truth_ms" in r else "-"
+        lines.append(f"| {r['env']} | {r['steps_per_s']:.0f} | {r['ratio']:.2f}x | {gt} |")
+    return "\n".join(lines)

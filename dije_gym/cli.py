@@ -1,0 +1,57 @@
+"""The ``dije-gym`` command (also ``python -m dije_gym``)."""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dije-gym", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="render Reach with a distractor and its ground truth to MP4 + PNG")
+    demo.add_argument("--out", default="outputs", help="output folder (default: outputs)")
+    demo.add_argument("--distractor", default="walk", help="none, walk, chair or wave (default: walk)")
+    demo.add_argument("--seconds", type=float, default=10.0, help="length of the video (default: 10)")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--width", type=_positive_int, default=320)
+    demo.add_argument("--height", type=_positive_int, default=240)
+
+    bench = sub.add_parser("bench", help="benchmarks; prints Markdown tables for the README")
+    bench_sub = bench.add_subparsers(dest="bench", required=True)
+    env = bench_sub.add_parser("env", help="env steps/s vs Gymnasium's Reacher-v5, ground-truth time")
+    env.add_argument("--steps", type=_positive_int, default=1000)
+    env.add_argument("--width", type=_positive_int, default=320)
+    env.add_argument("--height", type=_positive_int, default=240)
+    env.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "demo":
+        from dije_gym.demo import run_demo
+
+        video, png = run_demo(args.out, args.distractor, args.seconds, args.seed, args.width, args.height)
+        print(f"wrote {video}\nwrote {png}")
+    elif args.command == "bench" and args.bench == "env":
+        from dije_gym.baselines.bench_env import bench_env, format_rows
+
+        rows = bench_env(args.steps, args.width, args.height, one_core=not args.all_cores)
+        cores = "all cores" if args.all_cores else "one core"
+        print(f"machine: {platform.processor() or platform.machine()}, {cores}, Python {platform.python_version()}")
+        print(format_rows(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
