@@ -16,7 +16,7 @@
     <map znear="0.01" zfar="60"/>
     <global offwidth="1280" offheight="960"/>
     <!-- Coarse tessellation: vertex work dominates CPU (llvmpipe) rendering. -->
-    <quality numslices="12" numstacks="8" numquads="1"/>
+    <quality numslices="10" numstacks="6" numquads="1"/>
   </visual>
 
   <asset>

@@ -45,6 +45,25 @@ def asset_path(name: str) -> str:
     return str(path)
 
 
+def _cheap_texture_filtering(renderer: mujoco.Renderer) -> None:
+    """Sample textures bilinearly from the nearest mip level instead of trilinearly.
+
+    Still mipmapped (no aliasing on the far floor), and ~1 ms a 320x240 frame cheaper on
+    Mesa's CPU rasteriser, a quarter of the frame. MuJoCo exposes no setting for this, so it
+    is set on the context's GL textures directly.
+    """
+    from OpenGL import GL
+
+    context = renderer._mjr_context  # private member of mujoco.Renderer: its MjrContext
+    if renderer._gl_context:
+        renderer._gl_context.make_current()
+    for i in range(context.ntexture):
+        target = GL.GL_TEXTURE_2D if context.textureType[i] == 0 else GL.GL_TEXTURE_CUBE_MAP
+        GL.glBindTexture(target, int(context.texture[i]))
+        GL.glTexParameteri(target, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_NEAREST)
+    GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+
+
 @dataclass
 class FramePoses:
     """What the renderer and the flow ground truth need of one frame's kinematics."""
@@ -74,7 +93,8 @@ class HumanoidPhysics:
         scene: file name of the scene MJCF in ``dije_gym.assets``.
         width, height: head-camera image size in pixels.
         shadows: render shadows in the colour image (3-30x slower on a CPU).
-        multisample: 4x multisample anti-aliasing of the colour image.
+        multisample: 4x multisample anti-aliasing and trilinear texture filtering of the colour
+            image (by default: neither, see ``_cheap_texture_filtering``).
     """
 
     def __init__(
@@ -103,6 +123,7 @@ class HumanoidPhysics:
             self.model.vis.quality.offsamples = 0
         else:
             self._renderer = self._gt_renderer
+            _cheap_texture_filtering(self._renderer)
         self._shadows = bool(shadows)
         self._scene_option = mujoco.MjvOption()
 
