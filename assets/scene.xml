@@ -22,8 +22,8 @@
   <asset>
     <texture name="floor" type="2d" file="textures/floor.png"/>
     <texture name="wall" type="2d" file="textures/wall.png"/>
-    <material name="floor" texture="floor" texrepeat="6 6" texuniform="true"/>
-    <material name="wall" texture="wall" texrepeat="1.5 1.5" texuniform="true"/>
+    <material name="floor" texture="floor" texrepeat="2 2" texuniform="true"/>
+    <material name="wall" texture="wall" texrepeat="1 1" texuniform="true"/>
   </asset>
 
   <worldbody>

@@ -27,11 +27,13 @@ SEATED_PELVIS = 0.52
 
 @dataclass(frozen=True)
 class Stage:
-    """Where a task wants the person: a point ``focus`` (m, world) behind the robot's work area,
-    seen from ``viewpoint``; the walk line crosses the view there."""
+    """Where a task wants the person (world xy, m): ``focus`` lies behind the robot's work
+    area as seen from ``viewpoint``, and the walk line crosses the view there; in ``wave``
+    mode the person stands so that its waving hand swings about ``wave_spot``."""
 
     viewpoint: tuple[float, float]
     focus: tuple[float, float]
+    wave_spot: tuple[float, float]
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -57,6 +59,7 @@ class Distractor:
         self._forward = view / np.linalg.norm(view)  # from the robot towards the focus
         self._across = np.array([self._forward[1], -self._forward[0]])
         self._params: dict[str, float] = {}
+        self._model = model
 
     def reset(self, np_random: np.random.Generator) -> None:
         u = np_random.uniform
@@ -80,6 +83,9 @@ class Distractor:
             "wave_f": u(1.2, 2.2),
             "lateral": u(-0.15, 0.15),
         }
+        if self.mode == "wave":
+            self._wave_yaw = np.arctan2(-self._forward[1], -self._forward[0]) + 0.3 * self._params["yaw"]
+            self._wave_offset = self._hand_offset(self._model, self._wave_yaw)
 
     def apply(self, data: mujoco.MjData, t: float) -> None:
         """Set the person's pose at time ``t`` (s); the caller runs ``mj_forward`` afterwards."""
@@ -170,19 +176,11 @@ class Distractor:
         }
         return root, yaw, SEATED_PELVIS, angles
 
-    def _wave(self, t: float):
+    def _wave_angles(self, t: float) -> dict[str, float]:
         p = self._params
-        # Stand just beyond the robot's hand, facing the robot, a little to the side, and
-        # reach the waving (right) hand towards the robot's arm.
-        root = (
-            np.asarray(self.stage.viewpoint)
-            + (1.3 + 0.3 * p["start"]) * self._forward
-            - (0.2 + p["lateral"]) * self._across
-        )
-        yaw = np.arctan2(-self._forward[1], -self._forward[0]) + 0.3 * p["yaw"]
         w = 2 * np.pi * t
         wave = np.sin(p["wave_f"] * w)
-        angles = {
+        return {
             "person_r_shoulder_p": 1.1 + 0.15 * np.sin(p["f2"] * w + p["phi1"]),
             "person_r_shoulder_r": 0.35 + 0.35 * wave,
             "person_r_elbow": 0.9 + 0.4 * wave,
@@ -191,4 +189,20 @@ class Distractor:
             "person_waist_y": 0.15 * np.sin(p["f1"] * w + p["phi2"]),
             "person_neck_y": 0.3 * np.sin(p["f1"] * w + p["phi3"]),
         }
-        return root, yaw, STANDING_PELVIS, angles
+
+    def _hand_offset(self, model: mujoco.MjModel, yaw: float) -> np.ndarray:
+        """xy of the waving hand relative to the root, mid-wave, found by forward kinematics."""
+        scratch = mujoco.MjData(model)
+        scratch.mocap_pos[self._person] = (0.0, 0.0, STANDING_PELVIS)
+        scratch.mocap_quat[self._person] = _yaw_quat(yaw)
+        for name, angle in self._wave_angles(0.0).items():
+            scratch.qpos[self._joints[name]] = angle
+        mujoco.mj_kinematics(model, scratch)
+        return scratch.geom("person_r_hand").xpos[:2].copy()
+
+    def _wave(self, t: float):
+        p = self._params
+        # Face the robot and stand where the right hand swings about the stage's wave spot,
+        # just behind the robot's hand as the camera sees it.
+        root = np.asarray(self.stage.wave_spot) - self._wave_offset + p["lateral"] * self._across
+        return root, self._wave_yaw, STANDING_PELVIS, self._wave_angles(t)

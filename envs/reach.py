@@ -105,5 +105,6 @@ class ReachEnv(ServoEnv):
         "r_shoulder_r": 0.1,
         "r_elbow_p": 0.3,
     }
-    # The person moves about 1.9 m out along the camera's line of sight to the arm.
-    stage = Stage(viewpoint=(0.1, 0.1), focus=(1.35, 1.5))
+    # The person moves about 1.9 m out along the camera's line of sight to the arm; a waving
+    # hand swings 0.4 m behind the wrist on that line.
+    stage = Stage(viewpoint=(0.1, 0.1), focus=(1.35, 1.5), wave_spot=(0.65, 0.8))

@@ -50,7 +50,7 @@ class ServoEnv(gym.Env, EzPickle):
     posture: dict[str, float] = {}
     default_self_site: str = ""
     default_redefine_site: str = ""
-    stage: Stage = Stage((0.0, 0.0), (2.0, 0.0))
+    stage: Stage = Stage((0.0, 0.0), (2.0, 0.0), (1.0, 0.0))
 
     def __init__(
         self,
