@@ -1,22 +1,28 @@
 """Pick an OpenGL backend for MuJoCo's offscreen renderer before mujoco is imported.
 
 MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so this runs from
-``dije_gym/__init__.py``. A user's own ``MUJOCO_GL`` always wins.
+``dije_gym/__init__.py``. A user's own ``MUJOCO_GL`` always wins. Without one and without a
+display: EGL when its library is installed (Mesa renders on the CPU through it), else OSMesa
+when that is. PyOpenGL binds its platform on first import, so a backend cannot be swapped
+for another inside a running process: where EGL is installed but cannot make a context, set
+MUJOCO_GL=osmesa.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 
-BACKENDS = ("egl", "osmesa", "glfw")
+HEADLESS_BACKENDS = ("egl", "osmesa")
+VALID_BACKENDS = ("egl", "osmesa", "glfw", "glx", "cgl", "wgl")
 
 HEADLESS_HELP = (
     "No OpenGL backend could create an offscreen context for MuJoCo. On a machine without a "
-    "display install Mesa's EGL (Debian/Ubuntu: `apt-get install libegl1 libgl1 libgles2`) and "
-    "run with MUJOCO_GL=egl, or install OSMesa (`apt-get install libosmesa6`) and run with "
-    "MUJOCO_GL=osmesa. With a display, MUJOCO_GL=glfw. Valid MUJOCO_GL values: "
-    + ", ".join(BACKENDS)
+    "display install Mesa's EGL (Debian/Ubuntu: `apt-get install libegl1 libgl1`) and run "
+    "with MUJOCO_GL=egl, or install OSMesa (`apt-get install libosmesa6`) and run with "
+    "MUJOCO_GL=osmesa; with a display, MUJOCO_GL=glfw. Valid MUJOCO_GL values: "
+    + ", ".join(VALID_BACKENDS)
 )
 
 
@@ -28,22 +34,34 @@ def _has_display() -> bool:
 
 def choose_backend() -> str:
     """Set ``MUJOCO_GL`` (and ``PYOPENGL_PLATFORM``) if unset; return the backend in force."""
-    backend = os.environ.get("MUJOCO_GL")
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if backend and backend not in VALID_BACKENDS:
+        raise ValueError(f"MUJOCO_GL={backend!r} is not a backend MuJoCo knows. {HEADLESS_HELP}")
     if not backend:
-        backend = "glfw" if _has_display() else _first_loadable(("egl", "osmesa"))
-        os.environ["MUJOCO_GL"] = backend
-        _reload_if_mujoco_chose_already()
-    if backend in ("egl", "osmesa"):
+        backend = "glfw" if _has_display() else _first_installed(HEADLESS_BACKENDS)
+        _set_backend(backend)
+    elif backend in HEADLESS_BACKENDS:
         os.environ.setdefault("PYOPENGL_PLATFORM", backend)
     return backend
 
 
-def _reload_if_mujoco_chose_already() -> None:
-    """``import mujoco`` before ``import dije_gym`` fixed the backend to glfw; choose again."""
+def _first_installed(candidates: tuple[str, ...]) -> str:
+    import ctypes.util
+
+    libraries = {"egl": "EGL", "osmesa": "OSMesa"}
+    for name in candidates:
+        if ctypes.util.find_library(libraries[name]):
+            return name
+    return candidates[0]  # neither is installed: fail in make_renderer with HEADLESS_HELP
+
+
+def _set_backend(backend: str) -> None:
+    os.environ["MUJOCO_GL"] = backend
+    if backend in HEADLESS_BACKENDS:
+        os.environ["PYOPENGL_PLATFORM"] = backend
+    # ``import mujoco`` before ``import dije_gym`` fixed the GL context class: choose again.
     module = sys.modules.get("mujoco.rendering.classic.gl_context")
     if module is not None:
-        import importlib
-
         importlib.reload(module)
 
 
@@ -56,14 +74,3 @@ def make_renderer(model, height: int, width: int):
     except Exception as err:  # noqa: BLE001 - GL failures come as several exception types
         backend = os.environ.get("MUJOCO_GL", "")
         raise RuntimeError(f"MUJOCO_GL={backend!r} failed ({err}). {HEADLESS_HELP}") from err
-
-
-def _first_loadable(candidates: tuple[str, ...]) -> str:
-    import ctypes.util
-
-    libraries = {"egl": "EGL", "osmesa": "OSMesa"}
-    for name in candidates:
-        if ctypes.util.find_library(libraries[name]):
-            return name
-    # Neither library is visible to ctypes; let MuJoCo try EGL and fail with HEADLESS_HELP.
-    return candidates[0]

@@ -60,6 +60,7 @@ class GroundTruthCamera:
         self.model = model
         self.camera_id = camera_id
         self.camera = PinholeCamera(width, height, float(model.cam_fovy[camera_id]))
+        self._camera_body = int(model.cam_bodyid[camera_id])
         self.v, self.u = np.mgrid[0:height, 0:width].astype(np.float64)
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
@@ -81,8 +82,12 @@ class GroundTruthCamera:
         body_id: np.ndarray,
         dofs: np.ndarray,
     ) -> np.ndarray:
-        """Image Jacobian (n, 2, Nj) px/rad of camera-frame points (n, 3) fixed to bodies (n,)."""
-        _, mat = self.camera_pose(data)
+        """Image Jacobian (n, 2, Nj) px/rad of camera-frame points (n, 3) fixed to bodies (n,).
+
+        The velocity that moves a pixel is the point's relative to the camera: when an active
+        joint moves the camera too (the neck), the camera's own velocity is subtracted.
+        """
+        cam_pos, mat = self.camera_pose(data)
         bodies, inverse = np.unique(body_id, return_inverse=True)
         lin = np.empty((len(bodies), 3, len(dofs)))
         ang = np.empty_like(lin)
@@ -90,18 +95,24 @@ class GroundTruthCamera:
             mujoco.mj_jacBody(self.model, data, self._jacp, self._jacr, int(b))
             lin[i] = mat.T @ self._jacp[:, dofs]  # velocity of the body origin, camera frame
             ang[i] = mat.T @ self._jacr[:, dofs]
-        origin = world_to_camera(data.xpos[bodies], *self.camera_pose(data))
-        arm = points_cam - origin[inverse]  # (n, 3)
+        mujoco.mj_jac(self.model, data, self._jacp, self._jacr, cam_pos, self._camera_body)
+        cam_lin, cam_ang = mat.T @ self._jacp[:, dofs], mat.T @ self._jacr[:, dofs]
+        arm = points_cam - world_to_camera(data.xpos[bodies], cam_pos, mat)[inverse]  # P - x_b
         w, v = ang[inverse], lin[inverse]  # (n, 3, Nj)
-        # point velocity per joint: v + omega x arm, in the camera frame
+        p = points_cam  # P - camera origin, in the camera frame
+        # relative velocity per joint: (v_b + w_b x (P - x_b)) - (v_c + w_c x (P - c))
         dx = v[:, 0] + w[:, 1] * arm[:, 2:3] - w[:, 2] * arm[:, 1:2]
         dy = v[:, 1] + w[:, 2] * arm[:, 0:1] - w[:, 0] * arm[:, 2:3]
         dz = v[:, 2] + w[:, 0] * arm[:, 1:2] - w[:, 1] * arm[:, 0:1]
+        if np.any(cam_lin) or np.any(cam_ang):
+            dx = dx - (cam_lin[0] + cam_ang[1] * p[:, 2:3] - cam_ang[2] * p[:, 1:2])
+            dy = dy - (cam_lin[1] + cam_ang[2] * p[:, 0:1] - cam_ang[0] * p[:, 2:3])
+            dz = dz - (cam_lin[2] + cam_ang[0] * p[:, 1:2] - cam_ang[1] * p[:, 0:1])
         f = self.camera.focal
-        depth = -points_cam[:, 2:3]
+        depth = -p[:, 2:3]
         out = np.empty((len(body_id), 2, len(dofs)), np.float32)
-        out[:, 0] = f / depth * (dx + points_cam[:, 0:1] / depth * dz)
-        out[:, 1] = -f / depth * (dy + points_cam[:, 1:2] / depth * dz)
+        out[:, 0] = f / depth * (dx + p[:, 0:1] / depth * dz)
+        out[:, 1] = -f / depth * (dy + p[:, 1:2] / depth * dz)
         return out
 
     def compute(

@@ -29,10 +29,40 @@ N_SUBSTEPS = 10
 # are clipped to the bounds, which only a simulation blow-up would reach.
 JOINT_MARGIN = 0.2
 MAX_JOINT_DELTA = 1.0
+# Joints that are not active hold their angle. A position servo alone gives way by ~1e-3 rad
+# to the reaction torques of its moving neighbours, motion that no active joint explains; a
+# large armature on the held dofs (kg m^2) locks them, and keeps implicitfast stable where a
+# stiffer servo would not be.
+HELD_ARMATURE = 1e3
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_number(name: str, value: Any, unit: str, low: float = 0.0, allow_low: bool = False) -> float:
+    """A finite real number above ``low`` (or equal to it with ``allow_low``), as float."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok:
+        value = float(value)
+        ok = math.isfinite(value) and (value > low or (allow_low and value == low))
+    if not ok:
+        bound = f">= {low}" if allow_low else f"> {low}"
+        raise ValueError(f"{name} must be a finite number {bound} ({unit}), got {value!r}")
+    return value
+
+
+def _check_frames(name: str, value: Any, optional: bool) -> int | None:
+    if value is None and optional:
+        return None
+    if not _is_int(value) or value < 1:
+        none = "None or " if optional else ""
+        raise ValueError(f"{name} must be {none}a positive int number of frames, got {value!r}")
+    return int(value)
 
 
 def _check_size(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    if not _is_int(value):
         raise ValueError(f"{name} must be an int number of pixels in 1..{MAX_IMAGE_SIZE}, got {value!r}")
     if not 1 <= value <= MAX_IMAGE_SIZE:
         raise ValueError(f"{name} must be in 1..{MAX_IMAGE_SIZE} pixels, got {value}")
@@ -90,6 +120,10 @@ class ServoEnv(gym.Env, EzPickle):
             raise ValueError(
                 f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None"
             )
+        if isinstance(active_joints, str):
+            raise ValueError(
+                f"active_joints must be a list of joint names, not the string {active_joints!r}"
+            )
         joints = tuple(self.default_active_joints if active_joints is None else active_joints)
         bad = [j for j in joints if j not in ROBOT_JOINTS]
         if bad:
@@ -99,50 +133,33 @@ class ServoEnv(gym.Env, EzPickle):
                 f"active_joints must be one or more distinct joints of {list(ROBOT_JOINTS)}, "
                 f"got {list(joints)}"
             )
-        if not (math.isfinite(max_dq) and max_dq > 0):
-            raise ValueError(f"max_dq must be a positive number of rad per frame, got {max_dq}")
-        for name, value in (("retarget_every", retarget_every), ("redefine_self_at", redefine_self_at)):
-            if value is not None and (not isinstance(value, (int, np.integer)) or value < 1):
-                raise ValueError(f"{name} must be None or a positive number of frames, got {value!r}")
-        if not (isinstance(success_frames, (int, np.integer)) and success_frames >= 1):
-            raise ValueError(f"success_frames must be a positive int, got {success_frames!r}")
-
         self.render_mode = render_mode
         self.active_joints = joints
-        self.max_dq = float(max_dq)
-        self.success_px = 6.0 * self.width / 320 if success_px is None else float(success_px)
-        self.success_frames = int(success_frames)
-        self.distance_reward_weight = float(distance_reward_weight)
-        self.success_reward_weight = float(success_reward_weight)
-        self.target_margin = float(target_margin)
-        self.target_joint_spread = float(target_joint_spread)
-        self.reset_noise_scale = float(reset_noise_scale)
-        self.retarget_every = retarget_every
-        self.redefine_self_at = redefine_self_at
+        self.max_dq = _check_number("max_dq", max_dq, "rad per frame")
+        self.success_px = (
+            6.0 * self.width / 320 if success_px is None else _check_number("success_px", success_px, "px")
+        )
+        self.success_frames = _check_frames("success_frames", success_frames, optional=False)
+        self.distance_reward_weight = _check_number(
+            "distance_reward_weight", distance_reward_weight, "reward per diagonal", allow_low=True
+        )
+        self.success_reward_weight = _check_number(
+            "success_reward_weight", success_reward_weight, "reward per frame", allow_low=True
+        )
+        self.target_margin = _check_number("target_margin", target_margin, "image fraction", allow_low=True)
+        if self.target_margin >= 0.5:
+            raise ValueError(f"target_margin must be below 0.5 of the image, got {target_margin}")
+        self.target_joint_spread = _check_number("target_joint_spread", target_joint_spread, "rad")
+        self.reset_noise_scale = _check_number("reset_noise_scale", reset_noise_scale, "rad", allow_low=True)
+        self.retarget_every = _check_frames("retarget_every", retarget_every, optional=True)
+        self.redefine_self_at = _check_frames("redefine_self_at", redefine_self_at, optional=True)
 
         self.physics = HumanoidPhysics(self.scene_file, self.width, self.height, shadows, multisample)
-        self.model, self.data = self.physics.model, self.physics.data
-        self.camera_name = self.physics.camera_name
-        sites = self.physics.site_names()
-        self.self_site = self.default_self_site if self_site is None else self_site
-        self.redefine_self_site = (
-            self.default_redefine_site if redefine_self_site is None else redefine_self_site
-        )
-        for name in (self.self_site, self.redefine_self_site):
-            if name not in sites:
-                raise ValueError(f"unknown site {name!r}; valid sites: {sites}")
-        self._initial_self_site = self.self_site
-
-        self._qpos_idx = self.physics.qpos_index(joints)
-        self._dof_idx = self.physics.dof_index(joints)
-        self._act_idx = self.physics.actuator_index(joints)
-        self._range = self.physics.joint_range(joints)
-        self._all_qpos = self.physics.qpos_index(ROBOT_JOINTS)
-        self._all_act = self.physics.actuator_index(ROBOT_JOINTS)
-        self._posture = np.array([self.posture.get(j, 0.0) for j in ROBOT_JOINTS])
-        self.distractor = Distractor(self.model, distractor, self.stage)
-        self._gt = GroundTruthCamera(self.model, self.physics.camera_id, self.width, self.height)
-        self._scratch = mujoco.MjData(self.model)
+        try:
+            self._bind(self_site, redefine_self_site, distractor)
+        except Exception:
+            self.physics.close()  # free the GL context of an env that will never exist
+            raise
 
         nj = len(joints)
         self.dt = self.model.opt.timestep * N_SUBSTEPS
@@ -166,6 +183,34 @@ class ServoEnv(gym.Env, EzPickle):
         self._image: np.ndarray | None = None
         self._frame = 0
         self._closed = False
+
+    def _bind(self, self_site: str | None, redefine_self_site: str | None, distractor: str) -> None:
+        """Look up the task's names in the loaded model (raises ValueError for unknown sites)."""
+        joints = self.active_joints
+        self.model, self.data = self.physics.model, self.physics.data
+        self.camera_name = self.physics.camera_name
+        sites = self.physics.site_names()
+        self.self_site = self.default_self_site if self_site is None else self_site
+        self.redefine_self_site = (
+            self.default_redefine_site if redefine_self_site is None else redefine_self_site
+        )
+        for name in (self.self_site, self.redefine_self_site):
+            if name not in sites:
+                raise ValueError(f"unknown site {name!r}; valid sites: {sites}")
+        self._initial_self_site = self.self_site
+
+        self._qpos_idx = self.physics.qpos_index(joints)
+        self._dof_idx = self.physics.dof_index(joints)
+        self._act_idx = self.physics.actuator_index(joints)
+        self._range = self.physics.joint_range(joints)
+        self._all_qpos = self.physics.qpos_index(ROBOT_JOINTS)
+        self._all_act = self.physics.actuator_index(ROBOT_JOINTS)
+        self._posture = np.array([self.posture.get(j, 0.0) for j in ROBOT_JOINTS])
+        held = [j for j in ROBOT_JOINTS if j not in joints]
+        self.model.dof_armature[self.physics.dof_index(held)] = HELD_ARMATURE
+        self.distractor = Distractor(self.model, distractor, self.stage)
+        self._gt = GroundTruthCamera(self.model, self.physics.camera_id, self.width, self.height)
+        self._scratch = mujoco.MjData(self.model)
 
     # -- geometry --------------------------------------------------------------------------
     def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
@@ -199,16 +244,15 @@ class ServoEnv(gym.Env, EzPickle):
 
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._check_open()
+        target = self._target_option(options or {})  # before any state changes
         super().reset(seed=seed)
-        options = options or {}
         physics = self.physics
         mujoco.mj_resetData(self.model, self.data)
         qpos = self._posture.copy()
-        qpos_active = self._posture[[ROBOT_JOINTS.index(j) for j in self.active_joints]]
-        noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, len(qpos_active))
-        qpos[[ROBOT_JOINTS.index(j) for j in self.active_joints]] = np.clip(
-            qpos_active + noise, self._range[:, 0], self._range[:, 1]
-        )
+        active = [ROBOT_JOINTS.index(j) for j in self.active_joints]
+        noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, len(active))
+        qpos[active] = np.clip(qpos[active] + noise, self._range[:, 0], self._range[:, 1])
         self.data.qpos[self._all_qpos] = qpos
         self.data.ctrl[self._all_act] = qpos
         self.distractor.reset(self.np_random)
@@ -220,19 +264,29 @@ class ServoEnv(gym.Env, EzPickle):
         self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
         self._joint_delta = np.zeros(len(self.active_joints))
         self._self_point = self.project_site(self.self_site).astype(np.float32)
-        if "target" in options:
-            target = np.asarray(options["target"], dtype=np.float32)
-            if target.shape != (2,) or not self.observation_space["target"].contains(target):
-                raise ValueError(
-                    f"options['target'] must be a pixel (u, v) inside the {self.width}x{self.height} "
-                    f"image, got {options['target']!r}"
-                )
-            self._target = target
-        else:
-            self._target = self._sample_target()
+        self._target = self._sample_target() if target is None else target
         self._success_count = 0
+        self._depth_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._image = physics.render_rgb()
         return self._obs(), self._info(self._distance())
+
+    def _target_option(self, options: dict) -> np.ndarray | None:
+        unknown = set(options) - {"target"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; valid options: ['target']")
+        if "target" not in options:
+            return None
+        target = np.asarray(options["target"], dtype=np.float32)
+        if target.shape != (2,) or not self.observation_space["target"].contains(target):
+            raise ValueError(
+                f"options['target'] must be a pixel (u, v) inside the {self.width}x{self.height} "
+                f"image, got {options['target']!r}"
+            )
+        return target
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this env is closed; make a new one")
 
     def _validate_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
@@ -246,6 +300,7 @@ class ServoEnv(gym.Env, EzPickle):
         return np.clip(a, -1.0, 1.0)
 
     def step(self, action):
+        self._check_open()
         if self._image is None:
             raise RuntimeError("call reset() before step()")
         a = self._validate_action(action)
@@ -311,19 +366,36 @@ class ServoEnv(gym.Env, EzPickle):
         }
 
     def ground_truth(self) -> GroundTruth:
-        """Exact depth, labels, dense Jacobian and flow of the current frame (computed now)."""
+        """Exact depth, labels, dense Jacobian and flow of the current frame (computed now).
+
+        Flow occlusion needs the previous frame's depth and segmentation too; they are
+        rendered from the stored previous poses, or reused when ``ground_truth()`` ran on the
+        previous frame (so calling it every frame costs one such render, not two).
+        """
+        self._check_open()
         if self._image is None:
             raise RuntimeError("call reset() before ground_truth()")
         physics = self.physics
-        depth, body_id = physics.render_depth_segmentation()
-        prev_depth, prev_body = physics.render_depth_segmentation(self._prev_poses)
+        depth, body_id = self._frame_depth(self._frame, None)
+        prev_depth, prev_body = self._frame_depth(self._frame - 1, self._prev_poses)
         return self._gt.compute(
             self.data, depth, body_id, physics.body_labels, self._dof_idx,
             self._prev_poses, prev_depth, prev_body,
         )
 
+    def _frame_depth(self, frame: int, poses: FramePoses | None) -> tuple[np.ndarray, np.ndarray]:
+        if frame < 0:  # before the first frame: the scene stood as it was at reset
+            frame, poses = 0, None
+        if frame not in self._depth_cache:
+            self._depth_cache = {
+                k: v for k, v in self._depth_cache.items() if k >= self._frame - 1
+            }
+            self._depth_cache[frame] = self.physics.render_depth_segmentation(poses)
+        return self._depth_cache[frame]
+
     def render(self) -> np.ndarray | None:
         """The head-camera frame with the paper's markers: + at the true p_self, x at the target."""
+        self._check_open()
         if self.render_mode is None or self._image is None:
             return None
         return draw_markers(self._image, self.project_site(self.self_site), self._target)

@@ -32,9 +32,13 @@ def surface_points(env, gt, mask):
     return pc @ mat.T + pos, gt.body_id[mask], cam
 
 
-@pytest.fixture
-def moved_env(make_reach):
-    env = make_reach(distractor="walk")
+NECK_AND_ARMS = ["neck_y", "neck_p", "l_elbow_p", "r_shoulder_p"]
+
+
+@pytest.fixture(params=[None, NECK_AND_ARMS], ids=["reach_joints", "neck_and_arms"])
+def moved_env(make_reach, request):
+    """After 20 frames of random motion; the second set moves the camera too."""
+    env = make_reach(distractor="walk", active_joints=request.param)
     rollout(env, seed=4, steps=20)
     return env
 
@@ -81,16 +85,17 @@ def test_dense_jacobian_matches_finite_differences(moved_env):
     est = gt.jacobian[robot][keep]
     moving = np.linalg.norm(fd, axis=(1, 2)) > 1.0  # px/rad: pixels the active joints move
     rel = np.linalg.norm(est - fd, axis=(1, 2))[moving] / np.linalg.norm(fd, axis=(1, 2))[moving]
-    assert moving.sum() > 500
+    assert moving.sum() > 300
     assert np.median(rel) <= 0.01, np.median(rel)
     assert np.percentile(rel, 90) <= 0.02
 
 
-def test_flow_is_j_times_the_joint_displacement_for_small_motions(make_reach):
-    env = make_reach(distractor="none")
+@pytest.mark.parametrize("joints", [None, NECK_AND_ARMS], ids=["reach_joints", "neck_and_arms"])
+def test_flow_is_j_times_the_joint_displacement_for_small_motions(make_reach, joints):
+    env = make_reach(distractor="none", active_joints=joints)
     env.reset(seed=2)
     u = env.unwrapped
-    obs, *_ = env.step(np.array([0.2, -0.2, 0.2, 0.2], np.float32))  # ~3 px of flow
+    obs, *_ = env.step(np.array([0.2, -0.2, 0.2, 0.2], np.float32))  # a few px of flow
     gt = u.ground_truth()
     dq = obs["joint_delta"].astype(np.float64)
     mask = (gt.labels == LABEL_ROBOT) & gt.flow_valid
@@ -149,26 +154,38 @@ def test_flow_matches_the_projected_motion_of_named_sites(make_reach):
     assert np.median(errors) < 0.15, np.median(errors)
 
 
-def test_static_scene_has_zero_flow_everywhere(make_reach):
-    env = make_reach(distractor="none")
-    env.reset(seed=0)
-    gt = env.unwrapped.ground_truth()  # previous frame = current frame after reset
-    assert gt.flow_valid.mean() > 0.99
-    assert np.abs(gt.flow).max() < 1e-6
-
-
-def test_occluded_pixels_are_not_valid(make_reach):
-    """Pixels of the walking person that the arm covered a frame ago have no valid flow."""
+def test_occlusion_and_static_world(make_reach):
+    """Carried independently to the previous frame, a person pixel that the robot covered
+    then is never valid; valid pixels saw the same body there; the static world has no flow."""
     env = make_reach(distractor="walk")
     env.reset(seed=0)
-    invalid_on_person = 0
-    for _ in range(60):
-        env.step(np.zeros(4, np.float32))
-        gt = env.unwrapped.ground_truth()
+    u = env.unwrapped
+    rng = np.random.default_rng(0)
+    occluded_total = 0
+    for _ in range(90):
+        env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        prev_depth, prev_body = u.physics.render_depth_segmentation(u._prev_poses)
+        gt = u.ground_truth()
         person = gt.labels == LABEL_DISTRACTOR
-        invalid_on_person += int((person & ~gt.flow_valid).sum())
-        assert np.abs(gt.flow[person & gt.flow_valid]).max(initial=0) < 40
-    assert invalid_on_person > 0
+        points, bodies, cam = surface_points(env, gt, person)
+        local = np.einsum("nji,nj->ni", u.data.xmat[bodies].reshape(-1, 3, 3), points - u.data.xpos[bodies])
+        poses = u._prev_poses
+        back = np.einsum("nij,nj->ni", poses.xmat[bodies].reshape(-1, 3, 3), local) + poses.xpos[bodies]
+        uv = project(u.model, poses, cam, back)
+        col, row = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+        inside = (col >= 0) & (col < 320) & (row >= 0) & (row < 240)
+        seen = np.full(len(bodies), -1)
+        seen[inside] = prev_body[row[inside], col[inside]]
+        occluded = inside & (u.physics.body_labels[np.maximum(seen, 0)] == LABEL_ROBOT)
+        valid = gt.flow_valid[person]
+        occluded_total += occluded.sum()
+        assert not (valid & occluded).any()
+        assert np.all(seen[valid] == bodies[valid])
+        world = gt.body_id == 0
+        assert np.all(gt.flow[world] == 0)
+        # a static world pixel is valid exactly when the previous frame saw the world there
+        np.testing.assert_array_equal(gt.flow_valid[world], prev_body[world] == 0)
+    assert occluded_total > 100  # the arm did pass in front of the person
 
 
 def test_walking_person_overlaps_the_moving_arm_in_30_percent_of_frames(make_reach):

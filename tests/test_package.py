@@ -88,7 +88,7 @@ def test_bad_gl_backend_names_the_fix(tmp_path):
     env = {**os.environ, "MUJOCO_GL": "osmesa-typo"}
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert out.returncode != 0
-    assert "MUJOCO_GL" in out.stderr
+    assert "not a backend MuJoCo knows" in out.stderr and "apt-get install" in out.stderr
 
 
 def test_cli_help_lists_demo():

@@ -21,9 +21,10 @@ def test_gymnasium_check_env_with_warnings_as_errors(make_reach):
 
 
 def test_sb3_check_env(make_reach):
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
     env = make_reach(distractor="chair")
-    sb3_checker.check_env(env.unwrapped, warn=True)
+    sb3_check_env(env.unwrapped, warn=True)
 
 
 def test_spaces_and_defaults(make_reach):
@@ -215,6 +216,16 @@ def test_bad_actions_raise_and_leave_state_untouched(make_reach, action, match):
         ({"self_site": "nose"}, "valid sites: .*l_wrist"),
         ({"max_dq": float("nan")}, "max_dq"),
         ({"retarget_every": 0}, "retarget_every"),
+        ({"retarget_every": True}, "retarget_every"),
+        ({"max_dq": "0.1"}, "max_dq must be a finite number"),
+        ({"max_dq": -0.1}, "max_dq"),
+        ({"success_px": float("nan")}, "success_px"),
+        ({"success_px": -1}, "success_px"),
+        ({"target_margin": 0.5}, "target_margin must be below 0.5"),
+        ({"target_joint_spread": 0}, "target_joint_spread"),
+        ({"reset_noise_scale": -1}, "reset_noise_scale"),
+        ({"active_joints": "l_elbow_p"}, "list of joint names"),
+        ({"redefine_self_site": "knee"}, "valid sites"),
     ],
 )
 def test_bad_arguments_raise_with_the_valid_choices(kwargs, match):
@@ -229,10 +240,31 @@ def test_unsupported_render_mode_raises():
         ReachEnv(render_mode="human")
 
 
-def test_bad_target_option_raises(make_reach):
-    env = make_reach()
+def test_bad_reset_options_raise_and_leave_state_untouched(make_reach):
+    env = make_reach(distractor="walk")
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.ones(4, np.float32))
+    u = env.unwrapped
+    qpos, frame, target = u.data.qpos.copy(), u._frame, u._target.copy()
+    rng_state = u.np_random.bit_generator.state
     with pytest.raises(ValueError, match="inside the 320x240 image"):
-        env.reset(seed=0, options={"target": (400.0, 10.0)})
+        env.reset(seed=1, options={"target": (400.0, 10.0)})
+    with pytest.raises(ValueError, match="valid options: \\['target'\\]"):
+        env.reset(seed=1, options={"targt": (100.0, 10.0)})
+    np.testing.assert_array_equal(u.data.qpos, qpos)
+    np.testing.assert_array_equal(u._target, target)
+    assert u._frame == frame and u.np_random.bit_generator.state == rng_state
+
+
+def test_use_after_close_raises(make_reach):
+    env = make_reach()
+    env.reset(seed=0)
+    env.close()
+    for call in (lambda: env.unwrapped.step(np.zeros(4)), lambda: env.unwrapped.reset(seed=0),
+                 env.unwrapped.ground_truth):
+        with pytest.raises(RuntimeError, match="closed"):
+            call()
 
 
 def test_robot_joint_names_follow_the_paper():
