@@ -38,12 +38,17 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
     import dije_gym  # noqa: F401  (registers; picks the GL backend)
 
     reacher = gym.make("Reacher-v5", render_mode="rgb_array", width=width, height=height)
-    rows = [{"env": f"Reacher-v5 (rgb_array, {width}x{height})",
-             "steps_per_s": _steps_per_second(reacher, steps, True, "Reacher-v5")}]
+    rows = [
+        {
+            "env": f"Reacher-v5 (rgb_array, {width}x{height})",
+            "steps_per_s": _steps_per_second(reacher, steps, True, "Reacher-v5"),
+        }
+    ]
     reacher.close()
     for distractor in ("none", "walk"):
-        env = gym.make("DIJE/Reach-v0", distractor=distractor, width=width, height=height,
-                       max_episode_steps=None)
+        env = gym.make(
+            "DIJE/Reach-v0", distractor=distractor, width=width, height=height, max_episode_steps=None
+        )
         sps = _steps_per_second(env, steps, False, f"DIJE/Reach-v0 {distractor}")
         times = []
         for _ in range(50):
@@ -52,8 +57,13 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
             env.unwrapped.ground_truth()
             times.append(time.perf_counter() - start)
         env.close()
-        rows.append({"env": f"DIJE/Reach-v0 (distractor={distractor}, image {width}x{height})",
-                     "steps_per_s": sps, "ground_truth_ms": 1000 * float(np.median(times))})
+        rows.append(
+            {
+                "env": f"DIJE/Reach-v0 (distractor={distractor}, image {width}x{height})",
+                "steps_per_s": sps,
+                "ground_truth_ms": 1000 * float(np.median(times)),
+            }
+        )
     base = rows[0]["steps_per_s"]
     for row in rows:
         row["ratio"] = row["steps_per_s"] / base

@@ -21,8 +21,7 @@ HEADLESS_HELP = (
     "No OpenGL backend could create an offscreen context for MuJoCo. On a machine without a "
     "display install Mesa's EGL (Debian/Ubuntu: `apt-get install libegl1 libgl1`) and run "
     "with MUJOCO_GL=egl, or install OSMesa (`apt-get install libosmesa6`) and run with "
-    "MUJOCO_GL=osmesa; with a display, MUJOCO_GL=glfw. Valid MUJOCO_GL values: "
-    + ", ".join(VALID_BACKENDS)
+    "MUJOCO_GL=osmesa; with a display, MUJOCO_GL=glfw. Valid MUJOCO_GL values: " + ", ".join(VALID_BACKENDS)
 )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 
@@ -12,6 +13,18 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
     return value
+
+
+def _machine() -> str:
+    """CPU model and core count, for the benchmark tables."""
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            names = [line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")]
+        model = names[0] if names else model
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         from dije_gym.baselines.bench_env import bench_env, format_rows
 
         rows = bench_env(args.steps, args.width, args.height, one_core=not args.all_cores)
-        cores = "all cores" if args.all_cores else "one core"
-        print(f"machine: {platform.processor() or platform.machine()}, {cores}, Python {platform.python_version()}")
+        pinned = "all cores" if args.all_cores else "pinned to one core"
+        print(f"machine: {_machine()}; {pinned}; Python {platform.python_version()}")
         print(format_rows(rows))
     return 0
 

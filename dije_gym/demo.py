@@ -40,8 +40,12 @@ def run_demo(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     env = gym.make(
-        "DIJE/Reach-v0", distractor=distractor, width=width, height=height,
-        render_mode="rgb_array", retarget_every=90,
+        "DIJE/Reach-v0",
+        distractor=distractor,
+        width=width,
+        height=height,
+        render_mode="rgb_array",
+        retarget_every=90,
     )
     policy = MotorBabbling(env, seed=seed)
     frames = int(round(seconds * env.unwrapped.metadata["render_fps"]))
@@ -50,8 +54,9 @@ def run_demo(
     try:
         obs, info = env.reset(seed=seed)
         policy.reset()
-        with imageio.get_writer(video_path, fps=env.unwrapped.metadata["render_fps"],
-                                macro_block_size=1, quality=8) as video:
+        with imageio.get_writer(
+            video_path, fps=env.unwrapped.metadata["render_fps"], macro_block_size=1, quality=8
+        ) as video:
             for k in tqdm(range(frames), desc=f"demo: Reach, distractor={distractor}", unit="frame"):
                 obs, _, _, _, info = env.step(policy.act(obs))
                 frame = demo_frame(env, obs, info)

@@ -147,9 +147,9 @@ class GroundTruthCamera:
             np.abs(shift).max(axis=1) > STATIC_TOL
         )
         prev_cam_pos, prev_cam_mat = self.camera_pose(prev_poses)
-        camera_moved = max(
-            np.abs(prev_cam_pos - cam_pos).max(), np.abs(prev_cam_mat - cam_mat).max()
-        ) > STATIC_TOL
+        camera_moved = (
+            max(np.abs(prev_cam_pos - cam_pos).max(), np.abs(prev_cam_mat - cam_mat).max()) > STATIC_TOL
+        )
         carry = has_geom & (body_moved[safe_id] | camera_moved)
 
         u_prev, v_prev, z_prev = self.u.copy(), self.v.copy(), depth.astype(np.float64)

@@ -58,6 +58,7 @@ def caption(image: np.ndarray, text: str) -> np.ndarray:
     (_, text_h), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
     band = text_h + baseline + 6
     frame[:band] = (0.35 * frame[:band]).astype(np.uint8)
-    cv2.putText(frame, text, (4, text_h + 3), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1,
-                cv2.LINE_AA)
+    cv2.putText(
+        frame, text, (4, text_h + 3), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA
+    )
     return frame

@@ -45,9 +45,7 @@ class Distractor:
 
     def __init__(self, model: mujoco.MjModel, mode: str, stage: Stage) -> None:
         if mode not in DISTRACTOR_MODES:
-            raise ValueError(
-                f"unknown distractor mode {mode!r}; valid modes: {', '.join(DISTRACTOR_MODES)}"
-            )
+            raise ValueError(f"unknown distractor mode {mode!r}; valid modes: {', '.join(DISTRACTOR_MODES)}")
         self.mode = mode
         self.stage = stage
         self._person = model.body("person").mocapid[0]
@@ -111,11 +109,7 @@ class Distractor:
     # -- modes -----------------------------------------------------------------------------
     def _walk(self, t: float):
         p = self._params
-        center = (
-            np.asarray(self.stage.focus)
-            + p["depth"] * self._forward
-            + p["offset"] * self._across
-        )
+        center = np.asarray(self.stage.focus) + p["depth"] * self._forward + p["offset"] * self._across
         length = 2 * p["half_length"]
         leg_time, turn_time = length / p["speed"], 0.9
         period = 2 * (leg_time + turn_time)

@@ -218,8 +218,10 @@ class HumanoidPhysics:
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
         flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
 
-        segid = rgb[..., 0].astype(np.int32) | (rgb[..., 1].astype(np.int32) << 8) | (
-            rgb[..., 2].astype(np.int32) << 16
+        segid = (
+            rgb[..., 0].astype(np.int32)
+            | (rgb[..., 1].astype(np.int32) << 8)
+            | (rgb[..., 2].astype(np.int32) << 16)
         )
         lookup = np.full(scene.ngeom + 1, -1, np.int32)
         for g in scene.geoms[: scene.ngeom]:

@@ -17,10 +17,10 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
-from dije_gym.viz import draw_markers
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
+from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.viz import draw_markers
 
 FPS = 30
 N_SUBSTEPS = 10
@@ -105,10 +105,26 @@ class ServoEnv(gym.Env, EzPickle):
         multisample: bool = False,
     ) -> None:
         EzPickle.__init__(
-            self, distractor, width, height, render_mode, active_joints, max_dq, self_site,
-            success_px, success_frames, distance_reward_weight, success_reward_weight,
-            target_margin, target_joint_spread, reset_noise_scale, retarget_every,
-            redefine_self_at, redefine_self_site, shadows, multisample,
+            self,
+            distractor,
+            width,
+            height,
+            render_mode,
+            active_joints,
+            max_dq,
+            self_site,
+            success_px,
+            success_frames,
+            distance_reward_weight,
+            success_reward_weight,
+            target_margin,
+            target_joint_spread,
+            reset_noise_scale,
+            retarget_every,
+            redefine_self_at,
+            redefine_self_site,
+            shadows,
+            multisample,
         )
         self.width = _check_size("width", width)
         self.height = _check_size("height", height)
@@ -121,9 +137,7 @@ class ServoEnv(gym.Env, EzPickle):
                 f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None"
             )
         if isinstance(active_joints, str):
-            raise ValueError(
-                f"active_joints must be a list of joint names, not the string {active_joints!r}"
-            )
+            raise ValueError(f"active_joints must be a list of joint names, not the string {active_joints!r}")
         joints = tuple(self.default_active_joints if active_joints is None else active_joints)
         bad = [j for j in joints if j not in ROBOT_JOINTS]
         if bad:
@@ -295,8 +309,9 @@ class ServoEnv(gym.Env, EzPickle):
                 f"action has shape {a.shape}, expected {self.action_space.shape}: one value per "
                 f"active joint {list(self.active_joints)}"
             )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ValueError(f"action contains NaN or inf at indices {bad.tolist()}")
         return np.clip(a, -1.0, 1.0)
 
     def step(self, action):
@@ -340,9 +355,7 @@ class ServoEnv(gym.Env, EzPickle):
             "joint_pos": np.clip(
                 self.data.qpos[self._qpos_idx], space["joint_pos"].low, space["joint_pos"].high
             ).astype(np.float32),
-            "joint_delta": np.clip(self._joint_delta, -MAX_JOINT_DELTA, MAX_JOINT_DELTA).astype(
-                np.float32
-            ),
+            "joint_delta": np.clip(self._joint_delta, -MAX_JOINT_DELTA, MAX_JOINT_DELTA).astype(np.float32),
             "target": self._target.copy(),
             "self_point": np.clip(self._self_point, box.low, box.high),
         }
@@ -379,17 +392,21 @@ class ServoEnv(gym.Env, EzPickle):
         depth, body_id = self._frame_depth(self._frame, None)
         prev_depth, prev_body = self._frame_depth(self._frame - 1, self._prev_poses)
         return self._gt.compute(
-            self.data, depth, body_id, physics.body_labels, self._dof_idx,
-            self._prev_poses, prev_depth, prev_body,
+            self.data,
+            depth,
+            body_id,
+            physics.body_labels,
+            self._dof_idx,
+            self._prev_poses,
+            prev_depth,
+            prev_body,
         )
 
     def _frame_depth(self, frame: int, poses: FramePoses | None) -> tuple[np.ndarray, np.ndarray]:
         if frame < 0:  # before the first frame: the scene stood as it was at reset
             frame, poses = 0, None
         if frame not in self._depth_cache:
-            self._depth_cache = {
-                k: v for k, v in self._depth_cache.items() if k >= self._frame - 1
-            }
+            self._depth_cache = {k: v for k, v in self._depth_cache.items() if k >= self._frame - 1}
             self._depth_cache[frame] = self.physics.render_depth_segmentation(poses)
         return self._depth_cache[frame]
 

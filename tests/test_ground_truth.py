@@ -116,8 +116,9 @@ def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_en
     mask = gt.flow_valid & (gt.labels != LABEL_BACKGROUND)
     v_idx, u_idx = np.nonzero(mask)
     src_u, src_v = u_idx - gt.flow[mask][:, 0], v_idx - gt.flow[mask][:, 1]
-    z_prev = cv2.remap(prev_depth, src_u.astype(np.float32)[None], src_v.astype(np.float32)[None],
-                       cv2.INTER_NEAREST)[0].astype(np.float64)
+    z_prev = cv2.remap(
+        prev_depth, src_u.astype(np.float32)[None], src_v.astype(np.float32)[None], cv2.INTER_NEAREST
+    )[0].astype(np.float64)
     f = 120 / np.tan(np.deg2rad(u.model.cam_fovy[cam]) / 2)
     pc = np.stack([(src_u - 159.5) * z_prev / f, -(src_v - 119.5) * z_prev / f, -z_prev], axis=1)
     poses = u._prev_poses

@@ -36,8 +36,18 @@ def test_installed_wheel_runs_without_the_source_tree(tmp_path):
     """Build a wheel, install it into a fresh target dir and make the env from there."""
     wheel_dir = tmp_path / "wheel"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(wheel_dir), str(REPO)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(wheel_dir),
+            str(REPO),
+        ],
         check=True,
     )
     wheel = next(wheel_dir.glob("dije_gym-*.whl"))
@@ -48,14 +58,12 @@ def test_installed_wheel_runs_without_the_source_tree(tmp_path):
     )
     code = (
         "import gymnasium as gym, dije_gym, dije_gym.envs.physics as p;"
-        "assert p.__file__.startswith(%r), p.__file__;" % str(target)
-        + "env = gym.make('DIJE/Reach-v0', width=64, height=48); obs, _ = env.reset(seed=0);"
+        f"assert p.__file__.startswith({str(target)!r}), p.__file__;"
+        "env = gym.make('DIJE/Reach-v0', width=64, height=48); obs, _ = env.reset(seed=0);"
         "assert obs['image'].shape == (48, 64, 3); print(p.asset_path('scene.xml'))"
     )
     env = {**os.environ, "PYTHONPATH": str(target)}
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True
-    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().startswith(str(target))
 

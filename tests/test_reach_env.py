@@ -55,7 +55,7 @@ def test_image_size_is_configurable_and_success_px_scales(make_reach):
 def test_same_seed_same_bits_with_distractor(make_reach):
     a = rollout(make_reach(distractor="walk"), seed=3, steps=100)
     b = rollout(make_reach(distractor="walk"), seed=3, steps=100)
-    for oa, ob in zip(a, b):
+    for oa, ob in zip(a, b, strict=True):
         for key in oa:
             np.testing.assert_array_equal(oa[key], ob[key])
 
@@ -205,7 +205,10 @@ def test_bad_actions_raise_and_leave_state_untouched(make_reach, action, match):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"active_joints": ["l_shoulder_p", "l_knee"]}, "unknown joints \\['l_knee'\\].*valid joints: .*l_shoulder_p"),
+        (
+            {"active_joints": ["l_shoulder_p", "l_knee"]},
+            "unknown joints \\['l_knee'\\].*valid joints: .*l_shoulder_p",
+        ),
         ({"active_joints": []}, "active_joints"),
         ({"active_joints": ["l_elbow_p", "l_elbow_p"]}, "distinct"),
         ({"width": 0}, "width must be in 1..4096"),
@@ -261,8 +264,11 @@ def test_use_after_close_raises(make_reach):
     env = make_reach()
     env.reset(seed=0)
     env.close()
-    for call in (lambda: env.unwrapped.step(np.zeros(4)), lambda: env.unwrapped.reset(seed=0),
-                 env.unwrapped.ground_truth):
+    for call in (
+        lambda: env.unwrapped.step(np.zeros(4)),
+        lambda: env.unwrapped.reset(seed=0),
+        env.unwrapped.ground_truth,
+    ):
         with pytest.raises(RuntimeError, match="closed"):
             call()
 
