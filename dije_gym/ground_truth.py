@@ -85,34 +85,34 @@ class GroundTruthCamera:
         """Image Jacobian (n, 2, Nj) px/rad of camera-frame points (n, 3) fixed to bodies (n,).
 
         The velocity that moves a pixel is the point's relative to the camera: when an active
-        joint moves the camera too (the neck), the camera's own velocity is subtracted.
+        joint moves the camera too (the neck), the camera's own velocity is subtracted. Per
+        body, in the camera frame (camera at the origin), the relative velocity of a point P is
+        ``(v_b - w_b x x_b - v_c) + (w_b - w_c) x P``: two (3, Nj) terms per body, gathered
+        per pixel.
         """
         cam_pos, mat = self.camera_pose(data)
-        bodies, inverse = np.unique(body_id, return_inverse=True)
-        lin = np.empty((len(bodies), 3, len(dofs)))
-        ang = np.empty_like(lin)
-        for i, b in enumerate(bodies):
-            mujoco.mj_jacBody(self.model, data, self._jacp, self._jacr, int(b))
-            lin[i] = mat.T @ self._jacp[:, dofs]  # velocity of the body origin, camera frame
-            ang[i] = mat.T @ self._jacr[:, dofs]
+        nj = len(dofs)
         mujoco.mj_jac(self.model, data, self._jacp, self._jacr, cam_pos, self._camera_body)
         cam_lin, cam_ang = mat.T @ self._jacp[:, dofs], mat.T @ self._jacr[:, dofs]
-        arm = points_cam - world_to_camera(data.xpos[bodies], cam_pos, mat)[inverse]  # P - x_b
-        w, v = ang[inverse], lin[inverse]  # (n, 3, Nj)
-        p = points_cam  # P - camera origin, in the camera frame
-        # relative velocity per joint: (v_b + w_b x (P - x_b)) - (v_c + w_c x (P - c))
-        dx = v[:, 0] + w[:, 1] * arm[:, 2:3] - w[:, 2] * arm[:, 1:2]
-        dy = v[:, 1] + w[:, 2] * arm[:, 0:1] - w[:, 0] * arm[:, 2:3]
-        dz = v[:, 2] + w[:, 0] * arm[:, 1:2] - w[:, 1] * arm[:, 0:1]
-        if np.any(cam_lin) or np.any(cam_ang):
-            dx = dx - (cam_lin[0] + cam_ang[1] * p[:, 2:3] - cam_ang[2] * p[:, 1:2])
-            dy = dy - (cam_lin[1] + cam_ang[2] * p[:, 0:1] - cam_ang[0] * p[:, 2:3])
-            dz = dz - (cam_lin[2] + cam_ang[0] * p[:, 1:2] - cam_ang[1] * p[:, 0:1])
-        f = self.camera.focal
-        depth = -p[:, 2:3]
-        out = np.empty((len(body_id), 2, len(dofs)), np.float32)
-        out[:, 0] = f / depth * (dx + p[:, 0:1] / depth * dz)
-        out[:, 1] = -f / depth * (dy + p[:, 1:2] / depth * dz)
+        offset = np.zeros((self.model.nbody, 3, nj))
+        spin = np.zeros((self.model.nbody, 3, nj))
+        origins = world_to_camera(data.xpos, cam_pos, mat)
+        for b in np.flatnonzero(np.bincount(body_id, minlength=self.model.nbody)):
+            mujoco.mj_jacBody(self.model, data, self._jacp, self._jacr, int(b))
+            lin, ang = mat.T @ self._jacp[:, dofs], mat.T @ self._jacr[:, dofs]
+            offset[b] = lin - np.cross(ang.T, origins[b]).T - cam_lin
+            spin[b] = ang - cam_ang
+        a, w = offset.astype(np.float32)[body_id], spin.astype(np.float32)[body_id]  # (n, 3, Nj)
+        p = points_cam.astype(np.float32)
+        x, y, z = p[:, 0:1], p[:, 1:2], p[:, 2:3]
+        dx = a[:, 0] + w[:, 1] * z - w[:, 2] * y
+        dy = a[:, 1] + w[:, 2] * x - w[:, 0] * z
+        dz = a[:, 2] + w[:, 0] * y - w[:, 1] * x
+        f = np.float32(self.camera.focal)
+        inv_depth = -1.0 / z
+        out = np.empty((len(body_id), 2, nj), np.float32)
+        out[:, 0] = f * inv_depth * (dx + x * inv_depth * dz)
+        out[:, 1] = -f * inv_depth * (dy + y * inv_depth * dz)
         return out
 
     def compute(
@@ -138,8 +138,14 @@ class GroundTruthCamera:
             pc = self.camera.unproject(self.u[own], self.v[own], depth[own].astype(np.float64))
             jac[own] = self.jacobian(data, pc, body_id[own], dofs)
 
-        # Carry each pixel's body-fixed point to its body's pose at the previous frame. Pixels
-        # on bodies that did not move, seen by a camera that did not move, stay where they are.
+        # Pixels on bodies that did not move, seen by a camera that did not move, stay put:
+        # valid where the previous frame saw the same body at the same depth there.
+        tol = OCCLUSION_TOL_M + OCCLUSION_TOL_REL * depth
+        flow_valid = has_geom & (prev_body_id == body_id) & (np.abs(prev_depth - depth) <= tol)
+        flow = np.zeros((height, width, 2), np.float32)
+
+        # The others: carry each pixel's body-fixed point to its body's previous pose, composed
+        # per body as one camera-to-previous-camera transform M_b P + t_b.
         rot_now = data.xmat.reshape(-1, 3, 3)
         rot_rel = prev_poses.xmat.reshape(-1, 3, 3) @ rot_now.transpose(0, 2, 1)
         shift = prev_poses.xpos - np.einsum("bij,bj->bi", rot_rel, data.xpos)
@@ -151,26 +157,22 @@ class GroundTruthCamera:
             max(np.abs(prev_cam_pos - cam_pos).max(), np.abs(prev_cam_mat - cam_mat).max()) > STATIC_TOL
         )
         carry = has_geom & (body_moved[safe_id] | camera_moved)
-
-        u_prev, v_prev, z_prev = self.u.copy(), self.v.copy(), depth.astype(np.float64)
         if carry.any():
+            to_prev = prev_cam_mat.T @ rot_rel @ cam_mat  # (nbody, 3, 3)
+            offset = (np.einsum("bij,j->bi", rot_rel, cam_pos) + shift - prev_cam_pos) @ prev_cam_mat
             ids = body_id[carry]
             pc = self.camera.unproject(self.u[carry], self.v[carry], depth[carry].astype(np.float64))
-            p = camera_to_world(pc, cam_pos, cam_mat)
-            rot = rot_rel[ids]
-            p_prev = (rot @ p[:, :, None])[:, :, 0] + shift[ids]
-            uv, z = self.project_world(p_prev, prev_poses)
-            u_prev[carry], v_prev[carry], z_prev[carry] = uv[:, 0], uv[:, 1], z
-
-        col, row = np.rint(u_prev).astype(np.intp), np.rint(v_prev).astype(np.intp)
-        inside = (col >= 0) & (col < width) & (row >= 0) & (row < height) & (z_prev > 0)
-        col_c, row_c = np.clip(col, 0, width - 1), np.clip(row, 0, height - 1)
-        visible = (prev_body_id[row_c, col_c] == body_id) & (
-            np.abs(prev_depth[row_c, col_c] - z_prev) <= OCCLUSION_TOL_M + OCCLUSION_TOL_REL * z_prev
-        )
-        flow_valid = has_geom & inside & visible
-        flow = np.zeros((height, width, 2), np.float32)
-        flow[..., 0] = np.where(flow_valid, self.u - u_prev, 0.0)
-        flow[..., 1] = np.where(flow_valid, self.v - v_prev, 0.0)
+            pc_prev = np.einsum("nij,nj->ni", to_prev[ids], pc) + offset[ids]
+            uv, z = self.camera.project(pc_prev)
+            col, row = np.rint(uv[:, 0]).astype(np.intp), np.rint(uv[:, 1]).astype(np.intp)
+            inside = (col >= 0) & (col < width) & (row >= 0) & (row < height) & (z > 0)
+            col, row = np.clip(col, 0, width - 1), np.clip(row, 0, height - 1)
+            visible = (prev_body_id[row, col] == ids) & (
+                np.abs(prev_depth[row, col] - z) <= OCCLUSION_TOL_M + OCCLUSION_TOL_REL * z
+            )
+            ok = inside & visible
+            flow_valid[carry] = ok
+            moved = np.stack([self.u[carry], self.v[carry]], axis=-1) - uv
+            flow[carry] = np.where(ok[:, None], moved, 0.0)
         depth_out = np.where(has_geom, depth, np.inf).astype(np.float32)
         return GroundTruth(depth_out, labels, body_id, jac, flow, flow_valid)

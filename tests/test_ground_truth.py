@@ -204,3 +204,19 @@ def test_walking_person_overlaps_the_moving_arm_in_30_percent_of_frames(make_rea
             near_arm = cv2.dilate(moving_arm.astype(np.uint8), kernel).astype(bool)
             overlap += bool((near_arm & (gt.labels == LABEL_DISTRACTOR)).any())
         assert overlap / n >= 0.3, (seed, overlap / n)
+
+
+def test_ground_truth_every_frame_equals_ground_truth_on_demand(make_reach):
+    """Reusing the previous frame's render (when asked every frame) changes no bit."""
+    every, once = make_reach(distractor="walk"), make_reach(distractor="walk")
+    rng = np.random.default_rng(0)
+    every.reset(seed=9)
+    once.reset(seed=9)
+    for _ in range(12):
+        action = rng.uniform(-1, 1, 4).astype(np.float32)
+        every.step(action)
+        once.step(action)
+        a = every.unwrapped.ground_truth()
+    b = once.unwrapped.ground_truth()
+    for field in ("depth", "labels", "body_id", "jacobian", "flow", "flow_valid"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
