@@ -31,8 +31,27 @@ def _steps_per_second(env: gym.Env, steps: int, render: bool, label: str) -> flo
     return steps / (time.perf_counter() - start)
 
 
+def _ground_truth_ms(env: gym.Env, frames: int = 300) -> tuple[float, float]:
+    """Median ms of ``ground_truth()`` over a babbling episode: asked every frame (the previous
+    frame's render is reused) and asked every other frame (two renders a call)."""
+    from dije_gym.baselines import MotorBabbling
+
+    policy = MotorBabbling(env, seed=0)
+    timings: dict[bool, list[float]] = {True: [], False: []}
+    for every_frame in (True, False):
+        obs, _ = env.reset(seed=0)
+        policy.reset()
+        for k in range(frames):
+            obs, *_ = env.step(policy.act(obs))
+            if every_frame or k % 2:
+                start = time.perf_counter()
+                env.unwrapped.ground_truth()
+                timings[every_frame].append(time.perf_counter() - start)
+    return 1000 * float(np.median(timings[True])), 1000 * float(np.median(timings[False]))
+
+
 def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: bool = True) -> list[dict]:
-    """Return rows: name, steps/s, ratio to Reacher-v5, and ground-truth ms (DIJE rows)."""
+    """Rows: name, steps/s, ratio to Reacher-v5, and for the DIJE rows ground-truth ms."""
     if one_core and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     import dije_gym  # noqa: F401  (registers; picks the GL backend)
@@ -46,22 +65,16 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
     ]
     reacher.close()
     for distractor in ("none", "walk"):
-        env = gym.make(
-            "DIJE/Reach-v0", distractor=distractor, width=width, height=height, max_episode_steps=None
-        )
+        env = gym.make("DIJE/Reach-v0", distractor=distractor, width=width, height=height)
         sps = _steps_per_second(env, steps, False, f"DIJE/Reach-v0 {distractor}")
-        times = []
-        for _ in range(50):
-            env.step(env.action_space.sample())
-            start = time.perf_counter()
-            env.unwrapped.ground_truth()
-            times.append(time.perf_counter() - start)
+        every, on_demand = _ground_truth_ms(env)
         env.close()
         rows.append(
             {
                 "env": f"DIJE/Reach-v0 (distractor={distractor}, image {width}x{height})",
                 "steps_per_s": sps,
-                "ground_truth_ms": 1000 * float(np.median(times)),
+                "ground_truth_ms": every,
+                "ground_truth_on_demand_ms": on_demand,
             }
         )
     base = rows[0]["steps_per_s"]
@@ -71,8 +84,11 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
 
 
 def format_rows(rows: list[dict]) -> str:
-    lines = ["| env | steps/s | ratio to Reacher-v5 | ground_truth() median ms |", "|---|---|---|---|"]
+    lines = [
+        "| env | steps/s | ratio to Reacher-v5 | ground_truth() ms, every frame | on demand |",
+        "|---|---|---|---|---|",
+    ]
     for r in rows:
-        gt = f"{r['ground_truth_ms']:.1f}" if "ground_truth_ms" in r else "-"
-        lines.append(f"| {r['env']} | {r['steps_per_s']:.0f} | {r['ratio']:.2f}x | {gt} |")
+        gt = [f"{r[k]:.1f}" if k in r else "-" for k in ("ground_truth_ms", "ground_truth_on_demand_ms")]
+        lines.append(f"| {r['env']} | {r['steps_per_s']:.0f} | {r['ratio']:.2f}x | {gt[0]} | {gt[1]} |")
     return "\n".join(lines)

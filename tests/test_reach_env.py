@@ -168,6 +168,18 @@ def test_any_active_joint_subset(make_reach):
     env.step(np.array([0.3, -0.2, 0.0], np.float32))
 
 
+def test_costly_render_options_change_only_the_colour_image(make_reach):
+    plain = make_reach(width=160, height=120)
+    fancy = make_reach(width=160, height=120, shadows=True, multisample=True)
+    a, _ = plain.reset(seed=0)
+    b, _ = fancy.reset(seed=0)
+    assert a["image"].shape == b["image"].shape
+    assert np.abs(a["image"].astype(int) - b["image"].astype(int)).mean() > 1.0
+    ga, gb = plain.unwrapped.ground_truth(), fancy.unwrapped.ground_truth()
+    np.testing.assert_array_equal(ga.body_id, gb.body_id)
+    np.testing.assert_array_equal(ga.jacobian, gb.jacobian)
+
+
 def test_render_draws_markers(make_reach):
     env = make_reach(render_mode="rgb_array")
     obs, info = env.reset(seed=0)
