@@ -1,0 +1,182 @@
+"""``DenseJacobianEstimator``: the image Jacobian of every pixel (the paper's section III).
+
+Arrays in, arrays out: no MuJoCo, no env, so it runs on a real robot's camera as well.
+Per pixel i, a simplified Kalman filter whose state is the 2 x Nj image Jacobian J_i and
+whose covariance is diagonal with one variance per joint shared by the u and v rows (the
+vector p_i). Each frame: transport J (and p) to where the content moved (``transport``),
+predict p += q, update with the measured flow u_i and the measured joint displacement dq:
+
+    J_i <- J_i + (u_i - J_i dq)(p_i * dq)^T / (p_i^T dq^2 + r)
+    p_i <- p_i * (1 - p_i * dq^2 / (p_i^T dq^2 + r)),   p_i <= p_max
+
+Units (DESIGN.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max are
+(px/rad)^2 and r is px^2. The paper's p0 = 1 presumes units it does not state: with |J| of
+100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured (README).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from dije_gym import _kernels
+
+TRANSPORTS = ("fixed_point", "predicted", "observed", "none")
+_MODES = {
+    "none": _kernels.NONE,
+    "observed": _kernels.OBSERVED,
+    "predicted": _kernels.PREDICTED,
+    "fixed_point": _kernels.FIXED_POINT,
+}
+MAX_PIXELS = 4096 * 4096
+
+
+def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok:
+        value = float(value)
+        ok = math.isfinite(value) and (value > 0 or (allow_zero and value == 0))
+    if not ok:
+        raise ValueError(f"{name} must be a finite number {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+    return value
+
+
+class DenseJacobianEstimator:
+    """Dense image Jacobian estimator (DIJE).
+
+    Args:
+        height, width: image size in pixels.
+        n_joints: Nj, the number of joints whose displacement ``dq`` is given each step.
+        transport: how J follows the image content between frames:
+            ``"fixed_point"`` (default) samples J at x - s with s solving s = (J dq)(x - s) by
+            ``fixed_point_iterations`` iterations: the backward warp of the predicted flow,
+            which moves a limb's J with the limb even when it moves much of its width in a
+            frame; ``"predicted"`` the paper's eq. (10), x - J(x) dq, with the destination
+            pixel's own J; ``"observed"`` the paper's naive eq. (9) with the measured flow
+            (it lets J leak onto moving background: kept to reproduce that); ``"none"``.
+        q: process noise variance per frame, (px/rad)^2.
+        r: observation noise variance of the flow, px^2.
+        p0: initial variance, (px/rad)^2; also the variance of content entering the view.
+        p_max: upper bound of p, (px/rad)^2: p grows by q every still frame.
+        transport_p: move p with J (True) or leave it in place.
+        fixed_point_iterations: iterations of the fixed-point transport.
+
+    Attributes ``J`` (H, W, 2, Nj) and ``p`` (H, W, Nj) are the live float32 state, assignable
+    in place (warm starts, tests). ``step`` double-buffers: after a step they are other
+    arrays, so read ``est.J`` (or the return value) anew rather than keeping an old one.
+    """
+
+    def __init__(
+        self,
+        height: int,
+        width: int,
+        n_joints: int,
+        transport: str = "fixed_point",
+        q: float = 10.0,
+        r: float = 1.0,
+        p0: float = 1e4,
+        p_max: float = 1e5,
+        transport_p: bool = True,
+        fixed_point_iterations: int = 3,
+    ) -> None:
+        for name, value in (("height", height), ("width", width), ("n_joints", n_joints)):
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if height * width > MAX_PIXELS:
+            raise ValueError(f"{height}x{width} exceeds the {MAX_PIXELS} pixels the estimator allows")
+        if transport not in _MODES:
+            raise ValueError(f"unknown transport {transport!r}; valid: {', '.join(TRANSPORTS)}")
+        if not isinstance(fixed_point_iterations, (int, np.integer)) or fixed_point_iterations < 1:
+            raise ValueError(f"fixed_point_iterations must be a positive int, got {fixed_point_iterations!r}")
+        self.height, self.width, self.n_joints = int(height), int(width), int(n_joints)
+        self.transport = transport
+        self.q = _positive("q", q, allow_zero=True)
+        self.r = _positive("r", r)
+        self.p0 = _positive("p0", p0)
+        self.p_max = _positive("p_max", p_max)
+        if self.p_max < self.p0:
+            raise ValueError(f"p_max ({p_max}) must be >= p0 ({p0})")
+        self.transport_p = bool(transport_p)
+        self.fixed_point_iterations = int(fixed_point_iterations)
+        shape = (self.height, self.width)
+        self.J = np.zeros(shape + (2, self.n_joints), np.float32)
+        self.p = np.full(shape + (self.n_joints,), self.p0, np.float32)
+        self._J_next = np.empty_like(self.J)
+        self._p_next = np.empty_like(self.p)
+        self._pred = np.zeros(shape + (2,), np.float32)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: J = 0, p = p0."""
+        self.J[...] = 0.0
+        self.p[...] = self.p0
+        self.frames = 0
+
+    def _check(self, flow: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        flow = np.asarray(flow)
+        dq = np.asarray(dq)
+        if flow.shape != (self.height, self.width, 2):
+            raise ValueError(f"flow must have shape {(self.height, self.width, 2)}, got {flow.shape}")
+        if not np.issubdtype(flow.dtype, np.floating):
+            raise ValueError(f"flow must be a float array (px/frame), got dtype {flow.dtype}")
+        if dq.shape != (self.n_joints,):
+            raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
+        if not np.issubdtype(dq.dtype, np.floating) and not np.issubdtype(dq.dtype, np.integer):
+            raise ValueError(f"dq must be a real array (rad/frame), got dtype {dq.dtype}")
+        if not np.all(np.isfinite(dq)):
+            raise ValueError(f"dq must be finite, got {dq}")
+        return (
+            np.ascontiguousarray(flow, dtype=np.float32),
+            np.ascontiguousarray(dq, dtype=np.float32),
+        )
+
+    def step(self, flow: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Advance one frame with the measured flow (H, W, 2) px and joint displacement dq (Nj,)
+        rad; return J (the live array). Pixels with non-finite flow keep their J and p."""
+        flow, dq = self._check(flow, dq)
+        mode = _MODES[self.transport]
+        n = self.height * self.width
+        J, J_next = self.J.reshape(n, -1), self._J_next.reshape(n, -1)
+        pred = self._pred.reshape(n, 2)
+        if mode in (_kernels.PREDICTED, _kernels.FIXED_POINT):
+            _kernels.predicted_flow(J, dq, pred)
+        _kernels.step(
+            J, self.p.reshape(n, -1), flow.reshape(n, 2), dq, pred, self.width, mode,
+            self.fixed_point_iterations, np.float32(self.q), np.float32(self.r),
+            np.float32(self.p0), np.float32(self.p_max), self.transport_p,
+            J_next, self._p_next.reshape(n, -1),
+        )
+        # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
+        self.J, self._J_next = self._J_next, self.J
+        self.p, self._p_next = self._p_next, self.p
+        self.frames += 1
+        return self.J
+
+    def predict_flow(self, dq: np.ndarray) -> np.ndarray:
+        """The flow J dq (H, W, 2) px that the current estimate expects for dq."""
+        dq = np.ascontiguousarray(dq, dtype=np.float32)
+        if dq.shape != (self.n_joints,):
+            raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
+        out = np.empty((self.height, self.width, 2), np.float32)
+        n = self.height * self.width
+        _kernels.predicted_flow(self.J.reshape(n, -1), dq, out.reshape(n, 2))
+        return out
+
+    # -- state -----------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Copies of the state (``np.savez(path, **est.state_dict())`` saves it)."""
+        return {"J": self.J.copy(), "p": self.p.copy(), "frames": np.int64(self.frames)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()`` output (or an ``np.load`` of it); shapes must match."""
+        J, p = np.asarray(state["J"]), np.asarray(state["p"])
+        if J.shape != self.J.shape or p.shape != self.p.shape:
+            raise ValueError(
+                f"state of shapes J {J.shape}, p {p.shape} does not fit this estimator "
+                f"(J {self.J.shape}, p {self.p.shape})"
+            )
+        self.J[...] = J
+        self.p[...] = p
+        self.frames = int(state.get("frames", 0))

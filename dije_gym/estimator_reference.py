@@ -1,0 +1,96 @@
+"""The DIJE estimator written straight from the paper's equations, in plain numpy (float64).
+
+Slow and kept for tests: ``DenseJacobianEstimator`` (the fast one) must match it. Section
+III of the paper, per pixel i, with flow u_k, joint displacement dq and the state J, p:
+
+- transport:   J_{k|k-1,i} = interp(J_{k-1}, x_i - s_i), with s_i by mode (see ``sources``)
+- prediction:  p_{k|k-1} = p_{k-1} + q 1            (p transported with J when asked)
+- update:      J_k = J_{k|k-1} + (u_k - J_{k|k-1} dq)(p_{k|k-1} * dq)^T / (p_{k|k-1}^T dq^2 + r)
+               p_k = p_{k|k-1} * (1 - p_{k|k-1} * dq^2 / (r + p_{k|k-1}^T dq^2)),  p_k <= p_max
+
+Interpolation is bilinear; outside the image J reads 0 and p reads p0 (the prior of content
+that enters the view). Pixels whose flow is not finite keep their J and p.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def bilinear(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) -> np.ndarray:
+    """Sample ``field`` (H, W, ...) at float pixel coordinates (x column, y row)."""
+    height, width = field.shape[:2]
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    out = np.zeros(x.shape + field.shape[2:])
+    for dy, dx, weight in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)),
+                           (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
+        xi, yi = x0 + dx, y0 + dy
+        inside = (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
+        values = np.where(
+            inside.reshape(inside.shape + (1,) * (field.ndim - 2)),
+            field[np.clip(yi, 0, height - 1), np.clip(xi, 0, width - 1)],
+            outside,
+        )
+        out += weight.reshape(weight.shape + (1,) * (field.ndim - 2)) * values
+    return out
+
+
+def sources(J: np.ndarray, flow: np.ndarray, dq: np.ndarray, transport: str, iterations: int):
+    """Where each pixel's content was a frame ago, (x, y) arrays, for each transport mode:
+
+    - ``observed``: x - u (the paper's naive update, eq. 9)
+    - ``predicted``: x - J_{k-1}(x) dq (the paper's update, eq. 10)
+    - ``fixed_point``: s <- interp(J_{k-1} dq, x - s), started from the predicted flow
+    """
+    height, width = J.shape[:2]
+    y, x = np.mgrid[0:height, 0:width].astype(np.float64)
+    predicted = J @ dq  # (H, W, 2) px
+    if transport == "observed":
+        shift = flow
+    elif transport == "predicted":
+        shift = predicted
+    elif transport == "fixed_point":
+        shift = predicted
+        for _ in range(iterations):
+            shift = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
+    else:
+        raise ValueError(f"no source for transport {transport!r}")
+    return x - shift[..., 0], y - shift[..., 1]
+
+
+def reference_step(
+    J: np.ndarray,
+    p: np.ndarray,
+    flow: np.ndarray,
+    dq: np.ndarray,
+    transport: str,
+    q: float,
+    r: float,
+    p0: float,
+    p_max: float,
+    transport_p: bool,
+    iterations: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One estimator step; returns the new (J, p) in float64."""
+    J = J.astype(np.float64)
+    p = p.astype(np.float64)
+    flow = flow.astype(np.float64)
+    dq = np.asarray(dq, np.float64)
+    finite = np.all(np.isfinite(flow), axis=-1)
+    flow_safe = np.where(finite[..., None], flow, 0.0)
+    if transport == "none":
+        J_pred, p_pred = J, p
+    else:
+        sx, sy = sources(J, flow_safe, dq, transport, iterations)
+        J_pred = bilinear(J, sx, sy, 0.0)
+        p_pred = bilinear(p, sx, sy, p0) if transport_p else p
+    p_pred = p_pred + q
+    innovation = flow_safe - J_pred @ dq  # (H, W, 2)
+    denom = p_pred @ (dq * dq) + r  # (H, W)
+    gain = p_pred * dq / denom[..., None]  # (H, W, Nj)
+    J_new = J_pred + innovation[..., :, None] * gain[..., None, :]
+    p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
+    J_new = np.where(finite[..., None, None], J_new, J)
+    p_new = np.where(finite[..., None], p_new, p)
+    return J_new, p_new

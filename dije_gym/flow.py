@@ -1,0 +1,86 @@
+"""Dense optical flow backends, all in DESIGN.md's convention.
+
+``flow[v, u]`` is defined at the pixels of the *current* frame k: the displacement of the
+surface point seen at (u, v) since frame k-1 (it was at (u, v) - flow[v, u]), the paper's
+x_i - u_{k,i}. OpenCV's ``calc(prev, next)`` gives flow at prev's pixels pointing forward, so
+the backends compute ``calc(current, previous)`` and negate it.
+
+Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
+
+- ``farneback``: Gunnar Farneback's method as the paper used it (OpenCV's defaults of the
+  Python tutorials: pyramid 0.5, 3 levels, window 15, 3 iterations, poly_n 5, sigma 1.2).
+- ``dis_ultrafast``, ``dis_fast``, ``dis_medium`` (alias ``dis``): OpenCV's DIS presets.
+- ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
+  ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis")
+_DIS_PRESETS = {
+    "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "dis_fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "dis_medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+    "dis": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"images must be uint8, got {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    if image.ndim == 2:
+        return image
+    raise ValueError(f"images must be (H, W, 3) RGB or (H, W) grey, got shape {image.shape}")
+
+
+class OpenCVFlow:
+    """Farneback or DIS flow from OpenCV, in the current frame's pixels (see module doc)."""
+
+    def __init__(self, name: str = "dis_medium") -> None:
+        if name not in FLOW_BACKENDS:
+            raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
+        self.name = name
+        self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in _DIS_PRESETS else None
+
+    def __call__(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+        prev_grey, grey = _grey(previous), _grey(current)
+        if prev_grey.shape != grey.shape:
+            raise ValueError(f"frames differ in shape: {prev_grey.shape} and {grey.shape}")
+        if self._dis is not None:
+            backward = self._dis.calc(grey, prev_grey, None)
+        else:
+            backward = cv2.calcOpticalFlowFarneback(grey, prev_grey, None, 0.5, 3, 15, 3, 5, 1.2, 0)
+        return np.negative(backward, out=backward).astype(np.float32, copy=False)
+
+
+class GroundTruthFlow:
+    """Exact flow from a callable (e.g. ``lambda: env.unwrapped.ground_truth()``); NaN where the
+    ground truth has no valid flow (occluded, entering the view), so the estimator skips it."""
+
+    name = "gt"
+
+    def __init__(self, ground_truth: Callable[[], object]) -> None:
+        self._ground_truth = ground_truth
+
+    def __call__(self, previous: np.ndarray | None = None, current: np.ndarray | None = None) -> np.ndarray:
+        gt = self._ground_truth()
+        flow = gt.flow.copy()
+        flow[~gt.flow_valid] = np.nan
+        return flow
+
+
+def make_flow(name: str, ground_truth: Callable[[], object] | None = None):
+    """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``)."""
+    if name == "gt":
+        if ground_truth is None:
+            raise ValueError("the 'gt' flow backend needs a ground_truth callable")
+        return GroundTruthFlow(ground_truth)
+    return OpenCVFlow(name)

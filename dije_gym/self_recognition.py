@@ -1,0 +1,166 @@
+"""Self-recognition from the dense image Jacobian (the paper's section IV-A), and the
+motion-magnitude baseline it argues against.
+
+Algorithm 1 (``SelfRecognizer.cluster``): k-means on the per-pixel J vectors (N_kmeans = 5);
+each new centre inherits the evaluation of the nearest previous centre and multiplies it by
+0.1 (Consistency - 1) + 1 with Consistency = 1 / sqrt(|dist| / |centre| + 0.1); evaluations
+are normalised to sum to 1 ("normalised to 1"); centres above e_thresh = 0.2 are self.
+Algorithm 2 (``SelfRecognizer.assign``): every pixel takes its nearest centre; self where
+that centre is a self centre.
+
+A cluster of consistently near-zero J (the still background) scores Consistency ~ 0, and
+one whose J jumps between runs (external motion, which does not correlate with dq) scores
+low, so both fall below the threshold. Algorithm 1 runs every ``kmeans_every`` frames, in the
+caller's thread by default (deterministic under a seed) or in a background thread as the
+paper did (``background=True``: labels then use whichever clustering finished last).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+
+def kmeans(
+    data: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 10, init: np.ndarray | None = None
+) -> np.ndarray:
+    """Lloyd's k-means of ``data`` (n, d) float32 -> centres (k, d); k-means++ seeding from
+    ``rng`` unless ``init`` centres are given (warm start from the previous clustering)."""
+    n = len(data)
+    if init is not None:
+        centres = init.astype(np.float32).copy()
+    else:
+        centres = np.empty((k, data.shape[1]), np.float32)
+        centres[0] = data[rng.integers(n)]
+        dist = np.sum((data - centres[0]) ** 2, axis=1)
+        for c in range(1, k):
+            total = dist.sum()
+            pick = rng.integers(n) if total <= 0 else rng.choice(n, p=dist / total)
+            centres[c] = data[pick]
+            dist = np.minimum(dist, np.sum((data - centres[c]) ** 2, axis=1))
+    for _ in range(iterations):
+        labels = nearest(data, centres)
+        for c in range(k):
+            members = labels == c
+            if members.any():
+                centres[c] = data[members].mean(axis=0)
+    return centres
+
+
+def nearest(data: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the nearest centre for each row of ``data`` (scipy.cluster.vq.vq's job)."""
+    # |x - c|^2 = |x|^2 - 2 x.c + |c|^2; |x|^2 is the same for every centre.
+    scores = data @ (-2.0 * centres.T) + np.sum(centres * centres, axis=1)
+    return np.argmin(scores, axis=1)
+
+
+class SelfRecognizer:
+    """Dense binary self-labels from the dense image Jacobian (Algorithms 1 and 2).
+
+    Args:
+        n_clusters: N_kmeans (the paper: 5).
+        e_thresh: evaluation above which a cluster is self (the paper: 0.2).
+        kmeans_every: frames between runs of Algorithm 1.
+        sample: pixels sampled for k-means each run (all pixels when larger than the image).
+        seed: seed of the k-means generator (the wrapper passes one drawn from the env's).
+        background: run Algorithm 1 in a background thread, as the paper did.
+    """
+
+    def __init__(
+        self,
+        n_clusters: int = 5,
+        e_thresh: float = 0.2,
+        kmeans_every: int = 15,
+        sample: int = 20000,
+        seed: int | None = None,
+        background: bool = False,
+    ) -> None:
+        if not isinstance(n_clusters, (int, np.integer)) or n_clusters < 2:
+            raise ValueError(f"n_clusters must be an int >= 2, got {n_clusters!r}")
+        if not 0 < e_thresh < 1:
+            raise ValueError(f"e_thresh must be in (0, 1), got {e_thresh!r}")
+        if not isinstance(kmeans_every, (int, np.integer)) or kmeans_every < 1:
+            raise ValueError(f"kmeans_every must be a positive int, got {kmeans_every!r}")
+        if not isinstance(sample, (int, np.integer)) or sample < n_clusters:
+            raise ValueError(f"sample must be an int >= n_clusters, got {sample!r}")
+        self.n_clusters, self.e_thresh = int(n_clusters), float(e_thresh)
+        self.kmeans_every, self.sample = int(kmeans_every), int(sample)
+        self.background = bool(background)
+        self._seed = seed
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        self.join()
+        self.rng = np.random.default_rng(self._seed)
+        self.centres: np.ndarray | None = None
+        self.evaluations = np.full(self.n_clusters, 1.0 / self.n_clusters)
+        self.self_clusters = np.zeros(self.n_clusters, bool)
+        self.frames = 0
+
+    # -- Algorithm 1 -----------------------------------------------------------------------
+    def cluster(self, J: np.ndarray) -> None:
+        """Algorithm 1 on a dense Jacobian (H, W, 2, Nj): new centres and self clusters."""
+        data = J.reshape(-1, J.shape[-2] * J.shape[-1]).astype(np.float32, copy=False)
+        if len(data) > self.sample:
+            data = data[self.rng.choice(len(data), self.sample, replace=False)]
+        centres = kmeans(data, self.n_clusters, self.rng)
+        with self._lock:
+            previous, evaluations = self.centres, self.evaluations
+        if previous is None:
+            new_evals = np.ones(self.n_clusters)
+        else:
+            dists = np.linalg.norm(centres[:, None, :] - previous[None, :, :], axis=2)
+            closest = np.argmin(dists, axis=1)
+            dist = dists[np.arange(self.n_clusters), closest]
+            norm = np.linalg.norm(centres, axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(norm > 0, dist / norm, np.inf)
+            consistency = 1.0 / np.sqrt(ratio + 0.1)
+            new_evals = evaluations[closest] * (0.1 * (consistency - 1.0) + 1.0)
+        total = new_evals.sum()
+        new_evals = new_evals / total if total > 0 else np.full(self.n_clusters, 1.0 / self.n_clusters)
+        with self._lock:
+            self.centres = centres
+            self.evaluations = new_evals
+            self.self_clusters = new_evals > self.e_thresh
+
+    # -- Algorithm 2 -----------------------------------------------------------------------
+    def assign(self, J: np.ndarray) -> np.ndarray:
+        """Algorithm 2: (H, W) uint8 self label (1 = self) from the latest clustering."""
+        with self._lock:
+            centres, self_clusters = self.centres, self.self_clusters
+        height, width = J.shape[:2]
+        if centres is None:
+            return np.zeros((height, width), np.uint8)
+        data = J.reshape(height * width, -1)
+        return self_clusters[nearest(data, centres)].reshape(height, width).astype(np.uint8)
+
+    def update(self, J: np.ndarray) -> np.ndarray:
+        """Run Algorithm 1 when due (every ``kmeans_every`` frames), then Algorithm 2."""
+        if self.frames % self.kmeans_every == 0:
+            if self.background:
+                if self._thread is None or not self._thread.is_alive():
+                    self._thread = threading.Thread(target=self.cluster, args=(J.copy(),), daemon=True)
+                    self._thread.start()
+            else:
+                self.cluster(J)
+        self.frames += 1
+        return self.assign(J)
+
+    def join(self) -> None:
+        """Wait for a background clustering to finish."""
+        thread = getattr(self, "_thread", None)
+        if thread is not None:
+            thread.join()
+            self._thread = None
+
+
+def motion_magnitude_label(flow: np.ndarray, threshold: float = 0.5) -> np.ndarray:
+    """The baseline family the paper argues against: self where |flow| > ``threshold`` px.
+
+    It cannot tell the robot's motion from anybody else's; non-finite flow is not self."""
+    magnitude = np.linalg.norm(np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0), axis=-1)
+    return (magnitude > threshold).astype(np.uint8)
