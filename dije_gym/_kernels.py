@@ -23,12 +23,13 @@ _FAST = {"contract", "reassoc", "nsz", "arcp"}
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
 def predicted_flow(J, dq, out):
-    """out[i] = J[i] @ dq on flat views: J (n, 2 Nj), out (n, 2), px."""
+    """out[i] = J[i] @ dq on flat views: J (n, 2 Nj), out (n, 2), px, accumulated in float64
+    when ``out`` is (the fixed-point transport iterates on it: it amplifies rounding)."""
     n, m = J.shape
     nj = m // 2
     for i in range(n):
-        a = np.float32(0.0)
-        b = np.float32(0.0)
+        a = out.dtype.type(0.0)
+        b = out.dtype.type(0.0)
         for j in range(nj):
             a += J[i, j] * dq[j]
             b += J[i, nj + j] * dq[j]
@@ -82,10 +83,10 @@ def _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0, y0, w
                     break
         x = u - sx
         y = v - sy
-        # NaN flow (observed mode) would make the conversion undefined: park it at 0; such
-        # pixels keep their state in the update loop anyway.
-        x = x if np.isfinite(x) else 0.0
-        y = y if np.isfinite(y) else 0.0
+        # NaN or huge flow (observed mode) would make the int conversion undefined: park it
+        # at 0; such pixels keep their state in the update loop anyway.
+        x = x if abs(x) < 1e9 else 0.0
+        y = y if abs(y) < 1e9 else 0.0
         fx = np.floor(x)
         fy = np.floor(y)
         ax = x - fx
@@ -99,9 +100,12 @@ def _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0, y0, w
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
-def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, transport_p, J_out, p_out):
+def step(
+    J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flow, transport_p, J_out, p_out
+):
     """One estimator step on flat views: J, J_out (H W, 2 Nj) with the u row first, p, p_out
-    (H W, Nj), flow and ``pred`` = J @ dq (H W, 2)."""
+    (H W, Nj), flow and ``pred`` = J @ dq (H W, 2). Flow that is not finite or longer than
+    ``max_flow`` px leaves the pixel's state as it was."""
     n, m = J.shape
     nj = m // 2
     height = n // width
@@ -119,7 +123,7 @@ def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, transpo
             i = row0 + u
             fx = flow[i, 0]
             fy = flow[i, 1]
-            if not (np.isfinite(fx) and np.isfinite(fy)):  # this pixel keeps its state
+            if not (abs(fx) <= max_flow and abs(fy) <= max_flow):  # NaN fails too: keep the state
                 for k in range(m):
                     J_out[i, k] = J[i, k]
                 for j in range(nj):

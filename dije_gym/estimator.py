@@ -31,6 +31,8 @@ _MODES = {
     "fixed_point": _kernels.FIXED_POINT,
 }
 MAX_PIXELS = 4096 * 4096
+# No joint turns 10 rad in a frame (300 rad/s at 30 fps): such a dq is a unit or sensor error.
+MAX_DQ = 10.0
 
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
@@ -100,12 +102,14 @@ class DenseJacobianEstimator:
             raise ValueError(f"p_max ({p_max}) must be >= p0 ({p0})")
         self.transport_p = bool(transport_p)
         self.fixed_point_iterations = int(fixed_point_iterations)
+        # A point cannot move further than the image diagonal in a frame and stay in view.
+        self.max_flow = float(np.hypot(height, width))
         shape = (self.height, self.width)
         self.J = np.zeros(shape + (2, self.n_joints), np.float32)
         self.p = np.full(shape + (self.n_joints,), self.p0, np.float32)
         self._J_next = np.empty_like(self.J)
         self._p_next = np.empty_like(self.p)
-        self._pred = np.zeros(shape + (2,), np.float32)
+        self._pred = np.zeros(shape + (2,), np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -125,8 +129,8 @@ class DenseJacobianEstimator:
             raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
         if not np.issubdtype(dq.dtype, np.floating) and not np.issubdtype(dq.dtype, np.integer):
             raise ValueError(f"dq must be a real array (rad/frame), got dtype {dq.dtype}")
-        if not np.all(np.isfinite(dq)):
-            raise ValueError(f"dq must be finite, got {dq}")
+        if not np.all(np.isfinite(dq)) or np.abs(dq).max(initial=0) > MAX_DQ:
+            raise ValueError(f"dq must be finite and within +-{MAX_DQ} rad/frame, got {dq}")
         return (
             np.ascontiguousarray(flow, dtype=np.float32),
             np.ascontiguousarray(dq, dtype=np.float32),
@@ -134,7 +138,8 @@ class DenseJacobianEstimator:
 
     def step(self, flow: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Advance one frame with the measured flow (H, W, 2) px and joint displacement dq (Nj,)
-        rad; return J (the live array). Pixels with non-finite flow keep their J and p."""
+        rad; return J (the live array). Pixels whose flow is not finite, or longer than the
+        image diagonal, keep their J and p."""
         flow, dq = self._check(flow, dq)
         mode = _MODES[self.transport]
         n = self.height * self.width
@@ -145,8 +150,8 @@ class DenseJacobianEstimator:
         _kernels.step(
             J, self.p.reshape(n, -1), flow.reshape(n, 2), dq, pred, self.width, mode,
             self.fixed_point_iterations, np.float32(self.q), np.float32(self.r),
-            np.float32(self.p0), np.float32(self.p_max), self.transport_p,
-            J_next, self._p_next.reshape(n, -1),
+            np.float32(self.p0), np.float32(self.p_max), np.float32(self.max_flow),
+            self.transport_p, J_next, self._p_next.reshape(n, -1),
         )
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J

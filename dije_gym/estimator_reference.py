@@ -9,7 +9,8 @@ III of the paper, per pixel i, with flow u_k, joint displacement dq and the stat
                p_k = p_{k|k-1} * (1 - p_{k|k-1} * dq^2 / (r + p_{k|k-1}^T dq^2)),  p_k <= p_max
 
 Interpolation is bilinear; outside the image J reads 0 and p reads p0 (the prior of content
-that enters the view). Pixels whose flow is not finite keep their J and p.
+that enters the view). Pixels whose flow is not finite, or longer than ``max_flow``, keep their
+J and p.
 """
 
 from __future__ import annotations
@@ -71,13 +72,14 @@ def reference_step(
     p_max: float,
     transport_p: bool,
     iterations: int = 3,
+    max_flow: float = np.inf,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p) in float64."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
     dq = np.asarray(dq, np.float64)
-    finite = np.all(np.isfinite(flow), axis=-1)
+    finite = np.all(np.abs(flow) <= max_flow, axis=-1)  # False for NaN too
     flow_safe = np.where(finite[..., None], flow, 0.0)
     if transport == "none":
         J_pred, p_pred = J, p

@@ -1,0 +1,198 @@
+"""DenseJacobianEstimator: against the numpy reference, the paper's equations, robustness."""
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import rollout
+from dije_gym.estimator import TRANSPORTS, DenseJacobianEstimator
+from dije_gym.estimator_reference import bilinear, reference_step
+from dije_gym.flow import make_flow
+
+
+def smooth_field(rng, shape, scale):
+    """A band-limited random field (H, W, C): a Jacobian-like image of smooth limbs."""
+    height, width, channels = shape
+    coarse = rng.normal(0, 1, (height // 8 + 1, width // 8 + 1, channels)).astype(np.float32)
+    return scale * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC).reshape(shape)
+
+
+def assert_matches_reference(est, J0, p0, flow, dq):
+    est.J[...] = J0
+    est.p[...] = p0
+    est.step(flow, dq)
+    J_ref, p_ref = reference_step(
+        J0, p0, flow, dq, est.transport, est.q, est.r, est.p0, est.p_max, est.transport_p,
+        est.fixed_point_iterations, est.max_flow,
+    )
+    np.testing.assert_allclose(est.J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())
+    np.testing.assert_allclose(est.p, p_ref, rtol=0, atol=1e-5 * np.abs(p_ref).max())
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+@pytest.mark.parametrize("transport_p", [True, False])
+def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p):
+    rng = np.random.default_rng(1)
+    height, width, nj = 48, 64, 3
+    est = DenseJacobianEstimator(height, width, nj, transport=transport, transport_p=transport_p)
+    J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
+    p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
+    dq = rng.normal(0, 0.02, nj).astype(np.float32)
+    flow = (J0 @ dq + rng.normal(0, 0.5, (height, width, 2))).astype(np.float32)
+    flow[3, 4] = np.nan  # skipped
+    flow[10, 10, 1] = 1e6  # longer than the diagonal: skipped
+    assert_matches_reference(est, J0, p0, flow, dq)
+    np.testing.assert_array_equal(est.J[3, 4], J0[3, 4])
+    np.testing.assert_array_equal(est.p[10, 10], p0[10, 10])
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_fast_step_matches_the_reference_on_recorded_env_frames(make_reach, transport):
+    env = make_reach(distractor="walk")
+    flow_fn = make_flow("dis_fast")
+    est = DenseJacobianEstimator(240, 320, 4, transport=transport)
+    frames = rollout(env, seed=0, steps=25)
+    for prev, obs in zip(frames[:-1], frames[1:], strict=True):
+        flow = flow_fn(prev["image"], obs["image"])
+        J0, p0 = est.J.copy(), est.p.copy()
+        est.step(flow, obs["joint_delta"])
+    assert np.abs(J0).max() > 10  # it learned something: a meaningful comparison
+    assert_matches_reference(est, J0, p0, flow, frames[-1]["joint_delta"])
+
+
+def test_update_is_the_papers_kalman_filter_at_one_pixel():
+    """Equations (6)-(7) by hand for a 1x1 image with no transport."""
+    est = DenseJacobianEstimator(1, 1, 2, transport="none", q=2.0, r=0.5, p0=100.0)
+    est.J[0, 0] = [[1.0, 2.0], [3.0, 4.0]]
+    est.p[0, 0] = [10.0, 20.0]
+    dq = np.array([0.1, -0.2], np.float32)
+    u = np.array([[[0.7, -0.1]]], np.float32)
+    p_pred = np.array([12.0, 22.0])
+    J_pred = np.array([[1.0, 2.0], [3.0, 4.0]])
+    denom = p_pred @ dq.astype(float) ** 2 + 0.5
+    J_expected = J_pred + np.outer(u[0, 0] - J_pred @ dq, p_pred * dq) / denom
+    p_expected = p_pred * (1 - p_pred * dq.astype(float) ** 2 / denom)
+    est.step(u, dq)
+    np.testing.assert_allclose(est.J[0, 0], J_expected, rtol=1e-6)
+    np.testing.assert_allclose(est.p[0, 0], p_expected, rtol=1e-6)
+
+
+def test_a_constant_jacobian_is_learned_and_transported_with_the_content():
+    """A textured square moving with a known J: the estimate converges to it and stays on it."""
+    height, width, nj = 60, 80, 2
+    J_true = np.array([[40.0, -10.0], [5.0, 30.0]], np.float32)
+    rng = np.random.default_rng(0)
+    est = DenseJacobianEstimator(height, width, nj, transport="fixed_point")
+    centre = np.array([40.0, 30.0])
+    for _ in range(200):
+        dq = rng.uniform(-0.03, 0.03, nj).astype(np.float32)
+        shift = J_true @ dq
+        centre = np.clip(centre + shift, 15, [width - 16, height - 16])
+        flow = np.zeros((height, width, 2), np.float32)
+        y, x = np.mgrid[0:height, 0:width]
+        inside = (np.abs(x - centre[0]) < 10) & (np.abs(y - centre[1]) < 10)
+        flow[inside] = shift
+        est.step(flow, dq)
+    y, x = np.mgrid[0:height, 0:width]
+    core = (np.abs(x - centre[0]) < 6) & (np.abs(y - centre[1]) < 6)
+    err = np.linalg.norm(est.J[core] - J_true, axis=(1, 2)) / np.linalg.norm(J_true)
+    assert np.median(err) < 0.05
+    far = (np.abs(x - centre[0]) > 20) | (np.abs(y - centre[1]) > 20)
+    assert np.median(np.linalg.norm(est.J[far], axis=(1, 2))) < 0.05 * np.linalg.norm(J_true)
+
+
+def test_p_stays_bounded_while_the_robot_stands_still():
+    est = DenseJacobianEstimator(8, 8, 3, q=50.0, p0=1e3, p_max=2e3)
+    for _ in range(100):
+        est.step(np.zeros((8, 8, 2), np.float32), np.zeros(3, np.float32))
+    assert est.p.max() == pytest.approx(2e3)
+    np.testing.assert_array_equal(est.J, 0)
+
+
+def test_100000_steps_of_zero_tiny_huge_and_non_finite_inputs():
+    rng = np.random.default_rng(0)
+    est = DenseJacobianEstimator(6, 8, 4, transport="fixed_point", p_max=1e6)
+    kinds = ("zero", "tiny", "huge", "nonfinite", "normal")
+    for k in range(100_000):
+        kind = kinds[k % len(kinds)]
+        if kind == "zero":
+            flow, dq = np.zeros((6, 8, 2)), np.zeros(4)
+        elif kind == "tiny":
+            flow, dq = rng.normal(0, 1e-30, (6, 8, 2)), rng.normal(0, 1e-30, 4)
+        elif kind == "huge":
+            flow, dq = rng.normal(0, 1e30, (6, 8, 2)), rng.uniform(-10, 10, 4)
+        elif kind == "nonfinite":
+            flow = rng.choice([np.nan, np.inf, -np.inf, 1.0], (6, 8, 2))
+            dq = rng.normal(0, 0.1, 4)
+        else:
+            flow, dq = rng.normal(0, 5, (6, 8, 2)), rng.normal(0, 0.05, 4)
+        est.step(flow.astype(np.float32), dq.astype(np.float32))
+        if k % 997 == 0:
+            assert np.all(np.isfinite(est.J)) and np.all(np.isfinite(est.p))
+            assert est.p.min() >= 0 and est.p.max() <= 1e6
+    assert np.all(np.isfinite(est.J)) and np.all(np.isfinite(est.p))
+
+
+@pytest.mark.parametrize(
+    "flow, dq, match",
+    [
+        (np.zeros((8, 8, 2), np.float32), np.zeros(3, np.float32), r"flow must have shape \(6, 8, 2\)"),
+        (np.zeros((6, 8, 2), np.int32), np.zeros(3, np.float32), "flow must be a float array"),
+        (np.zeros((6, 8, 2), np.float32), np.zeros(4, np.float32), r"dq must have shape \(3,\)"),
+        (np.zeros((6, 8, 2), np.float32), np.array([0, np.nan, 0], np.float32), "dq must be finite"),
+        (np.zeros((6, 8, 2), np.float32), np.array([0, 1e3, 0], np.float32), "within"),
+        (np.zeros((6, 8, 2), np.float32), np.array(["a", "b", "c"]), "dq must be a real array"),
+    ],
+)
+def test_bad_step_inputs_raise_and_leave_the_state(flow, dq, match):
+    est = DenseJacobianEstimator(6, 8, 3)
+    est.J[...] = 1.0
+    with pytest.raises(ValueError, match=match):
+        est.step(flow, dq)
+    np.testing.assert_array_equal(est.J, 1.0)
+    assert est.frames == 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"height": 0}, "height"),
+        ({"width": 2.5}, "width"),
+        ({"n_joints": 0}, "n_joints"),
+        ({"transport": "warp"}, "fixed_point, predicted, observed, none"),
+        ({"q": -1}, "q must be"),
+        ({"r": 0}, "r must be"),
+        ({"p0": float("inf")}, "p0 must be"),
+        ({"p_max": 10.0, "p0": 100.0}, "p_max"),
+        ({"height": 5000, "width": 5000}, "exceeds"),
+    ],
+)
+def test_bad_parameters_raise(kwargs, match):
+    args = {"height": 6, "width": 8, "n_joints": 3, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        DenseJacobianEstimator(**args)
+
+
+def test_state_save_load_roundtrip(tmp_path):
+    rng = np.random.default_rng(0)
+    est = DenseJacobianEstimator(6, 8, 2)
+    for _ in range(5):
+        est.step(rng.normal(0, 1, (6, 8, 2)).astype(np.float32), rng.normal(0, 0.1, 2))
+    np.savez(tmp_path / "state.npz", **est.state_dict())
+    other = DenseJacobianEstimator(6, 8, 2)
+    other.load_state_dict(dict(np.load(tmp_path / "state.npz")))
+    np.testing.assert_array_equal(other.J, est.J)
+    np.testing.assert_array_equal(other.p, est.p)
+    assert other.frames == 5
+    flow, dq = rng.normal(0, 1, (6, 8, 2)).astype(np.float32), rng.normal(0, 0.1, 2)
+    np.testing.assert_array_equal(other.step(flow, dq), est.step(flow, dq))
+    with pytest.raises(ValueError, match="does not fit"):
+        DenseJacobianEstimator(6, 9, 2).load_state_dict(est.state_dict())
+    est.reset()
+    assert not est.J.any() and np.all(est.p == est.p0)
+
+
+def test_reference_bilinear_interpolates_exactly():
+    field = np.arange(12, dtype=float).reshape(3, 4, 1)
+    out = bilinear(field, np.array([1.5, -1.0, 3.0]), np.array([0.5, 0.0, 2.0]), outside=-7.0)
+    np.testing.assert_allclose(out[:, 0], [(1 + 2 + 5 + 6) / 4, -7.0, 11.0])
