@@ -55,6 +55,21 @@ def nearest(data: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return np.argmin(scores, axis=1)
 
 
+def update_evaluations(centres: np.ndarray, previous: np.ndarray, evaluations: np.ndarray) -> np.ndarray:
+    """Algorithm 1's evaluation step: each centre inherits the evaluation of the closest
+    previous centre, times 0.1 (Consistency - 1) + 1 with Consistency = 1 / sqrt(dist /
+    |centre| + 0.1); the results are normalised to sum to 1. A zero centre scores 0."""
+    dists = np.linalg.norm(centres[:, None, :] - previous[None, :, :], axis=2)
+    closest = np.argmin(dists, axis=1)
+    dist = dists[np.arange(len(centres)), closest]
+    norm = np.linalg.norm(centres, axis=1)
+    with np.errstate(divide="ignore"):
+        consistency = np.where(norm > 0, 1.0 / np.sqrt(dist / np.maximum(norm, 1e-30) + 0.1), 0.0)
+    new = evaluations[closest] * (0.1 * (consistency - 1.0) + 1.0)
+    total = new.sum()
+    return new / total if total > 0 else np.full(len(centres), 1.0 / len(centres))
+
+
 class SelfRecognizer:
     """Dense binary self-labels from the dense image Jacobian (Algorithms 1 and 2).
 
@@ -110,18 +125,9 @@ class SelfRecognizer:
         with self._lock:
             previous, evaluations = self.centres, self.evaluations
         if previous is None:
-            new_evals = np.ones(self.n_clusters)
+            new_evals = np.full(self.n_clusters, 1.0 / self.n_clusters)
         else:
-            dists = np.linalg.norm(centres[:, None, :] - previous[None, :, :], axis=2)
-            closest = np.argmin(dists, axis=1)
-            dist = dists[np.arange(self.n_clusters), closest]
-            norm = np.linalg.norm(centres, axis=1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(norm > 0, dist / norm, np.inf)
-            consistency = 1.0 / np.sqrt(ratio + 0.1)
-            new_evals = evaluations[closest] * (0.1 * (consistency - 1.0) + 1.0)
-        total = new_evals.sum()
-        new_evals = new_evals / total if total > 0 else np.full(self.n_clusters, 1.0 / self.n_clusters)
+            new_evals = update_evaluations(centres, previous, evaluations)
         with self._lock:
             self.centres = centres
             self.evaluations = new_evals

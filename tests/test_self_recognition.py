@@ -1,0 +1,137 @@
+"""Self-recognition (Algorithms 1 and 2), the motion-magnitude baseline, and the flow backends."""
+
+import numpy as np
+import pytest
+
+from conftest import rollout
+from dije_gym import LABEL_ROBOT
+from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.self_recognition import (
+    SelfRecognizer,
+    kmeans,
+    motion_magnitude_label,
+    nearest,
+    update_evaluations,
+)
+
+
+def scene_jacobian(rng, frame):
+    """A 40x60 dense J: a robot block with a steady J, a 'person' block whose J jumps every
+    frame (external motion does not correlate with dq), still background near zero."""
+    J = rng.normal(0, 0.5, (40, 60, 2, 3)).astype(np.float32)
+    robot = np.zeros((40, 60), bool)
+    robot[5:20, 5:25] = True
+    person = np.zeros((40, 60), bool)
+    person[20:35, 35:55] = True
+    J[robot] += np.array([[200, -50, 80], [30, 150, -120]], np.float32)
+    J[person] += rng.normal(0, 200, (2, 3)).astype(np.float32)
+    return J, robot, person
+
+
+def test_the_steady_robot_is_self_and_the_still_background_is_not():
+    rng = np.random.default_rng(0)
+    rec = SelfRecognizer(kmeans_every=1, seed=0)
+    for frame in range(40):
+        J, robot, person = scene_jacobian(rng, frame)
+        label = rec.update(J).astype(bool)
+        assert rec.evaluations.sum() == pytest.approx(1.0)
+    assert (label & robot).sum() / robot.sum() > 0.95
+    assert (label & ~robot & ~person).mean() < 0.01
+
+
+def test_evaluation_update_by_hand():
+    previous = np.array([[10.0, 0.0], [0.0, 0.0], [0.0, 5.0]])
+    evaluations = np.array([0.5, 0.3, 0.2])
+    centres = np.array([[10.0, 1.0], [0.0, 0.1], [0.0, 5.0]])
+    # nearest previous: 0, 1, 2; dist/|c| = 1/sqrt(101), 0.1/0.1 = 1, 0
+    consistency = 1 / np.sqrt(np.array([1 / np.sqrt(101), 1.0, 0.0]) + 0.1)
+    expected = evaluations * (0.1 * (consistency - 1) + 1)
+    np.testing.assert_allclose(
+        update_evaluations(centres, previous, evaluations), expected / expected.sum()
+    )
+    # a zero centre has no consistency at all
+    zero = update_evaluations(np.zeros((1, 2)), previous, evaluations)
+    np.testing.assert_allclose(zero, [1.0])  # a lone cluster normalises to 1
+
+
+def test_same_seed_same_labels_and_background_thread_agrees():
+    def labels(background):
+        rng = np.random.default_rng(3)
+        rec = SelfRecognizer(kmeans_every=1, seed=7, background=background)
+        out = []
+        for frame in range(30):
+            J, *_ = scene_jacobian(rng, frame)
+            out.append(rec.update(J))
+            rec.join()  # deterministic here; a robot would not wait
+        return np.array(out)
+
+    a, b = labels(False), labels(False)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(labels(True)[-1], a[-1])
+
+
+def test_no_label_before_the_first_clustering_and_reset():
+    rec = SelfRecognizer(kmeans_every=5, seed=0)
+    assert not rec.assign(np.ones((4, 4, 2, 2), np.float32)).any()
+    rec.update(np.ones((4, 4, 2, 2), np.float32))
+    assert rec.centres is not None
+    rec.reset()
+    assert rec.centres is None and rec.frames == 0
+
+
+def test_kmeans_finds_separated_clusters():
+    rng = np.random.default_rng(0)
+    truth = np.array([[0, 0], [10, 0], [0, 10]], np.float32)
+    data = np.concatenate([c + rng.normal(0, 0.3, (100, 2)) for c in truth]).astype(np.float32)
+    centres = kmeans(data, 3, rng)
+    order = nearest(truth, centres)
+    np.testing.assert_allclose(centres[order], truth, atol=0.2)
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"n_clusters": 1}, {"e_thresh": 1.5}, {"kmeans_every": 0}, {"sample": 2}]
+)
+def test_bad_parameters_raise(kwargs):
+    with pytest.raises(ValueError):
+        SelfRecognizer(**kwargs)
+
+
+def test_motion_magnitude_label():
+    flow = np.zeros((4, 4, 2), np.float32)
+    flow[1, 1] = [0.6, 0.0]
+    flow[2, 2] = [0.2, 0.2]
+    flow[3, 3] = [np.nan, 5.0]
+    label = motion_magnitude_label(flow, threshold=0.5)
+    assert label.dtype == np.uint8 and label.sum() == 2 and label[1, 1] and label[3, 3]
+
+
+@pytest.mark.parametrize("name", ["farneback", "dis_fast", "dis_medium"])
+def test_flow_backends_follow_the_current_frame_convention(make_reach, name):
+    """Against the exact flow on moving robot pixels; the opposite sign would be ~200 % off."""
+    env = make_reach(distractor="none")
+    frames = rollout(env, seed=0, steps=12)
+    gt = env.unwrapped.ground_truth()
+    flow = make_flow(name)(frames[-2]["image"], frames[-1]["image"])
+    assert flow.shape == (240, 320, 2) and flow.dtype == np.float32
+    mask = (gt.labels == LABEL_ROBOT) & gt.flow_valid & (np.linalg.norm(gt.flow, axis=-1) > 1.0)
+    assert mask.sum() > 500
+    rel = np.linalg.norm(flow[mask] - gt.flow[mask], axis=1) / np.linalg.norm(gt.flow[mask], axis=1)
+    assert np.median(rel) < 0.25, np.median(rel)
+
+
+def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):
+    env = make_reach(distractor="walk")
+    rollout(env, seed=0, steps=5)
+    flow = make_flow("gt", env.unwrapped.ground_truth)()
+    gt = env.unwrapped.ground_truth()
+    np.testing.assert_array_equal(np.isnan(flow[..., 0]), ~gt.flow_valid)
+
+
+def test_flow_backend_errors():
+    with pytest.raises(ValueError, match="farneback"):
+        make_flow("raft")
+    with pytest.raises(ValueError, match="ground_truth"):
+        make_flow("gt")
+    with pytest.raises(ValueError, match="uint8"):
+        make_flow("dis")(np.zeros((4, 4, 3)), np.zeros((4, 4, 3)))
+    assert "dis_medium" in FLOW_BACKENDS
