@@ -100,9 +100,7 @@ def _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0, y0, w
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
-def step(
-    J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flow, transport_p, J_out, p_out
-):
+def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flow, transport_p, J_out, p_out):
     """One estimator step on flat views: J, J_out (H W, 2 Nj) with the u row first, p, p_out
     (H W, Nj), flow and ``pred`` = J @ dq (H W, 2). Flow that is not finite or longer than
     ``max_flow`` px leaves the pixel's state as it was."""
@@ -143,12 +141,12 @@ def step(
                     b00 = y0 * width + x0
                     b10 = b00 + width
                     for k in range(m):
-                        jt[k] = (w00 * J[b00, k] + w01 * J[b00 + 1, k]
-                                 + w10 * J[b10, k] + w11 * J[b10 + 1, k])
+                        jt[k] = w00 * J[b00, k] + w01 * J[b00 + 1, k] + w10 * J[b10, k] + w11 * J[b10 + 1, k]
                     if transport_p:
                         for j in range(nj):
-                            pp[j] = (w00 * p[b00, j] + w01 * p[b00 + 1, j]
-                                     + w10 * p[b10, j] + w11 * p[b10 + 1, j])
+                            pp[j] = (
+                                w00 * p[b00, j] + w01 * p[b00 + 1, j] + w10 * p[b10, j] + w11 * p[b10 + 1, j]
+                            )
                 else:  # at or beyond the border: J reads 0 and p reads p0 outside
                     for k in range(m):
                         jt[k] = 0.0

@@ -148,10 +148,22 @@ class DenseJacobianEstimator:
         if mode in (_kernels.PREDICTED, _kernels.FIXED_POINT):
             _kernels.predicted_flow(J, dq, pred)
         _kernels.step(
-            J, self.p.reshape(n, -1), flow.reshape(n, 2), dq, pred, self.width, mode,
-            self.fixed_point_iterations, np.float32(self.q), np.float32(self.r),
-            np.float32(self.p0), np.float32(self.p_max), np.float32(self.max_flow),
-            self.transport_p, J_next, self._p_next.reshape(n, -1),
+            J,
+            self.p.reshape(n, -1),
+            flow.reshape(n, 2),
+            dq,
+            pred,
+            self.width,
+            mode,
+            self.fixed_point_iterations,
+            np.float32(self.q),
+            np.float32(self.r),
+            np.float32(self.p0),
+            np.float32(self.p_max),
+            np.float32(self.max_flow),
+            self.transport_p,
+            J_next,
+            self._p_next.reshape(n, -1),
         )
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J

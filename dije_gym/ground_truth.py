@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from dije_gym.camera import PinholeCamera, camera_to_world, world_to_camera
+from dije_gym.camera import PinholeCamera, world_to_camera
 from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
 
 # A pixel's k-1 depth must match the carried point's within this (m) + this fraction of depth.

@@ -22,8 +22,18 @@ def assert_matches_reference(est, J0, p0, flow, dq):
     est.p[...] = p0
     est.step(flow, dq)
     J_ref, p_ref = reference_step(
-        J0, p0, flow, dq, est.transport, est.q, est.r, est.p0, est.p_max, est.transport_p,
-        est.fixed_point_iterations, est.max_flow,
+        J0,
+        p0,
+        flow,
+        dq,
+        est.transport,
+        est.q,
+        est.r,
+        est.p0,
+        est.p_max,
+        est.transport_p,
+        est.fixed_point_iterations,
+        est.max_flow,
     )
     np.testing.assert_allclose(est.J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())
     np.testing.assert_allclose(est.p, p_ref, rtol=0, atol=1e-5 * np.abs(p_ref).max())

@@ -46,9 +46,7 @@ def test_evaluation_update_by_hand():
     # nearest previous: 0, 1, 2; dist/|c| = 1/sqrt(101), 0.1/0.1 = 1, 0
     consistency = 1 / np.sqrt(np.array([1 / np.sqrt(101), 1.0, 0.0]) + 0.1)
     expected = evaluations * (0.1 * (consistency - 1) + 1)
-    np.testing.assert_allclose(
-        update_evaluations(centres, previous, evaluations), expected / expected.sum()
-    )
+    np.testing.assert_allclose(update_evaluations(centres, previous, evaluations), expected / expected.sum())
     # a zero centre has no consistency at all
     zero = update_evaluations(np.zeros((1, 2)), previous, evaluations)
     np.testing.assert_allclose(zero, [1.0])  # a lone cluster normalises to 1
@@ -88,9 +86,7 @@ def test_kmeans_finds_separated_clusters():
     np.testing.assert_allclose(centres[order], truth, atol=0.2)
 
 
-@pytest.mark.parametrize(
-    "kwargs", [{"n_clusters": 1}, {"e_thresh": 1.5}, {"kmeans_every": 0}, {"sample": 2}]
-)
+@pytest.mark.parametrize("kwargs", [{"n_clusters": 1}, {"e_thresh": 1.5}, {"kmeans_every": 0}, {"sample": 2}])
 def test_bad_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         SelfRecognizer(**kwargs)
