@@ -46,6 +46,19 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--width", type=_positive_int, default=320)
     env.add_argument("--height", type=_positive_int, default=240)
     env.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    speed = bench_sub.add_parser(
+        "estimator-speed", help="estimator step vs the numpy reference over sizes and joint counts"
+    )
+    speed.add_argument("--transport", default="predicted", help="transport mode to time (default: predicted)")
+    speed.add_argument("--repeats", type=_positive_int, default=30)
+    est = bench_sub.add_parser("estimator", help="DIJE vs ground truth on Reach: J error, self IoU, leak-out")
+    est.add_argument("--seeds", type=_positive_int, default=5)
+    est.add_argument("--seconds", type=float, default=20.0)
+    est.add_argument("--distractors", default="none,walk,chair")
+    est.add_argument("--flows", default="farneback,dis_medium,gt")
+    est.add_argument("--transports", default="observed,predicted,fixed_point,none")
+    est.add_argument("--workers", type=_positive_int, default=2)
+    est.add_argument("--out", default="outputs/bench_estimator")
     return parser
 
 
@@ -63,6 +76,45 @@ def main(argv: list[str] | None = None) -> int:
         pinned = "all cores" if args.all_cores else "pinned to one core"
         print(f"machine: {_machine()}; {pinned}; Python {platform.python_version()}")
         print(format_rows(rows))
+    elif args.command == "bench" and args.bench == "estimator-speed":
+        from dije_gym.baselines.bench_estimator_speed import (
+            bench_assignment,
+            bench_estimator_speed,
+            format_rows,
+        )
+
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        rows = bench_estimator_speed(args.transport, args.repeats)
+        print(f"machine: {_machine()}; pinned to one core; transport={args.transport}")
+        print(format_rows(rows, bench_assignment(args.repeats)))
+    elif args.command == "bench" and args.bench == "estimator":
+        from pathlib import Path
+
+        from dije_gym.baselines.bench_estimator import (
+            bench_estimator,
+            format_summary,
+            plot_j_error,
+            record_process_figure,
+            summarize,
+        )
+
+        results = bench_estimator(
+            args.seeds,
+            tuple(args.distractors.split(",")),
+            args.seconds,
+            args.out,
+            args.workers,
+            tuple(args.flows.split(",")),
+            tuple(args.transports.split(",")),
+        )
+        plot_j_error(results, Path(args.out) / "j_error.png")
+        figure = record_process_figure(args.out, seconds=args.seconds)
+        table = format_summary(summarize(results))
+        (Path(args.out) / "summary.md").write_text(table + "\n")
+        print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling")
+        print(table)
+        print(f"wrote {Path(args.out) / 'j_error.png'}, {figure}.png, {figure}.mp4")
     return 0
 
 

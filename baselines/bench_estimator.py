@@ -1,0 +1,266 @@
+"""``dije-gym bench estimator``: DIJE measured against the exact ground truth on Reach.
+
+The robot babbles (``MotorBabbling``, seeded) for ``seconds``; every frame each flow backend
+computes the flow once and feeds one estimator per transport mode (all see the same motion),
+and each estimator feeds its own ``SelfRecognizer``. Every ``every`` frames, against the
+ground truth:
+
+- J error: median over moving robot pixels (robot pixels the active joints move) of
+  |J_est - J_gt|_F / |J_gt|_F;
+- self IoU: the self label against the moving-robot mask;
+- leak-out: the fraction of the person's pixels labelled self;
+- the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend;
+- whether the person's image touches the moving arm (the overlap frames).
+
+Jobs (seed x distractor) run in parallel processes. Writes a Markdown table (mean +- std over
+seeds of the last-second values), a J-error-vs-time plot and, for one run, the paper's process
+figure as PNG + MP4 (flow and each J column in HSV, the cluster map, the self label).
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+TRANSPORT_ORDER = ("observed", "predicted", "fixed_point", "none")
+FLOW_ORDER = ("farneback", "dis_medium", "gt")
+
+
+def run_episode(
+    seed: int,
+    distractor: str,
+    seconds: float = 20.0,
+    flows: tuple[str, ...] = FLOW_ORDER,
+    transports: tuple[str, ...] = TRANSPORT_ORDER,
+    every: int = 30,
+    estimator_kwargs: dict | None = None,
+    record: Path | None = None,
+) -> dict:
+    """One babbling episode; returns time series per (flow, transport) and per flow."""
+    import cv2
+    import gymnasium as gym
+
+    import dije_gym  # noqa: F401
+    from dije_gym import LABEL_DISTRACTOR, LABEL_ROBOT
+    from dije_gym.baselines import MotorBabbling
+    from dije_gym.estimator import DenseJacobianEstimator
+    from dije_gym.flow import make_flow
+    from dije_gym.self_recognition import SelfRecognizer, motion_magnitude_label
+
+    cv2.setNumThreads(1)
+    env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None)
+    u = env.unwrapped
+    obs, _ = env.reset(seed=seed)
+    policy = MotorBabbling(env, seed=seed)
+    backends = {name: make_flow(name, u.ground_truth) for name in flows}
+    nj = len(u.active_joints)
+    kwargs = estimator_kwargs or {}
+    configs = [(f, t) for f in flows for t in transports]
+    estimators = {c: DenseJacobianEstimator(u.height, u.width, nj, transport=c[1], **kwargs) for c in configs}
+    recognizers = {c: SelfRecognizer(seed=seed) for c in configs}
+    series: dict = {f"{f}/{t}": {"frame": [], "j_error": [], "iou": [], "leak": []} for f, t in configs}
+    baseline: dict = {f: {"frame": [], "iou": []} for f in flows}
+    overlap_frames: list[int] = []
+    frames = int(round(seconds * u.metadata["render_fps"]))
+    kernel = np.ones((7, 7), np.uint8)
+    writer = None
+    previous = obs["image"]
+    for k in range(1, frames + 1):
+        obs, *_ = env.step(policy.act(obs))
+        gt = u.ground_truth()
+        moving = (gt.labels == LABEL_ROBOT) & (np.linalg.norm(gt.jacobian, axis=(-2, -1)) > 1.0)
+        person = gt.labels == LABEL_DISTRACTOR
+        measure = k % every == 0 or k == frames
+        if measure:
+            near_arm = cv2.dilate(moving.astype(np.uint8), kernel).astype(bool)
+            if (near_arm & person).any():
+                overlap_frames.append(k)
+        for name, backend in backends.items():
+            flow = backend(previous, obs["image"])
+            if measure:
+                mm = motion_magnitude_label(flow).astype(bool)
+                baseline[name]["frame"].append(k)
+                baseline[name]["iou"].append(_iou(mm, moving))
+            for transport in transports:
+                c = (name, transport)
+                J = estimators[c].step(flow, obs["joint_delta"])
+                label = recognizers[c].update(J).astype(bool)
+                if measure:
+                    s = series[f"{name}/{transport}"]
+                    s["frame"].append(k)
+                    s["j_error"].append(_j_error(J, gt.jacobian, moving))
+                    s["iou"].append(_iou(label, moving))
+                    s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
+                if record is not None and c == (flows[0], transports[0]):
+                    from dije_gym.baselines.process_figure import process_frame
+
+                    frame = process_frame(obs["image"], flow, J, recognizers[c], label)
+                    if writer is None:
+                        import imageio.v2 as imageio
+
+                        writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
+                    writer.append_data(frame)
+                    if k == frames:
+                        import imageio.v2 as imageio
+
+                        imageio.imwrite(record.with_suffix(".png"), frame)
+        previous = obs["image"]
+    if writer is not None:
+        writer.close()
+    env.close()
+    return {
+        "seed": seed,
+        "distractor": distractor,
+        "series": series,
+        "baseline": baseline,
+        "overlap_frames": overlap_frames,
+    }
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = (a | b).sum()
+    return float((a & b).sum() / union) if union else float("nan")
+
+
+def _j_error(J: np.ndarray, J_gt: np.ndarray, mask: np.ndarray) -> float:
+    if not mask.any():
+        return float("nan")
+    gt = J_gt[mask]
+    return float(np.median(np.linalg.norm(J[mask] - gt, axis=(1, 2)) / np.linalg.norm(gt, axis=(1, 2))))
+
+
+def _job(args):
+    return run_episode(**args)
+
+
+def bench_estimator(
+    seeds: int = 5,
+    distractors: tuple[str, ...] = ("none", "walk", "chair"),
+    seconds: float = 20.0,
+    out_dir: str | Path = "outputs/bench_estimator",
+    workers: int = 2,
+    flows: tuple[str, ...] = FLOW_ORDER,
+    transports: tuple[str, ...] = TRANSPORT_ORDER,
+    estimator_kwargs: dict | None = None,
+) -> list[dict]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        {
+            "seed": s,
+            "distractor": d,
+            "seconds": seconds,
+            "flows": flows,
+            "transports": transports,
+            "estimator_kwargs": estimator_kwargs,
+        }
+        for d in distractors
+        for s in range(seeds)
+    ]
+    results = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for result in tqdm(pool.map(_job, jobs), total=len(jobs), desc="bench estimator", unit="episode"):
+            results.append(result)
+    (out / "results.json").write_text(json.dumps(results))
+    return results
+
+
+def record_process_figure(
+    out_dir: str | Path,
+    distractor: str = "chair",
+    seed: int = 0,
+    flow: str = "dis_medium",
+    transport: str = "fixed_point",
+    seconds: float = 20.0,
+    estimator_kwargs: dict | None = None,
+) -> Path:
+    """One episode of one configuration, written as the paper's process figure (PNG + MP4)."""
+    path = Path(out_dir) / f"process_{distractor}_{flow}_{transport}"
+    run_episode(
+        seed, distractor, seconds, (flow,), (transport,), estimator_kwargs=estimator_kwargs, record=path
+    )
+    return path
+
+
+def plot_j_error(results: list[dict], path: str | Path) -> None:
+    """Median J error vs time, mean over seeds, one panel per distractor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    distractors = sorted({r["distractor"] for r in results}, key=["none", "walk", "chair", "wave"].index)
+    fig, axes = plt.subplots(
+        1, len(distractors), figsize=(5 * len(distractors), 4), sharey=True, squeeze=False
+    )
+    for ax, distractor in zip(axes[0], distractors, strict=True):
+        runs = [r for r in results if r["distractor"] == distractor]
+        for key in runs[0]["series"]:
+            frames = np.asarray(runs[0]["series"][key]["frame"]) / 30.0
+            values = np.nanmean([r["series"][key]["j_error"] for r in runs], axis=0)
+            style = "-" if key.startswith("gt") else "--" if key.startswith("dis") else ":"
+            ax.plot(frames, values, style, label=key)
+        ax.set_title(f"distractor = {distractor}")
+        ax.set_xlabel("time (s)")
+        ax.set_ylim(0, 1.0)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("median |J - J_gt| / |J_gt|, moving robot pixels")
+    axes[0][-1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def summarize(results: list[dict], last_seconds: float = 1.0) -> list[dict]:
+    """Mean +- std over seeds of each metric averaged over its last ``last_seconds``."""
+    rows = []
+    distractors = sorted({r["distractor"] for r in results}, key=["none", "walk", "chair", "wave"].index)
+    for distractor in distractors:
+        runs = [r for r in results if r["distractor"] == distractor]
+        for key in runs[0]["series"]:
+            stats = {}
+            for metric in ("j_error", "iou", "leak"):
+                per_seed = []
+                for r in runs:
+                    s = r["series"][key]
+                    frames = np.asarray(s["frame"])
+                    values = np.asarray(s[metric], float)
+                    tail = frames > frames.max() - 30 * last_seconds
+                    per_seed.append(np.nanmean(values[tail]))
+                stats[metric] = (float(np.nanmean(per_seed)), float(np.nanstd(per_seed)))
+            flow = key.split("/")[0]
+            base = [
+                np.nanmean(np.asarray(r["baseline"][flow]["iou"], float)[-max(1, int(last_seconds)) :])
+                for r in runs
+            ]
+            rows.append(
+                {
+                    "distractor": distractor,
+                    "config": key,
+                    **stats,
+                    "baseline_iou": (float(np.nanmean(base)), float(np.nanstd(base))),
+                }
+            )
+    return rows
+
+
+def format_summary(rows: list[dict]) -> str:
+    lines = [
+        "| distractor | flow / transport | median J rel. error | self IoU | person labelled self | "
+        "motion-magnitude IoU |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+
+        def f(v):
+            return f"{v[0]:.2f} +- {v[1]:.2f}"
+
+        lines.append(
+            f"| {r['distractor']} | {r['config']} | {f(r['j_error'])} | {f(r['iou'])} | "
+            f"{f(r['leak'])} | {f(r['baseline_iou'])} |"
+        )
+    return "\n".join(lines)

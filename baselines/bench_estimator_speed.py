@@ -1,0 +1,113 @@
+"""``dije-gym bench estimator-speed``: one estimator step (transport + update), the compiled
+kernel beside the numpy reference in the same run, over image sizes and joint counts; and
+the label assignment (Algorithm 2). One thread (numba kernels are single-threaded; OpenCV
+and BLAS are pinned to one thread here)."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from dije_gym.estimator import DenseJacobianEstimator
+from dije_gym.estimator_reference import reference_step
+from dije_gym.self_recognition import SelfRecognizer
+
+SIZES = ((160, 120), (320, 240), (640, 480))
+JOINTS = (3, 4, 7, 14)
+
+
+def _inputs(rng, height, width, nj):
+    """A Jacobian of smooth limbs, p of a learning estimator, flow J dq plus noise."""
+    coarse = rng.normal(0, 1, (height // 16 + 1, width // 16 + 1, 2 * nj)).astype(np.float32)
+    J = 200 * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC).reshape(height, width, 2, nj)
+    p = rng.uniform(10, 1e4, (height, width, nj)).astype(np.float32)
+    dq = rng.normal(0, 0.01, nj).astype(np.float32)
+    flow = (J @ dq + rng.normal(0, 0.3, (height, width, 2))).astype(np.float32)
+    return J, p, flow, dq
+
+
+def _median_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1000 * float(np.median(times))
+
+
+def bench_estimator_speed(
+    transport: str = "predicted", repeats: int = 30, reference_repeats: int = 3
+) -> list[dict]:
+    cv2.setNumThreads(1)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # numpy's BLAS is not on the hot path of either implementation
+        pass
+    rng = np.random.default_rng(0)
+    rows = []
+    grid = [(w, h, nj) for w, h in SIZES for nj in JOINTS]
+    for width, height, nj in tqdm(grid, desc=f"estimator step ({transport})", unit="config"):
+        J, p, flow, dq = _inputs(rng, height, width, nj)
+        est = DenseJacobianEstimator(height, width, nj, transport=transport)
+
+        def fast():
+            est.J[...] = J
+            est.p[...] = p
+            est.step(flow, dq)
+
+        fast()  # compile
+        copy_ms = _median_ms(
+            lambda: (est.J.__setitem__(Ellipsis, J), est.p.__setitem__(Ellipsis, p)), repeats
+        )
+        fast_ms = _median_ms(fast, repeats) - copy_ms
+        ref_ms = _median_ms(
+            lambda: reference_step(J, p, flow, dq, transport, est.q, est.r, est.p0, est.p_max, True),
+            reference_repeats,
+        )
+        rows.append(
+            {
+                "size": f"{width}x{height}",
+                "nj": nj,
+                "fast_ms": fast_ms,
+                "reference_ms": ref_ms,
+                "speedup": ref_ms / fast_ms,
+                "ns_per_pixel_joint": 1e6 * fast_ms / (width * height * nj),
+            }
+        )
+    return rows
+
+
+def bench_assignment(repeats: int = 30) -> dict:
+    """Algorithm 2 at 320x240, Nj = 4, five centres."""
+    rng = np.random.default_rng(0)
+    J, *_ = _inputs(rng, 240, 320, 4)
+    rec = SelfRecognizer(seed=0)
+    rec.cluster(J)
+    rec.assign(J)
+    return {
+        "assign_ms": _median_ms(lambda: rec.assign(J), repeats),
+        "cluster_ms": _median_ms(lambda: rec.cluster(J), 5),
+    }
+
+
+def format_rows(rows: list[dict], assignment: dict) -> str:
+    lines = [
+        "| image | Nj | DIJE step ms | numpy reference ms | speed-up | ns / (pixel joint) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['size']} | {r['nj']} | {r['fast_ms']:.2f} | {r['reference_ms']:.0f} | "
+            f"{r['speedup']:.0f}x | {r['ns_per_pixel_joint']:.1f} |"
+        )
+    lines.append("")
+    lines.append(
+        f"Algorithm 2 (label assignment, 320x240, Nj = 4, 5 centres): {assignment['assign_ms']:.2f} ms; "
+        f"Algorithm 1 (k-means on 20,000 sampled pixels): {assignment['cluster_ms']:.1f} ms"
+    )
+    return "\n".join(lines)
