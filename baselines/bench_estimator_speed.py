@@ -1,7 +1,7 @@
 """``dije-gym bench estimator-speed``: one estimator step (transport + update), the compiled
 kernel beside the numpy reference in the same run, over image sizes and joint counts; and
 the label assignment (Algorithm 2). One thread (numba kernels are single-threaded; OpenCV
-and BLAS are pinned to one thread here)."""
+pinned to one thread; the process to one core by the CLI)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ JOINTS = (3, 4, 7, 14)
 def _inputs(rng, height, width, nj):
     """A Jacobian of smooth limbs, p of a learning estimator, flow J dq plus noise."""
     coarse = rng.normal(0, 1, (height // 16 + 1, width // 16 + 1, 2 * nj)).astype(np.float32)
-    J = 200 * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC).reshape(height, width, 2, nj)
+    smooth = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    J = 200 * smooth.reshape(height, width, 2, nj)
     p = rng.uniform(10, 1e4, (height, width, nj)).astype(np.float32)
     dq = rng.normal(0, 0.01, nj).astype(np.float32)
     flow = (J @ dq + rng.normal(0, 0.3, (height, width, 2))).astype(np.float32)
@@ -38,48 +39,45 @@ def _median_ms(fn, repeats: int) -> float:
     return 1000 * float(np.median(times))
 
 
+def _time_config(rng, width: int, height: int, nj: int, transport: str, repeats: int, reference_repeats: int):
+    J, p, flow, dq = _inputs(rng, height, width, nj)
+    est = DenseJacobianEstimator(height, width, nj, transport=transport)
+
+    def restore():
+        est.J[...] = J
+        est.p[...] = p
+
+    def fast():
+        restore()
+        est.step(flow, dq)
+
+    def reference():
+        reference_step(J, p, flow, dq, transport, est.q, est.r, est.p0, est.p_max, True)
+
+    fast()  # compile
+    fast_ms = _median_ms(fast, repeats) - _median_ms(restore, repeats)
+    ref_ms = _median_ms(reference, reference_repeats)
+    return {
+        "size": f"{width}x{height}",
+        "nj": nj,
+        "fast_ms": fast_ms,
+        "reference_ms": ref_ms,
+        "speedup": ref_ms / fast_ms,
+        "ns_per_pixel_joint": 1e6 * fast_ms / (width * height * nj),
+    }
+
+
 def bench_estimator_speed(
     transport: str = "predicted", repeats: int = 30, reference_repeats: int = 3
 ) -> list[dict]:
+    """Rows over ``SIZES`` x ``JOINTS``: compiled step ms (state restore excluded), reference ms."""
     cv2.setNumThreads(1)
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except ImportError:  # numpy's BLAS is not on the hot path of either implementation
-        pass
     rng = np.random.default_rng(0)
-    rows = []
     grid = [(w, h, nj) for w, h in SIZES for nj in JOINTS]
-    for width, height, nj in tqdm(grid, desc=f"estimator step ({transport})", unit="config"):
-        J, p, flow, dq = _inputs(rng, height, width, nj)
-        est = DenseJacobianEstimator(height, width, nj, transport=transport)
-
-        def fast():
-            est.J[...] = J
-            est.p[...] = p
-            est.step(flow, dq)
-
-        fast()  # compile
-        copy_ms = _median_ms(
-            lambda: (est.J.__setitem__(Ellipsis, J), est.p.__setitem__(Ellipsis, p)), repeats
-        )
-        fast_ms = _median_ms(fast, repeats) - copy_ms
-        ref_ms = _median_ms(
-            lambda: reference_step(J, p, flow, dq, transport, est.q, est.r, est.p0, est.p_max, True),
-            reference_repeats,
-        )
-        rows.append(
-            {
-                "size": f"{width}x{height}",
-                "nj": nj,
-                "fast_ms": fast_ms,
-                "reference_ms": ref_ms,
-                "speedup": ref_ms / fast_ms,
-                "ns_per_pixel_joint": 1e6 * fast_ms / (width * height * nj),
-            }
-        )
-    return rows
+    return [
+        _time_config(rng, w, h, nj, transport, repeats, reference_repeats)
+        for w, h, nj in tqdm(grid, desc=f"estimator step ({transport})", unit="config")
+    ]
 
 
 def bench_assignment(repeats: int = 30) -> dict:

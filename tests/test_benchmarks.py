@@ -1,0 +1,44 @@
+"""The benchmark commands run end to end on tiny budgets (their numbers go in the README)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dije_gym.baselines.bench_estimator import format_summary, run_episode, summarize
+from dije_gym.baselines.bench_estimator_speed import _time_config
+from dije_gym.cli import main
+
+
+def test_estimator_episode_measures_against_ground_truth(tmp_path):
+    result = run_episode(
+        0,
+        "walk",
+        seconds=1.0,
+        flows=("gt",),
+        transports=("predicted", "observed"),
+        every=10,
+        record=tmp_path / "figure",
+    )
+    series = result["series"]["gt/predicted"]
+    assert series["frame"] == [10, 20, 30]
+    assert all(0 <= v <= 1 for v in series["iou"] + series["leak"])
+    # with exact flow, one second of babbling already beats the zero initial J (error 1.0)
+    assert series["j_error"][-1] < 0.9
+    assert (tmp_path / "figure.png").is_file() and (tmp_path / "figure.mp4").stat().st_size > 1000
+    rows = summarize([result])
+    table = format_summary(rows)
+    assert "gt/predicted" in table and "| walk |" in table
+    json.dumps(result)  # what bench_estimator writes
+
+
+def test_estimator_speed_row():
+    row = _time_config(np.random.default_rng(0), 32, 24, 2, "predicted", repeats=3, reference_repeats=1)
+    assert row["fast_ms"] > 0 and row["speedup"] > 1
+
+
+def test_cli_rejects_a_non_positive_count(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["bench", "env", "--steps", "0"])
+    assert exit_.value.code == 2
+    assert "positive integer" in capsys.readouterr().err
