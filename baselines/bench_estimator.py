@@ -215,52 +215,62 @@ def plot_j_error(results: list[dict], path: str | Path) -> None:
     plt.close(fig)
 
 
-def summarize(results: list[dict], last_seconds: float = 1.0) -> list[dict]:
-    """Mean +- std over seeds of each metric averaged over its last ``last_seconds``."""
+def _mean_over(frames: list[int], values: list[float], keep) -> float:
+    chosen = [v for f, v in zip(frames, values, strict=True) if keep(f)]
+    return float(np.nanmean(chosen)) if chosen and not np.all(np.isnan(chosen)) else float("nan")
+
+
+def _spread(values: list[float]) -> tuple[float, float]:
+    values = np.asarray(values, float)
+    if np.all(np.isnan(values)):
+        return float("nan"), float("nan")
+    return float(np.nanmean(values)), float(np.nanstd(values))
+
+
+def summarize(results: list[dict], last_seconds: float = 5.0) -> list[dict]:
+    """Per distractor and configuration, mean +- std over seeds of each metric averaged over
+    the measurements of the last ``last_seconds``; the IoUs also over the overlap frames
+    among them (the person's image touching the moving arm)."""
     rows = []
     distractors = sorted({r["distractor"] for r in results}, key=["none", "walk", "chair", "wave"].index)
     for distractor in distractors:
         runs = [r for r in results if r["distractor"] == distractor]
         for key in runs[0]["series"]:
-            stats = {}
-            for metric in ("j_error", "iou", "leak"):
-                per_seed = []
-                for r in runs:
-                    s = r["series"][key]
-                    frames = np.asarray(s["frame"])
-                    values = np.asarray(s[metric], float)
-                    tail = frames > frames.max() - 30 * last_seconds
-                    per_seed.append(np.nanmean(values[tail]))
-                stats[metric] = (float(np.nanmean(per_seed)), float(np.nanstd(per_seed)))
             flow = key.split("/")[0]
-            base = [
-                np.nanmean(np.asarray(r["baseline"][flow]["iou"], float)[-max(1, int(last_seconds)) :])
-                for r in runs
-            ]
+            per_seed: dict[str, list[float]] = {
+                m: []
+                for m in ("j_error", "iou", "leak", "iou_overlap", "baseline_iou", "baseline_iou_overlap")
+            }
+            for r in runs:
+                s, b = r["series"][key], r["baseline"][flow]
+                start = max(s["frame"]) - 30 * last_seconds
+                overlap = set(r["overlap_frames"])
+
+                def tail(f, start=start):
+                    return f > start
+
+                def tail_overlap(f, start=start, overlap=overlap):
+                    return f > start and f in overlap
+
+                for metric in ("j_error", "iou", "leak"):
+                    per_seed[metric].append(_mean_over(s["frame"], s[metric], tail))
+                per_seed["iou_overlap"].append(_mean_over(s["frame"], s["iou"], tail_overlap))
+                per_seed["baseline_iou"].append(_mean_over(b["frame"], b["iou"], tail))
+                per_seed["baseline_iou_overlap"].append(_mean_over(b["frame"], b["iou"], tail_overlap))
             rows.append(
-                {
-                    "distractor": distractor,
-                    "config": key,
-                    **stats,
-                    "baseline_iou": (float(np.nanmean(base)), float(np.nanstd(base))),
-                }
+                {"distractor": distractor, "config": key, **{m: _spread(v) for m, v in per_seed.items()}}
             )
     return rows
 
 
 def format_summary(rows: list[dict]) -> str:
     lines = [
-        "| distractor | flow / transport | median J rel. error | self IoU | person labelled self | "
-        "motion-magnitude IoU |",
-        "|---|---|---|---|---|---|",
+        "| distractor | flow / transport | median J rel. error | self IoU | self IoU, overlap frames | "
+        "person labelled self | motion-magnitude IoU | motion-magnitude IoU, overlap frames |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    metrics = ("j_error", "iou", "iou_overlap", "leak", "baseline_iou", "baseline_iou_overlap")
     for r in rows:
-
-        def f(v):
-            return f"{v[0]:.2f} +- {v[1]:.2f}"
-
-        lines.append(
-            f"| {r['distractor']} | {r['config']} | {f(r['j_error'])} | {f(r['iou'])} | "
-            f"{f(r['leak'])} | {f(r['baseline_iou'])} |"
-        )
+        cells = ["-" if np.isnan(r[m][0]) else f"{r[m][0]:.2f} +- {r[m][1]:.2f}" for m in metrics]
+        lines.append(f"| {r['distractor']} | {r['config']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
