@@ -16,12 +16,12 @@ Units (DESIGN.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from dije_gym import _kernels
+from dije_gym.validation import check_count, check_number
 
 TRANSPORTS = ("fixed_point", "predicted", "observed", "none")
 _MODES = {
@@ -33,16 +33,6 @@ _MODES = {
 MAX_PIXELS = 4096 * 4096
 # No joint turns 10 rad in a frame (300 rad/s at 30 fps): such a dq is a unit or sensor error.
 MAX_DQ = 10.0
-
-
-def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        value = float(value)
-        ok = math.isfinite(value) and (value > 0 or (allow_zero and value == 0))
-    if not ok:
-        raise ValueError(f"{name} must be a finite number {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-    return value
 
 
 class DenseJacobianEstimator:
@@ -83,21 +73,20 @@ class DenseJacobianEstimator:
         transport_p: bool = True,
         fixed_point_iterations: int = 3,
     ) -> None:
-        for name, value in (("height", height), ("width", width), ("n_joints", n_joints)):
-            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        check_count("height", height, "pixels")
+        check_count("width", width, "pixels")
+        check_count("n_joints", n_joints, "joints")
         if height * width > MAX_PIXELS:
             raise ValueError(f"{height}x{width} exceeds the {MAX_PIXELS} pixels the estimator allows")
         if transport not in _MODES:
             raise ValueError(f"unknown transport {transport!r}; valid: {', '.join(TRANSPORTS)}")
-        if not isinstance(fixed_point_iterations, (int, np.integer)) or fixed_point_iterations < 1:
-            raise ValueError(f"fixed_point_iterations must be a positive int, got {fixed_point_iterations!r}")
+        check_count("fixed_point_iterations", fixed_point_iterations, "iterations")
         self.height, self.width, self.n_joints = int(height), int(width), int(n_joints)
         self.transport = transport
-        self.q = _positive("q", q, allow_zero=True)
-        self.r = _positive("r", r)
-        self.p0 = _positive("p0", p0)
-        self.p_max = _positive("p_max", p_max)
+        self.q = check_number("q", q, "(px/rad)^2 per frame", allow_low=True)
+        self.r = check_number("r", r, "px^2")
+        self.p0 = check_number("p0", p0, "(px/rad)^2")
+        self.p_max = check_number("p_max", p_max, "(px/rad)^2")
         if self.p_max < self.p0:
             raise ValueError(f"p_max ({p_max}) must be >= p0 ({p0})")
         self.transport_p = bool(transport_p)

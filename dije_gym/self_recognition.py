@@ -21,6 +21,8 @@ import threading
 
 import numpy as np
 
+from dije_gym.validation import check_count, check_number
+
 
 def kmeans(
     data: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 10, init: np.ndarray | None = None
@@ -91,14 +93,13 @@ class SelfRecognizer:
         seed: int | None = None,
         background: bool = False,
     ) -> None:
-        if not isinstance(n_clusters, (int, np.integer)) or n_clusters < 2:
-            raise ValueError(f"n_clusters must be an int >= 2, got {n_clusters!r}")
-        if not 0 < e_thresh < 1:
-            raise ValueError(f"e_thresh must be in (0, 1), got {e_thresh!r}")
-        if not isinstance(kmeans_every, (int, np.integer)) or kmeans_every < 1:
-            raise ValueError(f"kmeans_every must be a positive int, got {kmeans_every!r}")
-        if not isinstance(sample, (int, np.integer)) or sample < n_clusters:
-            raise ValueError(f"sample must be an int >= n_clusters, got {sample!r}")
+        if check_count("n_clusters", n_clusters, "clusters") < 2:
+            raise ValueError(f"n_clusters must be >= 2, got {n_clusters!r}")
+        if not 0 < check_number("e_thresh", e_thresh, "evaluation") < 1:
+            raise ValueError(f"e_thresh must be below 1, got {e_thresh!r}")
+        check_count("kmeans_every", kmeans_every, "frames")
+        if check_count("sample", sample, "pixels") < n_clusters:
+            raise ValueError(f"sample must be >= n_clusters ({n_clusters}), got {sample!r}")
         self.n_clusters, self.e_thresh = int(n_clusters), float(e_thresh)
         self.kmeans_every, self.sample = int(kmeans_every), int(sample)
         self.background = bool(background)

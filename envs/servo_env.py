@@ -20,6 +20,7 @@ from gymnasium.utils import EzPickle
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
 from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.validation import check_count, check_number, is_int
 from dije_gym.viz import draw_markers
 
 FPS = 30
@@ -36,33 +37,8 @@ MAX_JOINT_DELTA = 1.0
 HELD_ARMATURE = 1e3
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_number(name: str, value: Any, unit: str, low: float = 0.0, allow_low: bool = False) -> float:
-    """A finite real number above ``low`` (or equal to it with ``allow_low``), as float."""
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        value = float(value)
-        ok = math.isfinite(value) and (value > low or (allow_low and value == low))
-    if not ok:
-        bound = f">= {low}" if allow_low else f"> {low}"
-        raise ValueError(f"{name} must be a finite number {bound} ({unit}), got {value!r}")
-    return value
-
-
-def _check_frames(name: str, value: Any, optional: bool) -> int | None:
-    if value is None and optional:
-        return None
-    if not _is_int(value) or value < 1:
-        none = "None or " if optional else ""
-        raise ValueError(f"{name} must be {none}a positive int number of frames, got {value!r}")
-    return int(value)
-
-
 def _check_size(name: str, value: Any) -> int:
-    if not _is_int(value):
+    if not is_int(value):
         raise ValueError(f"{name} must be an int number of pixels in 1..{MAX_IMAGE_SIZE}, got {value!r}")
     if not 1 <= value <= MAX_IMAGE_SIZE:
         raise ValueError(f"{name} must be in 1..{MAX_IMAGE_SIZE} pixels, got {value}")
@@ -149,24 +125,24 @@ class ServoEnv(gym.Env, EzPickle):
             )
         self.render_mode = render_mode
         self.active_joints = joints
-        self.max_dq = _check_number("max_dq", max_dq, "rad per frame")
+        self.max_dq = check_number("max_dq", max_dq, "rad per frame")
         self.success_px = (
-            6.0 * self.width / 320 if success_px is None else _check_number("success_px", success_px, "px")
+            6.0 * self.width / 320 if success_px is None else check_number("success_px", success_px, "px")
         )
-        self.success_frames = _check_frames("success_frames", success_frames, optional=False)
-        self.distance_reward_weight = _check_number(
+        self.success_frames = check_count("success_frames", success_frames, "frames")
+        self.distance_reward_weight = check_number(
             "distance_reward_weight", distance_reward_weight, "reward per diagonal", allow_low=True
         )
-        self.success_reward_weight = _check_number(
+        self.success_reward_weight = check_number(
             "success_reward_weight", success_reward_weight, "reward per frame", allow_low=True
         )
-        self.target_margin = _check_number("target_margin", target_margin, "image fraction", allow_low=True)
+        self.target_margin = check_number("target_margin", target_margin, "image fraction", allow_low=True)
         if self.target_margin >= 0.5:
             raise ValueError(f"target_margin must be below 0.5 of the image, got {target_margin}")
-        self.target_joint_spread = _check_number("target_joint_spread", target_joint_spread, "rad")
-        self.reset_noise_scale = _check_number("reset_noise_scale", reset_noise_scale, "rad", allow_low=True)
-        self.retarget_every = _check_frames("retarget_every", retarget_every, optional=True)
-        self.redefine_self_at = _check_frames("redefine_self_at", redefine_self_at, optional=True)
+        self.target_joint_spread = check_number("target_joint_spread", target_joint_spread, "rad")
+        self.reset_noise_scale = check_number("reset_noise_scale", reset_noise_scale, "rad", allow_low=True)
+        self.retarget_every = check_count("retarget_every", retarget_every, "frames", optional=True)
+        self.redefine_self_at = check_count("redefine_self_at", redefine_self_at, "frames", optional=True)
 
         self.physics = HumanoidPhysics(self.scene_file, self.width, self.height, shadows, multisample)
         try:
