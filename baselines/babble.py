@@ -19,11 +19,18 @@ class MotorBabbling:
         seed: seed of the policy's own generator (the env's randomness stays the env's).
         period: frames between target draws (15 = 0.5 s at 30 fps).
         spread: half-width (rad) of the uniform target box around the start angles.
+        speed: the largest action, as a fraction of ``max_dq`` per frame.
     """
 
-    def __init__(self, env: gym.Env, seed: int | None = None, period: int = 15, spread: float = 0.4):
-        if period < 1 or spread <= 0:
-            raise ValueError(f"period must be >= 1 frame and spread > 0 rad, got {period}, {spread}")
+    def __init__(
+        self, env: gym.Env, seed: int | None = None, period: int = 15, spread: float = 0.4, speed: float = 1.0
+    ):
+        if period < 1 or spread <= 0 or not 0 < speed <= 1:
+            raise ValueError(
+                "period must be >= 1 frame, spread > 0 rad and speed in (0, 1], "
+                f"got {period}, {spread}, {speed}"
+            )
+        self.speed = float(speed)
         self.max_dq = float(env.unwrapped.max_dq)
         self.action_space = env.action_space
         self.period, self.spread, self._seed = period, spread, seed
@@ -41,5 +48,5 @@ class MotorBabbling:
         if self._frame % self.period == 0:
             self._target = self._center + self.rng.uniform(-self.spread, self.spread, q.shape)
         self._frame += 1
-        action = np.clip((self._target - q) / self.max_dq, -1.0, 1.0)
+        action = np.clip((self._target - q) / self.max_dq, -self.speed, self.speed)
         return action.astype(self.action_space.dtype)

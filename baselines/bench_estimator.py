@@ -39,6 +39,7 @@ def run_episode(
     every: int = 30,
     estimator_kwargs: dict | None = None,
     record: Path | None = None,
+    babble_speed: float = 1.0,
 ) -> dict:
     """One babbling episode; returns time series per (flow, transport) and per flow."""
     import cv2
@@ -55,7 +56,7 @@ def run_episode(
     env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None)
     u = env.unwrapped
     obs, _ = env.reset(seed=seed)
-    policy = MotorBabbling(env, seed=seed)
+    policy = MotorBabbling(env, seed=seed, speed=babble_speed)
     backends = {name: make_flow(name, u.ground_truth) for name in flows}
     nj = len(u.active_joints)
     kwargs = estimator_kwargs or {}

@@ -185,3 +185,22 @@ def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flo
                 J_out[i, nj + j] = jt[nj + j] + e1 * gain
                 pn = pp[j] - pp[j] * gain * dq[j]
                 p_out[i, j] = pn if pn < p_max else p_max
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def nearest_centre(data, centres, out):
+    """out[i] = index of the centre nearest to data[i] (squared Euclidean): Algorithm 2."""
+    n, d = data.shape
+    k = centres.shape[0]
+    for i in range(n):
+        best = np.inf
+        arg = 0
+        for c in range(k):
+            acc = 0.0
+            for j in range(d):
+                diff = data[i, j] - centres[c, j]
+                acc += diff * diff
+            if acc < best:
+                best = acc
+                arg = c
+        out[i] = arg

@@ -21,6 +21,7 @@ import threading
 
 import numpy as np
 
+from dije_gym import _kernels
 from dije_gym.validation import check_count, check_number
 
 
@@ -52,9 +53,11 @@ def kmeans(
 
 def nearest(data: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """Index of the nearest centre for each row of ``data`` (scipy.cluster.vq.vq's job)."""
-    # |x - c|^2 = |x|^2 - 2 x.c + |c|^2; |x|^2 is the same for every centre.
-    scores = data @ (-2.0 * centres.T) + np.sum(centres * centres, axis=1)
-    return np.argmin(scores, axis=1)
+    out = np.empty(len(data), np.int64)
+    _kernels.nearest_centre(
+        np.ascontiguousarray(data, np.float32), np.ascontiguousarray(centres, np.float32), out
+    )
+    return out
 
 
 def update_evaluations(centres: np.ndarray, previous: np.ndarray, evaluations: np.ndarray) -> np.ndarray:

@@ -17,7 +17,8 @@ class ReachEnv(ServoEnv):
 
     One step is one camera frame at 30 fps (10 physics steps of 1/300 s). The neck holds the
     task's viewing angles (`neck_y` 0.85 rad left, `neck_p` 0.5 rad down, so that the wrist and the elbow are both in view); joints that are not
-    active hold the task posture.
+    active are locked at the task posture (a large armature on their dofs), so that all the
+    robot's image motion is explained by the active joints.
 
     ## Action Space
     `Box(-1, 1, (Nj,), float32)`, one value per active joint (default `l_shoulder_p`,
