@@ -59,6 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--transports", default="observed,predicted,fixed_point,none")
     est.add_argument("--workers", type=_positive_int, default=2)
     est.add_argument("--out", default="outputs/bench_estimator")
+    est.add_argument("--q", type=float, default=None, help="estimator q, (px/rad)^2 per frame")
+    est.add_argument("--r", type=float, default=None, help="estimator r, px^2")
+    est.add_argument("--p0", type=float, default=None, help="estimator p0, (px/rad)^2")
+    est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
     return parser
 
 
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         (Path(args.out) / "summary.md").write_text(table + "\n")
         print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling")
         print(table)
-        print(f"wrote {Path(args.out) / 'j_error.png'}, {figure}.png, {figure}.mp4")
+        print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
     return 0
 
 
