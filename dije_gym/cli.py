@@ -103,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             summarize,
         )
 
+        kwargs = {k: getattr(args, k) for k in ("q", "r", "p0") if getattr(args, k) is not None}
         results = bench_estimator(
             args.seeds,
             tuple(args.distractors.split(",")),
@@ -111,12 +112,16 @@ def main(argv: list[str] | None = None) -> int:
             args.workers,
             tuple(args.flows.split(",")),
             tuple(args.transports.split(",")),
+            kwargs or None,
         )
         plot_j_error(results, Path(args.out) / "j_error.png")
-        figure = record_process_figure(args.out, seconds=args.seconds)
+        figure = None
+        if not args.no_figure:
+            figure = record_process_figure(args.out, seconds=args.seconds, estimator_kwargs=kwargs or None)
         table = format_summary(summarize(results))
         (Path(args.out) / "summary.md").write_text(table + "\n")
-        print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling")
+        params = ", ".join(f"{k}={v:g}" for k, v in kwargs.items()) or "default estimator parameters"
+        print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling; {params}")
         print(table)
         print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
     return 0
