@@ -11,7 +11,8 @@ predict p += q, update with the measured flow u_i and the measured joint displac
 
 Units (DESIGN.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max are
 (px/rad)^2 and r is px^2. The paper's p0 = 1 presumes units it does not state: with |J| of
-100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured (README).
+100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured (README:
+q = 100 follows J as the babbling arm changes configuration better than the prototype's 10).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ class DenseJacobianEstimator:
         width: int,
         n_joints: int,
         transport: str = "fixed_point",
-        q: float = 10.0,
+        q: float = 100.0,
         r: float = 1.0,
         p0: float = 1e4,
         p_max: float = 1e5,
