@@ -13,7 +13,7 @@ ground truth:
 - whether the person's image touches the moving arm (the overlap frames).
 
 Jobs (seed x distractor) run in parallel processes. Writes a Markdown table (mean +- std over
-seeds of the last-second values), a J-error-vs-time plot and, for one run, the paper's process
+seeds of each metric averaged over the last 5 s), a J-error-vs-time plot and, for one run, the paper's process
 figure as PNG + MP4 (flow and each J column in HSV, the cluster map, the self label).
 """
 

@@ -27,7 +27,26 @@ if "DIJE/Reach-v0" not in registry:
         max_episode_steps=600,
     )
 
+_LAZY = {
+    "DenseJacobianEstimator": "dije_gym.estimator",
+    "SelfRecognizer": "dije_gym.self_recognition",
+    "make_flow": "dije_gym.flow",
+}
+
+
+def __getattr__(name: str):
+    """The DIJE core on first use: it compiles numba kernels, which env-only users skip."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'dije_gym' has no attribute {name!r}")
+
+
 __all__ = [
+    "DenseJacobianEstimator",
+    "SelfRecognizer",
+    "make_flow",
     "LABEL_BACKGROUND",
     "LABEL_DISTRACTOR",
     "LABEL_NAMES",

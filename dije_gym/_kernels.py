@@ -15,8 +15,9 @@ import numba
 import numpy as np
 
 NONE, OBSERVED, PREDICTED, FIXED_POINT = 0, 1, 2, 3
-# Fixed-point transport stops iterating once s moved less than this (px): J then differs from
-# the full iteration count's by |grad J| * 1e-6, far below the 1e-5 agreement with the reference.
+# Fixed-point transport stops iterating once s moved less than this (px): where the iteration
+# contracts, J then differs from the full iteration count's by |grad J| * 1e-6, far below the
+# 1e-5 agreement with the reference.
 CONVERGED_PX = 1e-6
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 
@@ -83,10 +84,10 @@ def _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0, y0, w
                     break
         x = u - sx
         y = v - sy
-        # NaN or huge flow (observed mode) would make the int conversion undefined: park it
-        # at 0; such pixels keep their state in the update loop anyway.
-        x = x if abs(x) < 1e9 else 0.0
-        y = y if abs(y) < 1e9 else 0.0
+        # NaN or huge shifts would make the int conversion undefined: park them outside the
+        # image, where J reads 0 and p reads p0, as the reference's sampling there does.
+        x = x if abs(x) < 1e9 else -2.0
+        y = y if abs(y) < 1e9 else -2.0
         fx = np.floor(x)
         fy = np.floor(y)
         ax = x - fx

@@ -27,6 +27,13 @@ def _machine() -> str:
     return f"{model}, {os.cpu_count()} cores"
 
 
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dije-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -34,7 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="render Reach with a distractor and its ground truth to MP4 + PNG")
     demo.add_argument("--out", default="outputs", help="output folder (default: outputs)")
     demo.add_argument("--distractor", default="walk", help="none, walk, chair or wave (default: walk)")
-    demo.add_argument("--seconds", type=float, default=10.0, help="length of the video (default: 10)")
+    demo.add_argument(
+        "--seconds", type=_positive_float, default=10.0, help="length of the video (default: 10)"
+    )
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--width", type=_positive_int, default=320)
     demo.add_argument("--height", type=_positive_int, default=240)
@@ -53,15 +62,15 @@ def build_parser() -> argparse.ArgumentParser:
     speed.add_argument("--repeats", type=_positive_int, default=30)
     est = bench_sub.add_parser("estimator", help="DIJE vs ground truth on Reach: J error, self IoU, leak-out")
     est.add_argument("--seeds", type=_positive_int, default=5)
-    est.add_argument("--seconds", type=float, default=20.0)
+    est.add_argument("--seconds", type=_positive_float, default=20.0)
     est.add_argument("--distractors", default="none,walk,chair")
     est.add_argument("--flows", default="farneback,dis_medium,gt")
     est.add_argument("--transports", default="observed,predicted,fixed_point,none")
     est.add_argument("--workers", type=_positive_int, default=2)
     est.add_argument("--out", default="outputs/bench_estimator")
-    est.add_argument("--q", type=float, default=None, help="estimator q, (px/rad)^2 per frame")
-    est.add_argument("--r", type=float, default=None, help="estimator r, px^2")
-    est.add_argument("--p0", type=float, default=None, help="estimator p0, (px/rad)^2")
+    est.add_argument("--q", type=_positive_float, default=None, help="estimator q, (px/rad)^2 per frame")
+    est.add_argument("--r", type=_positive_float, default=None, help="estimator r, px^2")
+    est.add_argument("--p0", type=_positive_float, default=None, help="estimator p0, (px/rad)^2")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
     return parser
 

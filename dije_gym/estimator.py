@@ -43,10 +43,13 @@ class DenseJacobianEstimator:
         height, width: image size in pixels.
         n_joints: Nj, the number of joints whose displacement ``dq`` is given each step.
         transport: how J follows the image content between frames:
-            ``"fixed_point"`` (default) samples J at x - s with s solving s = (J dq)(x - s) by
-            ``fixed_point_iterations`` iterations: the backward warp of the predicted flow,
-            which moves a limb's J with the limb even when it moves much of its width in a
-            frame; ``"predicted"`` the paper's eq. (10), x - J(x) dq, with the destination
+            ``"fixed_point"`` (default) samples J at x - s with s <- (J dq)(x - s) iterated up to
+            ``fixed_point_iterations`` times from the predicted flow: the backward warp of the
+            predicted flow, which moves a limb's J with the limb even when it moves much of its
+            width in a frame. It converges where the predicted flow varies by less than a pixel
+            per pixel (inside a rigidly moving limb); elsewhere (limb edges, noise) the
+            iterations stop after the given count and the result is sensitive to rounding;
+            ``"predicted"`` the paper's eq. (10), x - J(x) dq, with the destination
             pixel's own J; ``"observed"`` the paper's naive eq. (9) with the measured flow
             (it lets J leak onto moving background: kept to reproduce that); ``"none"``.
         q: process noise variance per frame, (px/rad)^2.
@@ -128,8 +131,8 @@ class DenseJacobianEstimator:
 
     def step(self, flow: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Advance one frame with the measured flow (H, W, 2) px and joint displacement dq (Nj,)
-        rad; return J (the live array). Pixels whose flow is not finite, or longer than the
-        image diagonal, keep their J and p."""
+        rad; return J (the live array). Pixels whose flow is not finite, or has a component
+        longer than the image diagonal, keep their J and p."""
         flow, dq = self._check(flow, dq)
         mode = _MODES[self.transport]
         n = self.height * self.width
@@ -184,6 +187,8 @@ class DenseJacobianEstimator:
                 f"state of shapes J {J.shape}, p {p.shape} does not fit this estimator "
                 f"(J {self.J.shape}, p {self.p.shape})"
             )
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(p))) or p.min() < 0 or p.max() > self.p_max:
+            raise ValueError(f"state must be finite with 0 <= p <= p_max ({self.p_max})")
         self.J[...] = J
         self.p[...] = p
         self.frames = int(state.get("frames", 0))

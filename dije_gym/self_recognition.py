@@ -8,11 +8,13 @@ are normalised to sum to 1 ("normalised to 1"); centres above e_thresh = 0.2 are
 Algorithm 2 (``SelfRecognizer.assign``): every pixel takes its nearest centre; self where
 that centre is a self centre.
 
-A cluster of consistently near-zero J (the still background) scores Consistency ~ 0, and
-one whose J jumps between runs (external motion, which does not correlate with dq) scores
-low, so both fall below the threshold. Algorithm 1 runs every ``kmeans_every`` frames, in the
-caller's thread by default (deterministic under a seed) or in a background thread as the
-paper did (``background=True``: labels then use whichever clustering finished last).
+A cluster of consistently near-zero J (the still background) scores Consistency ~ 0 and
+decays run after run; one whose J jumps between runs (external motion, which does not
+correlate with dq) scores Consistency ~ 1 when dist ~ |centre|, so it keeps the evaluation it
+inherits unless it jumps further: the paper's rule penalises jumps only mildly. Algorithm 1
+runs every ``kmeans_every`` frames, in the caller's thread by default (deterministic under a
+seed) or in a background thread as the paper did (``background=True``: labels then use
+whichever clustering finished last).
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ def nearest(data: np.ndarray, centres: np.ndarray) -> np.ndarray:
 def update_evaluations(centres: np.ndarray, previous: np.ndarray, evaluations: np.ndarray) -> np.ndarray:
     """Algorithm 1's evaluation step: each centre inherits the evaluation of the closest
     previous centre, times 0.1 (Consistency - 1) + 1 with Consistency = 1 / sqrt(dist /
-    |centre| + 0.1); the results are normalised to sum to 1. A zero centre scores 0."""
+    |centre| + 0.1); the results are normalised to sum to 1. A zero centre has Consistency
+    0: its evaluation decays by 0.9 each run relative to its neighbours'."""
     dists = np.linalg.norm(centres[:, None, :] - previous[None, :, :], axis=2)
     closest = np.argmin(dists, axis=1)
     dist = dists[np.arange(len(centres)), closest]

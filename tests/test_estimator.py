@@ -39,15 +39,18 @@ def assert_matches_reference(est, J0, p0, flow, dq):
     np.testing.assert_allclose(est.p, p_ref, rtol=0, atol=1e-5 * np.abs(p_ref).max())
 
 
+@pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("transport", TRANSPORTS)
 @pytest.mark.parametrize("transport_p", [True, False])
-def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p):
-    rng = np.random.default_rng(1)
+def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p, seed):
+    rng = np.random.default_rng(seed)
     height, width, nj = 48, 64, 3
     est = DenseJacobianEstimator(height, width, nj, transport=transport, transport_p=transport_p)
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
-    dq = rng.normal(0, 0.02, nj).astype(np.float32)
+    # Flow of a few px that varies by < 1 px/px: where the fixed-point iteration contracts (in
+    # a non-contracting one rounding differences grow, and neither result is the warp).
+    dq = rng.normal(0, 0.004 if transport == "fixed_point" else 0.02, nj).astype(np.float32)
     flow = (J0 @ dq + rng.normal(0, 0.5, (height, width, 2))).astype(np.float32)
     flow[3, 4] = np.nan  # skipped
     flow[10, 10, 1] = 1e6  # longer than the diagonal: skipped
@@ -198,6 +201,8 @@ def test_state_save_load_roundtrip(tmp_path):
     np.testing.assert_array_equal(other.step(flow, dq), est.step(flow, dq))
     with pytest.raises(ValueError, match="does not fit"):
         DenseJacobianEstimator(6, 9, 2).load_state_dict(est.state_dict())
+    with pytest.raises(ValueError, match="p_max"):
+        other.load_state_dict({**est.state_dict(), "p": np.full_like(est.p, 2 * est.p_max)})
     est.reset()
     assert not est.J.any() and np.all(est.p == est.p0)
 

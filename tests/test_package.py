@@ -99,6 +99,16 @@ def test_bad_gl_backend_names_the_fix(tmp_path):
     assert "not a backend MuJoCo knows" in out.stderr and "apt-get install" in out.stderr
 
 
+def test_dije_core_is_reachable_from_the_package():
+    import dije_gym
+
+    est = dije_gym.DenseJacobianEstimator(height=4, width=6, n_joints=2)
+    assert est.J.shape == (4, 6, 2, 2)
+    assert dije_gym.SelfRecognizer and dije_gym.make_flow("dis").name == "dis"
+    with pytest.raises(AttributeError):
+        dije_gym.NoSuchThing  # noqa: B018
+
+
 def test_cli_help_lists_demo():
     out = subprocess.run(
         [sys.executable, "-m", "dije_gym", "--help"], capture_output=True, text=True, check=True
