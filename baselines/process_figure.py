@@ -17,15 +17,16 @@ def cluster_map(J: np.ndarray, recognizer: SelfRecognizer) -> np.ndarray:
     """Each pixel coloured by its nearest k-means centre: shades of red, self clusters bright."""
     height, width = J.shape[:2]
     out = np.zeros((height, width, 3), np.uint8)
-    if recognizer.centres is None:
+    centres, evaluations, self_clusters = recognizer.snapshot()
+    if centres is None:
         return out
-    index = nearest(J.reshape(height * width, -1), recognizer.centres).reshape(height, width)
-    order = np.argsort(recognizer.evaluations)
+    index = nearest(J.reshape(height * width, -1), centres).reshape(height, width)
+    order = np.argsort(evaluations)
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     shade = (40 + 160 * rank / max(len(order) - 1, 1)).astype(np.uint8)
     out[..., 0] = shade[index]
-    self_pixels = recognizer.self_clusters[index]
+    self_pixels = self_clusters[index]
     out[self_pixels] = (255, 220, 220)
     return out
 
@@ -33,7 +34,8 @@ def cluster_map(J: np.ndarray, recognizer: SelfRecognizer) -> np.ndarray:
 def process_frame(
     image: np.ndarray, flow: np.ndarray, J: np.ndarray, recognizer: SelfRecognizer, label: np.ndarray
 ) -> np.ndarray:
-    """One frame of the figure: 2 rows of 4 panels (camera size each)."""
+    """One frame of the figure: the label, flow and cluster panels over one panel per joint
+    (camera size each; rows padded to the longer one)."""
     overlay = image.copy()
     overlay[label.astype(bool)] = (0.5 * overlay[label.astype(bool)] + (127, 0, 0)).astype(np.uint8)
     top = [

@@ -140,11 +140,16 @@ class SelfRecognizer:
             self.evaluations = new_evals
             self.self_clusters = new_evals > self.e_thresh
 
+    def snapshot(self) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+        """(centres, evaluations, self_clusters) of one clustering, even while a background
+        run replaces them."""
+        with self._lock:
+            return self.centres, self.evaluations, self.self_clusters
+
     # -- Algorithm 2 -----------------------------------------------------------------------
     def assign(self, J: np.ndarray) -> np.ndarray:
         """Algorithm 2: (H, W) uint8 self label (1 = self) from the latest clustering."""
-        with self._lock:
-            centres, self_clusters = self.centres, self.self_clusters
+        centres, _, self_clusters = self.snapshot()
         height, width = J.shape[:2]
         if centres is None:
             return np.zeros((height, width), np.uint8)
