@@ -43,23 +43,7 @@ class PinholeCamera:
         f = self.focal
         return np.stack([(u - cu) * depth / f, -(v - cv) * depth / f, -depth], axis=-1)
 
-    def projection_derivative(self, points_cam: np.ndarray) -> np.ndarray:
-        """d(u, v)/d(X, Y, Z) at camera-frame points (..., 3): (..., 2, 3)."""
-        x, y, z_axis = points_cam[..., 0], points_cam[..., 1], points_cam[..., 2]
-        depth = -z_axis
-        f = self.focal
-        out = np.zeros(points_cam.shape[:-1] + (2, 3), dtype=points_cam.dtype)
-        out[..., 0, 0] = f / depth
-        out[..., 0, 2] = f * x / depth**2
-        out[..., 1, 1] = -f / depth
-        out[..., 1, 2] = -f * y / depth**2
-        return out
-
 
 def world_to_camera(points: np.ndarray, cam_pos: np.ndarray, cam_mat: np.ndarray) -> np.ndarray:
     """World points (..., 3) -> camera frame; ``cam_mat`` holds the camera axes as columns."""
     return (points - cam_pos) @ cam_mat
-
-
-def camera_to_world(points_cam: np.ndarray, cam_pos: np.ndarray, cam_mat: np.ndarray) -> np.ndarray:
-    return points_cam @ cam_mat.T + cam_pos

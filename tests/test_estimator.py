@@ -211,3 +211,13 @@ def test_reference_bilinear_interpolates_exactly():
     field = np.arange(12, dtype=float).reshape(3, 4, 1)
     out = bilinear(field, np.array([1.5, -1.0, 3.0]), np.array([0.5, 0.0, 2.0]), outside=-7.0)
     np.testing.assert_allclose(out[:, 0], [(1 + 2 + 5 + 6) / 4, -7.0, 11.0])
+
+
+def test_predict_flow_is_j_times_dq():
+    rng = np.random.default_rng(0)
+    est = DenseJacobianEstimator(6, 8, 3)
+    est.J[...] = rng.normal(0, 100, est.J.shape)
+    dq = rng.normal(0, 0.01, 3).astype(np.float32)
+    np.testing.assert_allclose(est.predict_flow(dq), est.J @ dq, rtol=1e-5, atol=1e-4)
+    with pytest.raises(ValueError, match="dq must have shape"):
+        est.predict_flow(np.zeros(2))
