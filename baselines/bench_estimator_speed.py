@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from dije_gym.estimator import DenseJacobianEstimator
+from dije_gym.estimator import TRANSPORTS, DenseJacobianEstimator
 from dije_gym.estimator_reference import reference_step
 from dije_gym.self_recognition import SelfRecognizer
 
@@ -58,6 +58,7 @@ def _time_config(rng, width: int, height: int, nj: int, transport: str, repeats:
     fast_ms = _median_ms(fast, repeats) - _median_ms(restore, repeats)
     ref_ms = _median_ms(reference, reference_repeats)
     return {
+        "transport": transport,
         "size": f"{width}x{height}",
         "nj": nj,
         "fast_ms": fast_ms,
@@ -80,6 +81,16 @@ def bench_estimator_speed(
     ]
 
 
+def bench_transports(repeats: int = 30, reference_repeats: int = 3) -> list[dict]:
+    """One row per transport mode at 320x240, Nj = 4 (the issue's reference configuration)."""
+    cv2.setNumThreads(1)
+    rng = np.random.default_rng(0)
+    return [
+        _time_config(rng, 320, 240, 4, t, repeats, reference_repeats)
+        for t in tqdm(TRANSPORTS, desc="transports at 320x240", unit="mode")
+    ]
+
+
 def bench_assignment(repeats: int = 30) -> dict:
     """Algorithm 2 at 320x240, Nj = 4, five centres."""
     rng = np.random.default_rng(0)
@@ -91,6 +102,15 @@ def bench_assignment(repeats: int = 30) -> dict:
         "assign_ms": _median_ms(lambda: rec.assign(J), repeats),
         "cluster_ms": _median_ms(lambda: rec.cluster(J), 5),
     }
+
+
+def format_transports(rows: list[dict]) -> str:
+    lines = ["| transport (320x240, Nj = 4) | DIJE step ms | numpy reference ms | speed-up |", "|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['transport']} | {r['fast_ms']:.2f} | {r['reference_ms']:.0f} | {r['speedup']:.0f}x |"
+        )
+    return "\n".join(lines)
 
 
 def format_rows(rows: list[dict], assignment: dict) -> str:

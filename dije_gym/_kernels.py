@@ -45,6 +45,16 @@ def _sample2(field, width, height, x, y):
     y0 = int(np.floor(y))
     fx = x - x0
     fy = y - y0
+    if 0 <= x0 and x0 + 1 < width and 0 <= y0 and y0 + 1 < height:  # inside: no per-corner tests
+        b00 = y0 * width + x0
+        b10 = b00 + width
+        w00 = (1.0 - fx) * (1.0 - fy)
+        w01 = fx * (1.0 - fy)
+        w10 = (1.0 - fx) * fy
+        w11 = fx * fy
+        a = w00 * field[b00, 0] + w01 * field[b00 + 1, 0] + w10 * field[b10, 0] + w11 * field[b10 + 1, 0]
+        b = w00 * field[b00, 1] + w01 * field[b00 + 1, 1] + w10 * field[b10, 1] + w11 * field[b10 + 1, 1]
+        return a, b
     a = 0.0
     b = 0.0
     for dy in range(2):

@@ -93,7 +93,9 @@ def main(argv: list[str] | None = None) -> int:
         from dije_gym.baselines.bench_estimator_speed import (
             bench_assignment,
             bench_estimator_speed,
+            bench_transports,
             format_rows,
+            format_transports,
         )
 
         if hasattr(os, "sched_setaffinity"):
@@ -101,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = bench_estimator_speed(args.transport, args.repeats)
         print(f"machine: {_machine()}; pinned to one core; transport={args.transport}")
         print(format_rows(rows, bench_assignment(args.repeats)))
+        print()
+        print(format_transports(bench_transports(args.repeats)))
     elif args.command == "bench" and args.bench == "estimator":
         from pathlib import Path
 
