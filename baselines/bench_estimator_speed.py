@@ -105,7 +105,10 @@ def bench_assignment(repeats: int = 30) -> dict:
 
 
 def format_transports(rows: list[dict]) -> str:
-    lines = ["| transport (320x240, Nj = 4) | DIJE step ms | numpy reference ms | speed-up |", "|---|---|---|---|"]
+    lines = [
+        "| transport (320x240, Nj = 4) | DIJE step ms | numpy reference ms | speed-up |",
+        "|---|---|---|---|",
+    ]
     for r in rows:
         lines.append(
             f"| {r['transport']} | {r['fast_ms']:.2f} | {r['reference_ms']:.0f} | {r['speedup']:.0f}x |"
