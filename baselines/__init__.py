@@ -5,5 +5,15 @@ Every controller has ``reset()`` and ``act(obs) -> action``.
 
 from dije_gym.baselines.babble import MotorBabbling
 from dije_gym.baselines.random_policy import RandomPolicy
+from dije_gym.baselines.servo import DIJEServo, ImageJacobianServo, OracleServo
+from dije_gym.baselines.sparse import BroydenServo, SparseKalmanServo
 
-__all__ = ["MotorBabbling", "RandomPolicy"]
+__all__ = [
+    "BroydenServo",
+    "DIJEServo",
+    "ImageJacobianServo",
+    "MotorBabbling",
+    "OracleServo",
+    "RandomPolicy",
+    "SparseKalmanServo",
+]

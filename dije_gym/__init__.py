@@ -28,6 +28,7 @@ if "DIJE/Reach-v0" not in registry:
     )
 
 _LAZY = {
+    "DIJEWrapper": "dije_gym.wrapper",
     "DenseJacobianEstimator": "dije_gym.estimator",
     "SelfRecognizer": "dije_gym.self_recognition",
     "make_flow": "dije_gym.flow",
@@ -44,6 +45,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "DIJEWrapper",
     "DenseJacobianEstimator",
     "SelfRecognizer",
     "make_flow",

@@ -6,6 +6,7 @@ import argparse
 import os
 import platform
 import sys
+from pathlib import Path
 
 
 def _positive_int(text: str) -> int:
@@ -72,6 +73,15 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--r", type=_positive_float, default=None, help="estimator r, px^2")
     est.add_argument("--p0", type=_positive_float, default=None, help="estimator p0, (px/rad)^2")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
+    servo = bench_sub.add_parser("servo", help="servo controllers x distractors on Reach: success, tracking")
+    servo.add_argument("--controllers", default="dije,oracle,broyden,sparse_kf,random")
+    servo.add_argument("--distractors", default="none,walk,chair")
+    servo.add_argument("--seeds", type=_positive_int, default=10)
+    servo.add_argument("--flow", default="dis", help="flow backend of DIJEWrapper (default: dis)")
+    servo.add_argument("--frames", type=_positive_int, default=600)
+    servo.add_argument("--workers", type=_positive_int, default=2)
+    servo.add_argument("--out", default="outputs/bench_servo")
+    servo.add_argument("--no-video", action="store_true", help="skip the recorded DIJE episode")
     return parser
 
 
@@ -106,8 +116,6 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print(format_transports(bench_transports(args.repeats)))
     elif args.command == "bench" and args.bench == "estimator":
-        from pathlib import Path
-
         from dije_gym.baselines.bench_estimator import (
             bench_estimator,
             format_summary,
@@ -137,6 +145,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling; {params}")
         print(table)
         print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
+    elif args.command == "bench" and args.bench == "servo":
+        from dije_gym.baselines.bench_servo import bench_servo, format_summary, record_servo, summarize
+
+        results = bench_servo(
+            tuple(args.controllers.split(",")),
+            tuple(args.distractors.split(",")),
+            args.seeds,
+            args.flow,
+            args.workers,
+            args.out,
+            args.frames,
+        )
+        table = format_summary(summarize(results))
+        (Path(args.out) / "summary.md").write_text(table + "\n")
+        print(f"machine: {_machine()}; {args.seeds} seeds, {args.frames} frames, flow={args.flow}")
+        print(table)
+        if not args.no_video:
+            video = record_servo(args.out, flow=args.flow)
+            print(f"wrote {video}.mp4, {video}.png")
     return 0
 
 

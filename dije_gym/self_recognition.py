@@ -114,8 +114,11 @@ class SelfRecognizer:
         self._thread: threading.Thread | None = None
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the clusters; ``seed`` replaces the k-means seed given at construction."""
         self.join()
+        if seed is not None:
+            self._seed = seed
         self.rng = np.random.default_rng(self._seed)
         self.centres: np.ndarray | None = None
         self.evaluations = np.full(self.n_clusters, 1.0 / self.n_clusters)

@@ -17,9 +17,11 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from dije_gym.camera import world_to_camera
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
 from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
 from dije_gym.validation import check_count, check_number, is_int
 from dije_gym.viz import draw_markers
 
@@ -35,6 +37,9 @@ MAX_JOINT_DELTA = 1.0
 # large armature on the held dofs (kg m^2) locks them, and keeps implicitfast stable where a
 # stiffer servo would not be.
 HELD_ARMATURE = 1e3
+# Geom groups the camera renders (MuJoCo's default visual flags: 0, 1, 2; collision geoms
+# are in group 3), for the ray that finds the surface seen at the self site's pixel.
+RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)
 
 
 def _check_size(name: str, value: Any) -> int:
@@ -203,6 +208,47 @@ class ServoEnv(gym.Env, EzPickle):
         self._scratch = mujoco.MjData(self.model)
 
     # -- geometry --------------------------------------------------------------------------
+    def _attach_self_point(self, site: str) -> None:
+        """Fix the self point to the body surface the camera sees at the site's pixel.
+
+        A user marks a point by clicking on the image, that is on the visible surface, and an
+        image-based tracker follows that surface point (on whichever robot or tool body shows
+        there: at the wrist site it is the forearm); the site itself lies inside the limb and
+        moves differently in the image (by ~1 px a frame when the forearm turns about its
+        axis). Where the ray to the site meets no robot or tool body, the site is used.
+        """
+        data, model = self.data, self.model
+        site_id = model.site(site).id
+        body = int(model.site_bodyid[site_id])
+        point = data.site_xpos[site_id].copy()
+        cam_pos = data.cam_xpos[self.physics.camera_id]
+        geom = np.zeros(1, np.int32)
+        head = int(model.cam_bodyid[self.physics.camera_id])
+        x = mujoco.mj_ray(model, data, cam_pos, point - cam_pos, RENDERED_GROUPS, 1, head, geom)
+        hit = int(model.geom_bodyid[geom[0]]) if x >= 0 else -1
+        if hit >= 0 and self.physics.body_labels[hit] in (LABEL_ROBOT, LABEL_TOOL):
+            body, point = hit, cam_pos + x * (point - cam_pos)
+        self._self_body = body
+        self._self_local = data.xmat[body].reshape(3, 3).T @ (point - data.xpos[body])
+
+    def self_point_world(self, data: mujoco.MjData | None = None) -> np.ndarray:
+        """World position (3,) m of the tracked point (see ``_attach_self_point``)."""
+        data = self.data if data is None else data
+        b = self._self_body
+        return data.xpos[b] + data.xmat[b].reshape(3, 3) @ self._self_local
+
+    def self_point_pixel(self, data: mujoco.MjData | None = None) -> np.ndarray:
+        """Pixel (u, v) of the tracked point (float64): the privileged p_self."""
+        data = self.data if data is None else data
+        uv, _ = self._gt.project_world(self.self_point_world(data), data)
+        return uv
+
+    def self_point_jacobian(self) -> np.ndarray:
+        """Exact image Jacobian (2, Nj) px/rad of the tracked point (the oracle's J)."""
+        cam_pos, mat = self._gt.camera_pose(self.data)
+        point_cam = world_to_camera(self.self_point_world()[None], cam_pos, mat)
+        return self._gt.jacobian(self.data, point_cam, np.array([self._self_body]), self._dof_idx)[0]
+
     def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
         """Pixel (u, v) of a site in the head camera (float64)."""
         data = self.data if data is None else data
@@ -224,7 +270,7 @@ class ServoEnv(gym.Env, EzPickle):
             scratch.qpos[self._qpos_idx] = self.np_random.uniform(lo, hi)
             mujoco.mj_kinematics(self.model, scratch)
             mujoco.mj_camlight(self.model, scratch)
-            uv = self.project_site(self.self_site, scratch)
+            uv = self.self_point_pixel(scratch)
             if self._in_margin(uv):
                 return uv.astype(np.float32)
         raise RuntimeError(
@@ -250,10 +296,11 @@ class ServoEnv(gym.Env, EzPickle):
         physics.forward()
         self._frame = 0
         self.self_site = self._initial_self_site
+        self._attach_self_point(self.self_site)
         self._prev_poses = FramePoses.capture(self.data)
         self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
         self._joint_delta = np.zeros(len(self.active_joints))
-        self._self_point = self.project_site(self.self_site).astype(np.float32)
+        self._self_point = self.self_point_pixel().astype(np.float32)
         self._target = self._sample_target() if target is None else target
         self._success_count = 0
         self._depth_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -307,7 +354,8 @@ class ServoEnv(gym.Env, EzPickle):
 
         if self.redefine_self_at is not None and self._frame == self.redefine_self_at:
             self.self_site = self.redefine_self_site
-            self._self_point = self.project_site(self.self_site).astype(np.float32)
+            self._attach_self_point(self.self_site)
+            self._self_point = self.self_point_pixel().astype(np.float32)
         if self.retarget_every is not None and self._frame % self.retarget_every == 0:
             self._target = self._sample_target()
             self._success_count = 0
@@ -321,7 +369,7 @@ class ServoEnv(gym.Env, EzPickle):
         return self._obs(), reward, False, False, info
 
     def _distance(self) -> float:
-        return float(np.linalg.norm(self.project_site(self.self_site) - self._target))
+        return float(np.linalg.norm(self.self_point_pixel() - self._target))
 
     def _obs(self) -> dict[str, np.ndarray]:
         space = self.observation_space
@@ -339,7 +387,7 @@ class ServoEnv(gym.Env, EzPickle):
     def _info(self, distance: float) -> dict[str, Any]:
         within = distance <= self.success_px
         success = self._success_count >= self.success_frames
-        p_self = self.project_site(self.self_site)
+        p_self = self.self_point_pixel()
         return {
             "p_self": p_self.astype(np.float32),
             "p_target": self._target.copy(),
@@ -391,7 +439,7 @@ class ServoEnv(gym.Env, EzPickle):
         self._check_open()
         if self.render_mode is None or self._image is None:
             return None
-        return draw_markers(self._image, self.project_site(self.self_site), self._target)
+        return draw_markers(self._image, self.self_point_pixel(), self._target)
 
     def close(self) -> None:
         if not self._closed:

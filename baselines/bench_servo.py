@@ -1,0 +1,242 @@
+"""``dije-gym bench servo``: the controllers side by side on the servo tasks.
+
+Each episode is ``frames`` long (600 = 20 s) with a new target every ``retarget_every``
+frames (200) and, at frame ``redefine_at`` (400), p_self redefined from the wrist to the elbow
+(with a new target for it: the paper's second click). Every controller runs on the same
+wrapped env (``DIJEWrapper``, DIS flow by default), so the privileged ones see the same
+scene; the learning ones start from J = 0 in every episode. Per episode:
+
+- success on the first target (``info["success"]``: 10 frames within success_px) and the
+  frame of the first success (from reset, so it includes the exploration);
+- per target segment: reached or not, and the pixel error at its last frame;
+- frames from the redefinition until p_self is first within success_px;
+- the tracker's error: median |p_self_est - p_self| over the frames p_self is in view.
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+CONTROLLERS = ("dije", "oracle", "broyden", "sparse_kf", "random")
+DISTRACTORS = ("none", "walk", "chair")
+
+
+def make_controller(name: str, env, seed: int, **kwargs):
+    from dije_gym import baselines
+
+    classes = {
+        "dije": baselines.DIJEServo,
+        "oracle": baselines.OracleServo,
+        "broyden": baselines.BroydenServo,
+        "sparse_kf": baselines.SparseKalmanServo,
+        "random": baselines.RandomPolicy,
+    }
+    if name not in classes:
+        raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+    return classes[name](env, seed=seed, **kwargs)
+
+
+def run_servo_episode(
+    controller: str,
+    distractor: str,
+    seed: int,
+    task: str = "DIJE/Reach-v0",
+    flow: str = "dis",
+    frames: int = 600,
+    retarget_every: int = 200,
+    redefine_at: int | None = 400,
+    record: Path | None = None,
+    controller_kwargs: dict | None = None,
+) -> dict:
+    """One episode; with ``record`` also an MP4 (+ at p_self_est, x at p_target) and traces."""
+    import cv2
+    import gymnasium as gym
+
+    import dije_gym
+    from dije_gym.viz import caption, draw_markers, overlay_labels
+
+    cv2.setNumThreads(1)
+    env = dije_gym.DIJEWrapper(
+        gym.make(
+            task,
+            distractor=distractor,
+            retarget_every=retarget_every,
+            redefine_self_at=redefine_at,
+            max_episode_steps=None,
+        ),
+        flow=flow,
+    )
+    policy = make_controller(controller, env, seed, **(controller_kwargs or {}))
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    first_success, back, reached = None, None, False
+    segments, track_error, trace = [], [], []
+    writer = None
+    if record is not None:
+        import imageio.v2 as imageio
+
+        writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
+    for k in range(1, frames + 1):
+        action = policy.act(obs)
+        before_retarget = info
+        obs, _, _, _, info = env.step(action)
+        if k % retarget_every == 0:  # the target just moved: close the segment on the frame before
+            segments.append({"reached": reached, "final_px": before_retarget["distance_px"]})
+            reached = False
+        reached = reached or info["success"]
+        if info["success"] and first_success is None:
+            first_success = k
+        if redefine_at is not None and k >= redefine_at and back is None and info["within_success_px"]:
+            back = k - redefine_at
+        if info["self_in_view"]:
+            track_error.append(float(np.linalg.norm(obs["p_self_est"] - info["p_self"])))
+        trace.append([k, *info["p_self"], *obs["p_self_est"], *info["p_target"]])
+        if writer is not None:
+            frame = overlay_labels(obs["image"], obs["self_label"], alpha=0.35)
+            frame = draw_markers(frame, obs["p_self_est"], obs["target"])
+            phase = "exploring" if getattr(policy, "exploring", False) else "servo"
+            text = f"{controller} {distractor}  frame {k}  {phase}  error {info['distance_px']:.0f} px"
+            writer.append_data(caption(frame, text))
+    if k % retarget_every != 0:
+        segments.append({"reached": reached, "final_px": info["distance_px"]})
+    if writer is not None:
+        writer.close()
+    env.close()
+    return {
+        "controller": controller,
+        "distractor": distractor,
+        "seed": seed,
+        "task": task,
+        "first_success": first_success,
+        "segments": segments,
+        "back_after_redefine": back,
+        "track_error_px": float(np.median(track_error)) if track_error else float("nan"),
+        "trace": trace if record is not None else None,
+    }
+
+
+def _job(kwargs):
+    return run_servo_episode(**kwargs)
+
+
+def bench_servo(
+    controllers: tuple[str, ...] = CONTROLLERS,
+    distractors: tuple[str, ...] = DISTRACTORS,
+    seeds: int = 10,
+    flow: str = "dis",
+    workers: int = 2,
+    out_dir: str | Path = "outputs/bench_servo",
+    frames: int = 600,
+) -> list[dict]:
+    """All controllers x distractors x seeds in parallel processes; results.json in out_dir."""
+    for name in controllers:
+        if name not in CONTROLLERS:
+            raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        {"controller": c, "distractor": d, "seed": s, "flow": flow, "frames": frames}
+        for c in controllers
+        for d in distractors
+        for s in range(seeds)
+    ]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = list(tqdm(pool.map(_job, jobs), total=len(jobs), desc="bench servo", unit="episode"))
+    (out / "results.json").write_text(json.dumps(results))
+    return results
+
+
+def summarize(results: list[dict]) -> list[dict]:
+    rows = []
+    for c in dict.fromkeys(r["controller"] for r in results):
+        for d in dict.fromkeys(r["distractor"] for r in results):
+            runs = [r for r in results if r["controller"] == c and r["distractor"] == d]
+            if not runs:
+                continue
+            firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
+            first_target = [r["segments"][0]["reached"] for r in runs]
+            segments = [s for r in runs for s in r["segments"]]
+            backs = [r["back_after_redefine"] for r in runs]
+            backs_ok = [b for b in backs if b is not None]
+            rows.append(
+                {
+                    "controller": c,
+                    "distractor": d,
+                    "seeds": len(runs),
+                    "success_rate": float(np.mean(first_target)),
+                    "median_first_success": float(np.median(firsts)) if firsts else float("nan"),
+                    "targets_reached": float(np.mean([s["reached"] for s in segments])),
+                    "final_px": float(np.median([s["final_px"] for s in segments])),
+                    "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
+                    "back_rate": float(np.mean([b is not None for b in backs])),
+                    "median_back": float(np.median(backs_ok)) if backs_ok else float("nan"),
+                }
+            )
+    return rows
+
+
+def _cell(value: float, fmt: str) -> str:
+    return "-" if np.isnan(value) else format(value, fmt)
+
+
+def format_summary(rows: list[dict]) -> str:
+    lines = [
+        "| controller | distractor | seeds | first target reached | median frames to first success | "
+        "targets reached | median final error px | median tracking error px | "
+        "back within success_px after redefinition | median frames back |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['controller']} | {r['distractor']} | {r['seeds']} | {r['success_rate']:.0%} | "
+            f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
+            f"{r['final_px']:.1f} | {_cell(r['track_px'], '.1f')} | {r['back_rate']:.0%} | "
+            f"{_cell(r['median_back'], '.0f')} |"
+        )
+    return "\n".join(lines)
+
+
+def plot_trace(
+    result: dict, path: str | Path, retarget_every: int = 200, redefine_at: int | None = 400
+) -> None:
+    """p_self (true and tracked) and p_target against time, u and v: the paper's result plot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(result["trace"], float)
+    seconds = t[:, 0] / 30.0
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ax, i, name in ((axes[0], 0, "u"), (axes[1], 1, "v")):
+        ax.plot(seconds, t[:, 1 + i], "r-", label="p_self (true)")
+        ax.plot(seconds, t[:, 3 + i], "m--", label="p_self_est (tracked)")
+        ax.plot(seconds, t[:, 5 + i], "g-", label="p_target")
+        for f in range(retarget_every, int(t[-1, 0]) + 1, retarget_every):
+            ax.axvline(f / 30.0, color="k", alpha=0.2)
+        if redefine_at is not None:
+            ax.axvline(redefine_at / 30.0, color="b", alpha=0.4, ls=":", label="p_self redefined")
+        ax.set_ylabel(f"{name} (px)")
+        ax.grid(alpha=0.3)
+    title = f"{result['controller']} servo, {result['distractor']} distractor, seed {result['seed']}"
+    axes[0].set_title(title)
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=7, ncol=4)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def record_servo(
+    out_dir: str | Path, controller: str = "dije", distractor: str = "walk", seed: int = 0, flow: str = "dis"
+) -> Path:
+    """One recorded episode: MP4 and the p_self vs p_target plot (PNG)."""
+    path = Path(out_dir) / f"servo_{controller}_{distractor}"
+    result = run_servo_episode(controller, distractor, seed, flow=flow, record=path)
+    plot_trace(result, path.with_suffix(".png"))
+    return path

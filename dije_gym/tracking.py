@@ -1,0 +1,121 @@
+"""``SelfPointTracker``: follows the user's self point (p_self) from frame to frame.
+
+Adding the observed flow at the point each frame drifts away for good as soon as the flow
+there is wrong once: a person passing in front, a limb moving faster than the flow method
+can match, the image border (the feasibility prototype lost the wrist by > 200 px in 2 of 3
+episodes that way). Adding only the predicted flow J dq drifts with J's error instead. The
+tracker fuses the two as a one-step Kalman filter on the displacement s of the point:
+
+- prediction: s_pred = J(p) dq, with variance S = sum_j P_j(p) dq_j^2 + (rel_std |s_pred|)^2
+  (px^2), where P is the estimator's variance p at the point: large while J is unknown. The
+  second term is there because P alone is overconfident: the filter's p falls to ~1 px^2
+  within ten frames of motion while J is still off by tens of percent (the measured median
+  J error is 0.2-0.4), and a gate on P alone then rejects the true motion;
+- measurement: s_obs solves s = flow(p + s) (the flow is defined at the current frame's
+  pixels, so the point's new position is where the flow points back to it), iterated from
+  s_pred; rejected when not finite, when the iteration does not settle within
+  ``consistency_px`` (a forward-backward check in the backward flow: flow at p + s must
+  lead back to p), or when it lies beyond ``gate`` standard deviations of the prediction
+  (an innovation gate: the person's motion is not what the robot's joints predict);
+- fusion: s = s_pred + S / (S + obs_var) (s_obs - s_pred).
+
+While the robot stands still S = 0 and the point stays put, whatever moves in front of it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dije_gym.validation import check_count, check_number
+
+
+def sample(field: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Bilinear sample of ``field`` (H, W, ...) at the pixel (u, v); the nearest border pixel's
+    neighbourhood outside (a point may sit on or just off the border)."""
+    height, width = field.shape[:2]
+    u = min(max(float(point[0]), 0.0), width - 1.0)
+    v = min(max(float(point[1]), 0.0), height - 1.0)
+    u0, v0 = min(int(u), max(width - 2, 0)), min(int(v), max(height - 2, 0))
+    fu, fv = u - u0, v - v0
+    u1, v1 = min(u0 + 1, width - 1), min(v0 + 1, height - 1)
+    top = (1 - fu) * field[v0, u0].astype(np.float64) + fu * field[v0, u1]
+    bottom = (1 - fu) * field[v1, u0].astype(np.float64) + fu * field[v1, u1]
+    return (1 - fv) * top + fv * bottom
+
+
+class SelfPointTracker:
+    """Tracks one image point of the robot body with flow and the dense Jacobian.
+
+    Args:
+        width, height: image size, px.
+        gate: innovation gate, in standard deviations of the predicted displacement.
+        rel_std: relative standard deviation of the predicted displacement J dq beyond what
+            the estimator's variance says (J's relative error).
+        obs_var: variance of the observed flow at the point, px^2.
+        consistency_px: largest residual |flow(p + s) - s| of an accepted measurement, px.
+        iterations: fixed-point iterations for s_obs.
+    """
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        gate: float = 3.0,
+        rel_std: float = 0.3,
+        obs_var: float = 0.05,
+        consistency_px: float = 0.5,
+        iterations: int = 5,
+    ) -> None:
+        self.width = check_count("width", width, "pixels")
+        self.height = check_count("height", height, "pixels")
+        self.gate = check_number("gate", gate, "standard deviations")
+        self.rel_std = check_number("rel_std", rel_std, "relative", allow_low=True)
+        self.obs_var = check_number("obs_var", obs_var, "px^2")
+        self.consistency_px = check_number("consistency_px", consistency_px, "px")
+        self.iterations = check_count("iterations", iterations, "iterations")
+        self.point = np.zeros(2)
+        self.accepted = False
+
+    def reset(self, point) -> None:
+        """Start at the pixel (u, v) the user gave."""
+        point = np.asarray(point, np.float64)
+        if point.shape != (2,) or not np.all(np.isfinite(point)):
+            raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
+        self.point = point.copy()
+        self.accepted = False
+
+    def predict(self, J: np.ndarray, p: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, float]:
+        """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
+        estimator's variance p (H, W, Nj) of the frame before, at the current point."""
+        dq = np.asarray(dq, np.float64)
+        s_pred = sample(J, self.point) @ dq
+        variance = float(sample(p, self.point) @ (dq * dq)) + (self.rel_std**2) * float(s_pred @ s_pred)
+        return s_pred, variance
+
+    def update(self, flow: np.ndarray, s_pred: np.ndarray, variance: float) -> np.ndarray:
+        """Advance one frame with the measured flow (H, W, 2) px; returns the new point."""
+        s_obs = self._measure(flow, s_pred)
+        if s_obs is not None:
+            d2 = float(np.sum((s_obs - s_pred) ** 2))
+            if d2 > self.gate**2 * (variance + self.obs_var):  # not what the joints explain
+                s_obs = None
+        self.accepted = s_obs is not None
+        if s_obs is None:
+            s = s_pred
+        else:
+            s = s_pred + variance / (variance + self.obs_var) * (s_obs - s_pred)
+        self.point = self.point + s
+        return self.point.copy()
+
+    def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
+        s = np.asarray(s_pred, np.float64)
+        for _ in range(self.iterations):
+            s = sample(flow, self.point + s)
+            if not np.all(np.isfinite(s)):
+                return None
+        target = self.point + s
+        if not (0 <= target[0] <= self.width - 1 and 0 <= target[1] <= self.height - 1):
+            return None  # the point left the view: no flow measures it
+        if np.linalg.norm(sample(flow, target) - s) > self.consistency_px:
+            return None
+        return s

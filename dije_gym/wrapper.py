@@ -1,0 +1,192 @@
+"""``DIJEWrapper``: the DIJE features as observations of any DIJE task.
+
+Each step it computes the flow between the previous and the current camera frame, advances
+the dense Jacobian estimator with that flow and the measured joint displacement, labels the
+self pixels (Algorithms 1 and 2) and tracks the user's self point (``SelfPointTracker``).
+Everything it adds is computed from what the task observes (image, joint_delta,
+self_point): nothing privileged, so a real robot could run the same code.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from dije_gym.estimator import DenseJacobianEstimator
+from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.self_recognition import SelfRecognizer
+from dije_gym.tracking import SelfPointTracker, sample
+from dije_gym.validation import check_count
+
+REQUIRED_KEYS = ("image", "joint_delta", "self_point")
+RESET_OPTIONS = ("keep_estimate",)
+
+
+def _build(cls, name: str, kwargs: dict | None, **fixed):
+    """``cls(**fixed, **kwargs)`` with unknown keyword names reported as ValueError."""
+    try:
+        return cls(**fixed, **(kwargs or {}))
+    except TypeError as err:
+        raise ValueError(f"bad {name} for {cls.__name__}: {err}") from None
+
+
+class DIJEWrapper(gym.Wrapper, EzPickle):
+    """Adds the dense Jacobian, the self label and the tracked self point to observations.
+
+    Added observation keys (H, W the image size, Nj the active joints):
+
+    | Key | Shape | Dtype | Meaning | Unit |
+    |-----|-------|-------|---------|------|
+    | `dense_jacobian` | (ceil(H/stride), ceil(W/stride), 2, Nj) | float32 | estimated J, every `stride`-th pixel | px/rad |
+    | `self_label` | (H, W) | uint8 | 1 where the pixel is labelled self | - |
+    | `p_self_est` | (2,) | float32 | tracked self point (u, v), clipped to the image | px |
+    | `J_self` | (2, Nj) | float32 | J interpolated at `p_self_est` | px/rad |
+    | `J_self_var` | (Nj,) | float32 | the estimator's variance p at `p_self_est` | (px/rad)^2 |
+    | `flow` (with `include_flow`) | (H, W, 2) | float32 | the flow used this step, NaN where invalid | px/frame |
+
+    ``info["tracker_accepted"]`` says whether the tracker used the observed flow this frame
+    (False when it fell back to the prediction J dq).
+
+    Args:
+        env: a DIJE task (observations with ``image``, ``joint_delta`` and ``self_point``).
+        flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
+        transport: the estimator's transport mode (``DenseJacobianEstimator``).
+        estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
+        recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).
+        tracker_kwargs: ``SelfPointTracker`` arguments.
+        stride: keep every ``stride``-th row and column of ``dense_jacobian`` (for RL).
+        include_flow: add the ``flow`` key.
+        keep_estimate: keep J, p and the clusters across episodes (a robot keeps what it
+            learnt); ``reset(options={"keep_estimate": ...})`` overrides it per episode.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        flow: str = "dis",
+        transport: str = "fixed_point",
+        estimator_kwargs: dict[str, Any] | None = None,
+        recognizer_kwargs: dict[str, Any] | None = None,
+        tracker_kwargs: dict[str, Any] | None = None,
+        stride: int = 1,
+        include_flow: bool = False,
+        keep_estimate: bool = False,
+    ) -> None:
+        gym.Wrapper.__init__(self, env)
+        EzPickle.__init__(
+            self,
+            env,
+            flow,
+            transport,
+            estimator_kwargs,
+            recognizer_kwargs,
+            tracker_kwargs,
+            stride,
+            include_flow,
+            keep_estimate,
+        )
+        space = env.observation_space
+        if not isinstance(space, spaces.Dict) or any(k not in space.spaces for k in REQUIRED_KEYS):
+            raise ValueError(f"DIJEWrapper needs a Dict observation space with keys {list(REQUIRED_KEYS)}")
+        if flow != "gt" and flow not in FLOW_BACKENDS:
+            raise ValueError(f"unknown flow backend {flow!r}; valid: 'gt', {', '.join(FLOW_BACKENDS)}")
+        self.height, self.width = space["image"].shape[:2]
+        self.n_joints = space["joint_delta"].shape[0]
+        self.stride = check_count("stride", stride, "pixels")
+        self.include_flow = bool(include_flow)
+        self.keep_estimate = bool(keep_estimate)
+        self.flow_name = flow
+        self._flow = make_flow(flow, lambda: env.unwrapped.ground_truth())
+        self.estimator = _build(
+            DenseJacobianEstimator,
+            "estimator_kwargs",
+            estimator_kwargs,
+            height=self.height,
+            width=self.width,
+            n_joints=self.n_joints,
+            transport=transport,
+        )
+        self.recognizer = _build(SelfRecognizer, "recognizer_kwargs", recognizer_kwargs)
+        self.tracker = _build(
+            SelfPointTracker, "tracker_kwargs", tracker_kwargs, width=self.width, height=self.height
+        )
+
+        h, w, nj, s = self.height, self.width, self.n_joints, self.stride
+        pixel_high = np.array([w - 1, h - 1], np.float32)
+        added = {
+            "dense_jacobian": spaces.Box(-np.inf, np.inf, (-(-h // s), -(-w // s), 2, nj), np.float32),
+            "self_label": spaces.Box(0, 1, (h, w), np.uint8),
+            "p_self_est": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
+            "J_self": spaces.Box(-np.inf, np.inf, (2, nj), np.float32),
+            "J_self_var": spaces.Box(0.0, np.float32(self.estimator.p_max), (nj,), np.float32),
+        }
+        if self.include_flow:
+            added["flow"] = spaces.Box(-np.inf, np.inf, (h, w, 2), np.float32)
+        self.observation_space = spaces.Dict({**space.spaces, **added})
+        self._image: np.ndarray | None = None
+
+    # -- gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        keep = bool(options.pop("keep_estimate", self.keep_estimate))
+        obs, info = self.env.reset(seed=seed, options=options or None)
+        if not keep:
+            self.estimator.reset()
+            self.recognizer.reset(seed=self._child_seed())
+        self.tracker.reset(obs["self_point"])
+        self._self_point = np.array(obs["self_point"])
+        self._image = obs["image"]
+        self._flow_now = np.zeros((self.height, self.width, 2), np.float32)
+        self._labels = self.recognizer.assign(self.estimator.J)
+        info["tracker_accepted"] = False
+        return self._augment(obs), info
+
+    def _child_seed(self) -> int:
+        """A k-means seed from the env's generator, without drawing from its stream (so the
+        wrapped env's own random draws stay what they would be unwrapped)."""
+        bit_generator = self.env.unwrapped.np_random.bit_generator
+        seed_seq = getattr(bit_generator, "seed_seq", None)
+        if seed_seq is None:  # a generator not built from a SeedSequence: draw instead
+            return int(self.env.unwrapped.np_random.integers(2**32))
+        return int(seed_seq.spawn(1)[0].generate_state(1)[0])
+
+    def step(self, action):
+        if self._image is None:
+            raise RuntimeError("call reset() before step()")
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        flow = self._flow(self._image, obs["image"])
+        dq = obs["joint_delta"]
+        redefined = not np.array_equal(obs["self_point"], self._self_point)
+        s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
+        self.estimator.step(flow, dq)
+        self._labels = self.recognizer.update(self.estimator.J)
+        if redefined:  # the user clicked a new self point: start there
+            self.tracker.reset(obs["self_point"])
+            self._self_point = np.array(obs["self_point"])
+        else:
+            self.tracker.update(flow, s_pred, variance)
+        self._image = obs["image"]
+        self._flow_now = flow
+        info["tracker_accepted"] = self.tracker.accepted
+        return self._augment(obs), reward, terminated, truncated, info
+
+    def _augment(self, obs: dict) -> dict:
+        est, point = self.estimator, self.tracker.point
+        box = self.observation_space["p_self_est"]
+        out = dict(obs)
+        out["dense_jacobian"] = est.J[:: self.stride, :: self.stride].copy()
+        out["self_label"] = self._labels
+        out["p_self_est"] = np.clip(point, box.low, box.high).astype(np.float32)
+        out["J_self"] = sample(est.J, point).astype(np.float32)
+        out["J_self_var"] = np.clip(sample(est.p, point), 0.0, est.p_max).astype(np.float32)
+        if self.include_flow:
+            out["flow"] = self._flow_now.copy()
+        return out
+
+    def close(self) -> None:
+        self.recognizer.join()
+        super().close()
