@@ -132,15 +132,24 @@ def bench_servo(
     workers: int = 2,
     out_dir: str | Path = "outputs/bench_servo",
     frames: int = 600,
+    servo_kwargs: dict | None = None,
 ) -> list[dict]:
-    """All controllers x distractors x seeds in parallel processes; results.json in out_dir."""
+    """All controllers x distractors x seeds in parallel processes; results.json in out_dir.
+    ``servo_kwargs`` go to every ``ImageJacobianServo`` (gain, period, ...), not to random."""
     for name in controllers:
         if name not in CONTROLLERS:
             raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
-        {"controller": c, "distractor": d, "seed": s, "flow": flow, "frames": frames}
+        {
+            "controller": c,
+            "distractor": d,
+            "seed": s,
+            "flow": flow,
+            "frames": frames,
+            "controller_kwargs": None if c == "random" else servo_kwargs,
+        }
         for c in controllers
         for d in distractors
         for s in range(seeds)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -82,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     servo.add_argument("--workers", type=_positive_int, default=2)
     servo.add_argument("--out", default="outputs/bench_servo")
     servo.add_argument("--no-video", action="store_true", help="skip the recorded DIJE episode")
+    servo.add_argument(
+        "--servo-kwargs", type=json.loads, default=None, help="JSON for the servos, e.g. '{\"period\": 7}'"
+    )
     return parser
 
 
@@ -156,10 +160,12 @@ def main(argv: list[str] | None = None) -> int:
             args.workers,
             args.out,
             args.frames,
+            args.servo_kwargs,
         )
         table = format_summary(summarize(results))
         (Path(args.out) / "summary.md").write_text(table + "\n")
-        print(f"machine: {_machine()}; {args.seeds} seeds, {args.frames} frames, flow={args.flow}")
+        extra = f"; servo_kwargs={args.servo_kwargs}" if args.servo_kwargs else ""
+        print(f"machine: {_machine()}; {args.seeds} seeds, {args.frames} frames, flow={args.flow}{extra}")
         print(table)
         if not args.no_video:
             video = record_servo(args.out, flow=args.flow)

@@ -23,7 +23,9 @@ from dije_gym.tracking import SelfPointTracker, sample
 from dije_gym.validation import check_count
 
 REQUIRED_KEYS = ("image", "joint_delta", "self_point")
-RESET_OPTIONS = ("keep_estimate",)
+# Observation bound of J (px/rad): |J| of a point 5 cm in front of a 320 px camera moving
+# 1 m per rad is ~6e3; the bound is far beyond it, finite so that spaces check and normalise.
+J_BOUND = 1e6
 
 
 def _build(cls, name: str, kwargs: dict | None, **fixed):
@@ -34,7 +36,7 @@ def _build(cls, name: str, kwargs: dict | None, **fixed):
         raise ValueError(f"bad {name} for {cls.__name__}: {err}") from None
 
 
-class DIJEWrapper(gym.Wrapper, EzPickle):
+class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     """Adds the dense Jacobian, the self label and the tracked self point to observations.
 
     Added observation keys (H, W the image size, Nj the active joints):
@@ -46,7 +48,10 @@ class DIJEWrapper(gym.Wrapper, EzPickle):
     | `p_self_est` | (2,) | float32 | tracked self point (u, v), clipped to the image | px |
     | `J_self` | (2, Nj) | float32 | J interpolated at `p_self_est` | px/rad |
     | `J_self_var` | (Nj,) | float32 | the estimator's variance p at `p_self_est` | (px/rad)^2 |
-    | `flow` (with `include_flow`) | (H, W, 2) | float32 | the flow used this step, NaN where invalid | px/frame |
+    | `flow` (with `include_flow`) | (H, W, 2) | float32 | the flow used this step, 0 where it had none (NaN: `gt` off the valid pixels) | px/frame |
+
+    J is clipped to +-1e6 px/rad in the observation (far beyond any real value) so that the
+    spaces are finite.
 
     ``info["tracker_accepted"]`` says whether the tracker used the observed flow this frame
     (False when it fell back to the prediction J dq).
@@ -77,6 +82,17 @@ class DIJEWrapper(gym.Wrapper, EzPickle):
         keep_estimate: bool = False,
     ) -> None:
         gym.Wrapper.__init__(self, env)
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            flow=flow,
+            transport=transport,
+            estimator_kwargs=estimator_kwargs,
+            recognizer_kwargs=recognizer_kwargs,
+            tracker_kwargs=tracker_kwargs,
+            stride=stride,
+            include_flow=include_flow,
+            keep_estimate=keep_estimate,
+        )
         EzPickle.__init__(
             self,
             env,
@@ -118,14 +134,15 @@ class DIJEWrapper(gym.Wrapper, EzPickle):
         h, w, nj, s = self.height, self.width, self.n_joints, self.stride
         pixel_high = np.array([w - 1, h - 1], np.float32)
         added = {
-            "dense_jacobian": spaces.Box(-np.inf, np.inf, (-(-h // s), -(-w // s), 2, nj), np.float32),
+            "dense_jacobian": spaces.Box(-J_BOUND, J_BOUND, (-(-h // s), -(-w // s), 2, nj), np.float32),
             "self_label": spaces.Box(0, 1, (h, w), np.uint8),
             "p_self_est": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
-            "J_self": spaces.Box(-np.inf, np.inf, (2, nj), np.float32),
+            "J_self": spaces.Box(-J_BOUND, J_BOUND, (2, nj), np.float32),
             "J_self_var": spaces.Box(0.0, np.float32(self.estimator.p_max), (nj,), np.float32),
         }
         if self.include_flow:
-            added["flow"] = spaces.Box(-np.inf, np.inf, (h, w, 2), np.float32)
+            max_flow = np.float32(self.estimator.max_flow)
+            added["flow"] = spaces.Box(-max_flow, max_flow, (h, w, 2), np.float32)
         self.observation_space = spaces.Dict({**space.spaces, **added})
         self._image: np.ndarray | None = None
 
@@ -178,13 +195,14 @@ class DIJEWrapper(gym.Wrapper, EzPickle):
         est, point = self.estimator, self.tracker.point
         box = self.observation_space["p_self_est"]
         out = dict(obs)
-        out["dense_jacobian"] = est.J[:: self.stride, :: self.stride].copy()
+        out["dense_jacobian"] = np.clip(est.J[:: self.stride, :: self.stride], -J_BOUND, J_BOUND)
         out["self_label"] = self._labels
         out["p_self_est"] = np.clip(point, box.low, box.high).astype(np.float32)
-        out["J_self"] = sample(est.J, point).astype(np.float32)
+        out["J_self"] = np.clip(sample(est.J, point), -J_BOUND, J_BOUND).astype(np.float32)
         out["J_self_var"] = np.clip(sample(est.p, point), 0.0, est.p_max).astype(np.float32)
         if self.include_flow:
-            out["flow"] = self._flow_now.copy()
+            limit = est.max_flow
+            out["flow"] = np.clip(np.nan_to_num(self._flow_now, nan=0.0), -limit, limit).astype(np.float32)
         return out
 
     def close(self) -> None:

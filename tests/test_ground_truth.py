@@ -155,6 +155,48 @@ def test_flow_matches_the_projected_motion_of_named_sites(make_reach):
     assert np.median(errors) < 0.15, np.median(errors)
 
 
+def test_the_self_point_moves_with_the_surface_the_camera_sees_there(make_reach):
+    """p_self is the visible surface point at the site's pixel (what a click marks), so its
+    motion is the flow there, far closer than the 15 % of the site inside the limb."""
+    env = make_reach(distractor="none")
+    _, info = env.reset(seed=1)
+    u = env.unwrapped
+    errors = []
+    for _ in range(15):
+        before = info["p_self"]
+        _, _, _, _, info = env.step(np.array([0.5, 0.5, 0.3, -0.5], np.float32))
+        gt = u.ground_truth()
+        col, row = np.rint(info["p_self"]).astype(int)
+        motion = info["p_self"] - before
+        if gt.flow_valid[row, col] and np.linalg.norm(motion) > 1.0:
+            assert gt.labels[row, col] == LABEL_ROBOT
+            errors.append(np.linalg.norm(gt.flow[row, col] - motion) / np.linalg.norm(motion))
+    assert len(errors) >= 10
+    assert np.median(errors) < 0.03, np.median(errors)
+
+
+def test_self_point_jacobian_matches_finite_differences(make_reach):
+    env = make_reach(active_joints=["l_shoulder_p", "l_elbow_p", "neck_y"])
+    rollout(env, seed=2, steps=5)
+    u = env.unwrapped
+    J = u.self_point_jacobian()
+    qpos = u.data.qpos.copy()
+    idx = u.physics.qpos_index(u.active_joints)
+    eps = 1e-6
+    numeric = np.zeros((2, 3))
+    for j in range(3):
+        for sign in (1, -1):
+            u.data.qpos[:] = qpos
+            u.data.qpos[idx[j]] += sign * eps
+            mujoco.mj_kinematics(u.model, u.data)
+            mujoco.mj_camlight(u.model, u.data)
+            numeric[:, j] += sign * u.self_point_pixel() / (2 * eps)
+    u.data.qpos[:] = qpos
+    mujoco.mj_forward(u.model, u.data)
+    np.testing.assert_allclose(J, numeric, rtol=1e-4, atol=1e-3)
+    assert np.abs(J).max() > 50.0
+
+
 def test_occlusion_and_static_world(make_reach):
     """Carried independently to the previous frame, a person pixel that the robot covered
     then is never valid; valid pixels saw the same body there; the static world has no flow."""

@@ -1,0 +1,162 @@
+"""The servo controllers: the control law by hand, exploration, the sparse estimators, the
+oracle on the real task, bad configuration."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dije_gym
+from dije_gym.baselines import BroydenServo, DIJEServo, OracleServo, SparseKalmanServo
+from dije_gym.baselines.bench_servo import make_controller, run_servo_episode
+from dije_gym.baselines.servo import damped_pinv
+
+
+@pytest.fixture
+def wrapped():
+    env = dije_gym.DIJEWrapper(
+        gym.make("DIJE/Reach-v0", active_joints=["l_shoulder_p", "l_elbow_p", "l_wrist_p"])
+    )
+    yield env
+    env.close()
+
+
+def _obs(J, var, p, target):
+    return {
+        "J_self": np.asarray(J, np.float32),
+        "J_self_var": np.asarray(var, np.float32),
+        "p_self_est": np.asarray(p, np.float32),
+        "self_point": np.zeros(2, np.float32),
+        "target": np.asarray(target, np.float32),
+        "joint_pos": np.zeros(3, np.float32),
+        "joint_delta": np.zeros(3, np.float32),
+    }
+
+
+def test_damped_pseudo_inverse_by_hand():
+    J = np.array([[100.0, 0.0, 0.0], [0.0, 50.0, 0.0]])
+    np.testing.assert_allclose(damped_pinv(J, 0.0), [[0.01, 0], [0, 0.02], [0, 0]])
+    # lambda = 0.1 sigma_max = 10: diagonal entries s / (s^2 + 100)
+    np.testing.assert_allclose(damped_pinv(J, 0.1), [[100 / 10100, 0], [0, 50 / 2600], [0, 0]])
+    np.testing.assert_array_equal(damped_pinv(np.zeros((2, 3)), 0.1), 0)
+
+
+def test_control_law_by_hand(wrapped):
+    servo = DIJEServo(wrapped, gain=0.5, damping=0.0, explore_min=0)
+    J = [[100.0, 0.0, 0.0], [0.0, 50.0, 0.0]]
+    action = servo.act(_obs(J, [1.0] * 3, (10.0, 10.0), (12.0, 9.0)))
+    # dq = 0.5 * J^+ (2, -1) = (0.01, -0.01, 0) rad; action = dq / max_dq (0.05)
+    np.testing.assert_allclose(action, [0.2, -0.2, 0.0], atol=1e-6)
+    assert not servo.exploring
+
+
+def test_commands_are_planned_once_a_period_and_spread_over_it(wrapped):
+    servo = DIJEServo(wrapped, gain=0.6, period=3, damping=0.0, explore_min=0)
+    J = [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]]
+    first = servo.act(_obs(J, [1.0] * 3, (0.0, 0.0), (5.0, 0.0)))
+    np.testing.assert_allclose(first, [0.2, 0, 0], atol=1e-6)  # 0.6 * 0.05 rad / 3 frames / 0.05
+    # the error changed, but the command holds until the period ends
+    np.testing.assert_allclose(servo.act(_obs(J, [1.0] * 3, (4.0, 0.0), (5.0, 0.0))), first)
+    np.testing.assert_allclose(servo.act(_obs(J, [1.0] * 3, (4.0, 0.0), (5.0, 0.0))), first)
+    np.testing.assert_allclose(servo.act(_obs(J, [1.0] * 3, (4.0, 0.0), (5.0, 0.0))), [0.04, 0, 0], atol=1e-6)
+
+
+def test_uninformative_jacobian_means_exploring(wrapped):
+    servo = DIJEServo(wrapped, explore_min=2, explore_max=5)
+    zero = _obs(np.zeros((2, 3)), [1e4] * 3, (0.0, 0.0), (50.0, 0.0))
+    for _ in range(5):
+        servo.act(zero)
+        assert servo.exploring
+    servo.act(zero)  # explore_max reached: servo with what it has (J = 0 gives dq = 0)
+    assert not servo.exploring
+
+
+def test_exploration_leaves_a_zero_jacobian_within_a_bounded_number_of_frames():
+    env = dije_gym.DIJEWrapper(gym.make("DIJE/Reach-v0", distractor="walk"))
+    try:
+        servo = DIJEServo(env, seed=0)
+        obs, _ = env.reset(seed=0)
+        servo.reset()
+        assert not obs["J_self"].any()
+        frames = 0
+        while servo.exploring:
+            obs, *_ = env.step(servo.act(obs))
+            frames += 1
+            assert frames <= servo.explore_max + 1
+        assert obs["J_self_var"].max() < servo.explore_var
+        assert np.linalg.norm(obs["J_self"]) > 50.0  # px/rad: the arm's J, learnt
+    finally:
+        env.close()
+
+
+def test_oracle_reaches_the_target(wrapped):
+    servo = OracleServo(wrapped)
+    obs, info = wrapped.reset(seed=0)
+    servo.reset()
+    start = info["distance_px"]
+    for _ in range(90):
+        obs, _, _, _, info = wrapped.step(servo.act(obs))
+        if info["success"]:
+            break
+    assert info["success"] and start > 10.0
+
+
+def test_broyden_update_satisfies_the_secant_condition(wrapped):
+    servo = BroydenServo(wrapped, w=1e4, r=1e-6)
+    dq = np.array([0.01, -0.02, 0.005])
+    dp = np.array([1.5, -0.7])
+    servo._update(dp, dq)
+    np.testing.assert_allclose(servo.J @ dq, dp, rtol=1e-6)
+
+
+def test_sparse_kalman_filter_learns_a_fixed_jacobian(wrapped):
+    servo = SparseKalmanServo(wrapped, q=0.0)
+    rng = np.random.default_rng(0)
+    J_true = np.array([[120.0, -40.0, 10.0], [30.0, 80.0, -60.0]])
+    for _ in range(60):
+        dq = rng.normal(0, 0.02, 3)
+        servo._update(J_true @ dq + rng.normal(0, 0.05, 2), dq)
+    assert np.linalg.norm(servo.J - J_true) / np.linalg.norm(J_true) < 0.02
+    _, variance = servo.jacobian({})
+    assert variance.max() < 100.0
+
+
+def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
+    servo = BroydenServo(wrapped, explore_min=1)
+    obs = _obs(np.zeros((2, 3)), [1.0] * 3, (10.0, 10.0), (20.0, 10.0))
+    servo.act(obs)
+    servo._update(np.array([1.0, 0.0]), np.array([0.01, 0.0, 0.0]))
+    servo.act(obs)
+    assert not servo.exploring and servo.J.any()
+    obs["self_point"] = np.array([100.0, 50.0], np.float32)
+    servo.act(obs)
+    assert servo.exploring and not servo.J.any()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"gain": 0.0}, "gain must be"),
+        ({"period": 0}, "period must be"),
+        ({"damping": -1.0}, "damping must be"),
+        ({"explore_min": 10, "explore_max": 5}, "explore_min must be"),
+        ({"explore_var": float("nan")}, "explore_var must be"),
+    ],
+)
+def test_bad_configuration_raises(wrapped, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        DIJEServo(wrapped, **kwargs)
+
+
+def test_learning_servos_need_the_wrapper(make_reach):
+    for cls in (DIJEServo, BroydenServo, SparseKalmanServo):
+        with pytest.raises(ValueError, match="DIJEWrapper"):
+            cls(make_reach())
+    with pytest.raises(ValueError, match="unknown controller 'pid'; valid: dije, oracle"):
+        make_controller("pid", make_reach(), 0)
+
+
+def test_servo_episode_reports_every_metric():
+    result = run_servo_episode("dije", "walk", 0, frames=40, retarget_every=20, redefine_at=30)
+    assert len(result["segments"]) == 2
+    assert result["track_error_px"] < 20.0
+    assert result["trace"] is None

@@ -1,0 +1,169 @@
+"""DIJEWrapper and SelfPointTracker: keys, spaces, determinism, estimator lifetime, tracking."""
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import dije_gym
+from dije_gym.baselines import MotorBabbling
+from dije_gym.tracking import SelfPointTracker, sample
+
+
+@pytest.fixture
+def make_wrapped():
+    envs = []
+
+    def make(wrapper_kwargs=None, **env_kwargs):
+        env = dije_gym.DIJEWrapper(gym.make("DIJE/Reach-v0", **env_kwargs), **(wrapper_kwargs or {}))
+        envs.append(env)
+        return env
+
+    yield make
+    for env in envs:
+        env.close()
+
+
+def _babble(env, seed, steps, **kwargs):
+    obs, info = env.reset(seed=seed)
+    policy = MotorBabbling(env, seed=seed, **kwargs)
+    out = [(obs, info)]
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(policy.act(obs))
+        out.append((obs, info))
+    return out
+
+
+def test_keys_dtypes_and_shapes(make_wrapped):
+    env = make_wrapped({"stride": 8, "include_flow": True}, distractor="walk")
+    for obs, _ in _babble(env, 0, 5):
+        assert env.observation_space.contains(obs)
+        assert obs["dense_jacobian"].shape == (30, 40, 2, 4) and obs["dense_jacobian"].dtype == np.float32
+        assert obs["self_label"].shape == (240, 320) and obs["self_label"].dtype == np.uint8
+        assert obs["p_self_est"].shape == (2,) and obs["J_self"].shape == (2, 4)
+        assert obs["J_self_var"].shape == (4,) and obs["flow"].shape == (240, 320, 2)
+    # the strided J is the estimator's J at every 8th pixel; J_self is J at the tracked point
+    np.testing.assert_array_equal(obs["dense_jacobian"], env.estimator.J[::8, ::8])
+    np.testing.assert_allclose(obs["J_self"], sample(env.estimator.J, env.tracker.point), rtol=1e-6)
+    assert np.abs(obs["dense_jacobian"]).max() > 1.0  # it learnt something from 5 frames
+
+
+def test_gymnasium_check_env_passes_on_the_wrapped_env(make_wrapped):
+    env = make_wrapped({"stride": 4}, distractor="walk")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version.*")  # on purpose
+        check_env(env, skip_render_check=True)
+
+
+def test_same_seed_same_bits(make_wrapped):
+    a = _babble(make_wrapped(distractor="walk"), 4, 20)
+    b = _babble(make_wrapped(distractor="walk"), 4, 20)
+    for (oa, _), (ob, _) in zip(a, b, strict=True):
+        for key in ("dense_jacobian", "self_label", "p_self_est", "J_self", "J_self_var", "image"):
+            np.testing.assert_array_equal(oa[key], ob[key])
+
+
+def test_the_wrapped_env_draws_the_same_targets_as_the_bare_env(make_wrapped, make_reach):
+    wrapped = _babble(make_wrapped(retarget_every=5), 1, 12)
+    bare = make_reach(retarget_every=5)
+    obs, _ = bare.reset(seed=1)
+    policy = MotorBabbling(bare, seed=1)
+    targets = [obs["target"]]
+    for _ in range(12):
+        obs, *_ = bare.step(policy.act(obs))
+        targets.append(obs["target"])
+    for (o, _), t in zip(wrapped, targets, strict=True):
+        np.testing.assert_array_equal(o["target"], t)
+
+
+def test_reset_clears_the_estimator_unless_asked_to_keep_it(make_wrapped):
+    env = make_wrapped()
+    _babble(env, 0, 10)
+    learnt = env.estimator.J.copy()
+    assert np.abs(learnt).max() > 1.0
+    obs, _ = env.reset(seed=1, options={"keep_estimate": True})
+    np.testing.assert_array_equal(env.estimator.J, learnt)
+    np.testing.assert_array_equal(obs["p_self_est"], obs["self_point"])
+    obs, _ = env.reset(seed=1)
+    assert not env.estimator.J.any() and not obs["J_self"].any()
+    keeper = make_wrapped({"keep_estimate": True})
+    _babble(keeper, 0, 5)
+    kept = keeper.estimator.J.copy()
+    keeper.reset(seed=2)
+    np.testing.assert_array_equal(keeper.estimator.J, kept)
+
+
+@pytest.mark.parametrize("distractor", ["none", "walk"])
+def test_tracked_point_follows_the_true_self_point_with_exact_flow(make_wrapped, distractor):
+    env = make_wrapped({"flow": "gt"}, distractor=distractor)
+    frames = _babble(env, 2, 100, spread=0.15, speed=0.3)
+    errors = [np.linalg.norm(obs["p_self_est"] - info["p_self"]) for obs, info in frames]
+    moved = np.linalg.norm(frames[-1][1]["p_self"] - frames[0][1]["p_self"])
+    path = sum(
+        np.linalg.norm(b[1]["p_self"] - a[1]["p_self"]) for a, b in zip(frames[:-1], frames[1:], strict=True)
+    )
+    assert path > 100  # the point travelled: this is tracking, not standing still
+    assert np.median(errors) < 2.0 and max(errors) < 5.0, (np.median(errors), max(errors), moved)
+
+
+def test_redefinition_restarts_the_tracker_at_the_new_point(make_wrapped):
+    env = make_wrapped({"flow": "gt"}, redefine_self_at=6)
+    frames = _babble(env, 0, 8, spread=0.15, speed=0.3)
+    obs, info = frames[6]
+    assert info["self_site"] == "l_elbow"
+    np.testing.assert_array_equal(obs["p_self_est"], obs["self_point"])
+    assert np.linalg.norm(frames[8][0]["p_self_est"] - frames[8][1]["p_self"]) < 1.0
+
+
+def test_wrapped_env_pickles(make_wrapped):
+    env = make_wrapped({"flow": "dis_fast", "stride": 4}, distractor="chair")
+    clone = pickle.loads(pickle.dumps(env))
+    try:
+        a, _ = env.reset(seed=3)
+        b, _ = clone.reset(seed=3)
+        np.testing.assert_array_equal(a["image"], b["image"])
+        assert clone.stride == 4 and clone.flow_name == "dis_fast"
+    finally:
+        clone.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"flow": "lucas"}, "unknown flow backend 'lucas'; valid: 'gt', farneback"),
+        ({"transport": "teleport"}, "unknown transport"),
+        ({"stride": 0}, "stride must be"),
+        ({"estimator_kwargs": {"q": -1.0}}, "q must be"),
+        ({"estimator_kwargs": {"qq": 1.0}}, "bad estimator_kwargs"),
+        ({"tracker_kwargs": {"gate": 0}}, "gate must be"),
+        ({"recognizer_kwargs": {"n_clusters": 1}}, "n_clusters"),
+    ],
+)
+def test_bad_configuration_raises(make_reach, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        dije_gym.DIJEWrapper(make_reach(), **kwargs)
+
+
+def test_wrapping_an_env_without_the_needed_keys_raises():
+    env = gym.make("Pendulum-v1")
+    with pytest.raises(ValueError, match="Dict observation space with keys"):
+        dije_gym.DIJEWrapper(env)
+
+
+def test_tracker_rejects_flow_the_joints_do_not_explain():
+    tracker = SelfPointTracker(64, 48)
+    tracker.reset((30.0, 20.0))
+    flow = np.zeros((48, 64, 2), np.float32)
+    flow[..., 0] = 12.0  # everything moved 12 px right, but J dq predicts 2 px down, tightly
+    point = tracker.update(flow, np.array([0.0, 2.0]), variance=0.01)
+    assert not tracker.accepted
+    np.testing.assert_allclose(point, (30.0, 22.0))
+    tracker.reset((30.0, 20.0))
+    point = tracker.update(flow, np.array([10.0, 0.0]), variance=4.0)  # close to the prediction
+    assert tracker.accepted and abs(point[0] - 30.0 - 12.0) < 0.1
+    with pytest.raises(ValueError, match="finite pixel"):
+        tracker.reset((np.nan, 1.0))
