@@ -40,6 +40,9 @@ HELD_ARMATURE = 1e3
 # Geom groups the camera renders (MuJoCo's default visual flags: 0, 1, 2; collision geoms
 # are in group 3), for the ray that finds the surface seen at the self site's pixel.
 RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)
+# The surface seen at a site's pixel is the limb around it only when it lies this close (m:
+# a limb's radius with room to spare); farther, another part of the body hides the site.
+SURFACE_REACH_M = 0.08
 
 
 def _check_size(name: str, value: Any) -> int:
@@ -215,7 +218,8 @@ class ServoEnv(gym.Env, EzPickle):
         image-based tracker follows that surface point (on whichever robot or tool body shows
         there: at the wrist site it is the forearm); the site itself lies inside the limb and
         moves differently in the image (by ~1 px a frame when the forearm turns about its
-        axis). Where the ray to the site meets no robot or tool body, the site is used.
+        axis). Where the ray to the site meets no robot or tool body within
+        ``SURFACE_REACH_M`` of the site (the site is hidden or out of view), the site is used.
         """
         data, model = self.data, self.model
         site_id = model.site(site).id
@@ -226,8 +230,10 @@ class ServoEnv(gym.Env, EzPickle):
         head = int(model.cam_bodyid[self.physics.camera_id])
         x = mujoco.mj_ray(model, data, cam_pos, point - cam_pos, RENDERED_GROUPS, 1, head, geom)
         hit = int(model.geom_bodyid[geom[0]]) if x >= 0 else -1
-        if hit >= 0 and self.physics.body_labels[hit] in (LABEL_ROBOT, LABEL_TOOL):
-            body, point = hit, cam_pos + x * (point - cam_pos)
+        surface = cam_pos + x * (point - cam_pos)
+        near = np.linalg.norm(surface - point) < SURFACE_REACH_M
+        if hit >= 0 and near and self.physics.body_labels[hit] in (LABEL_ROBOT, LABEL_TOOL):
+            body, point = hit, surface
         self._self_body = body
         self._self_local = data.xmat[body].reshape(3, 3).T @ (point - data.xpos[body])
 
@@ -260,19 +266,23 @@ class ServoEnv(gym.Env, EzPickle):
         return bool(mu <= uv[0] <= self.width - 1 - mu and mv <= uv[1] <= self.height - 1 - mv)
 
     def _sample_target(self) -> np.ndarray:
-        """Project the tracked site of a random joint configuration near the posture."""
+        """Project the tracked point at a random joint configuration within
+        ``target_joint_spread`` of the current one (so that it is reachable), or, where the arm
+        has wandered so far that none of those projects inside the margin, of the task posture."""
         scratch = self._scratch
-        lo = np.maximum(self._range[:, 0], self.data.qpos[self._qpos_idx] - self.target_joint_spread)
-        hi = np.minimum(self._range[:, 1], self.data.qpos[self._qpos_idx] + self.target_joint_spread)
-        for _ in range(200):
-            scratch.qpos[:] = self.data.qpos
-            scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
-            scratch.qpos[self._qpos_idx] = self.np_random.uniform(lo, hi)
-            mujoco.mj_kinematics(self.model, scratch)
-            mujoco.mj_camlight(self.model, scratch)
-            uv = self.self_point_pixel(scratch)
-            if self._in_margin(uv):
-                return uv.astype(np.float32)
+        posture = self._posture[[ROBOT_JOINTS.index(j) for j in self.active_joints]]
+        for centre in (self.data.qpos[self._qpos_idx], posture):
+            lo = np.maximum(self._range[:, 0], centre - self.target_joint_spread)
+            hi = np.minimum(self._range[:, 1], centre + self.target_joint_spread)
+            for _ in range(100):
+                scratch.qpos[:] = self.data.qpos
+                scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
+                scratch.qpos[self._qpos_idx] = self.np_random.uniform(lo, hi)
+                mujoco.mj_kinematics(self.model, scratch)
+                mujoco.mj_camlight(self.model, scratch)
+                uv = self.self_point_pixel(scratch)
+                if self._in_margin(uv):
+                    return uv.astype(np.float32)
         raise RuntimeError(
             f"no reachable target for site {self.self_site!r} inside a {self.target_margin:.0%} "
             "image margin in 200 draws: widen target_joint_spread or lower target_margin"

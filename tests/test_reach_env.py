@@ -289,3 +289,16 @@ def test_robot_joint_names_follow_the_paper():
     for side in "lr":
         for j in ("shoulder_p", "shoulder_r", "shoulder_y", "elbow_p", "elbow_y", "wrist_r", "wrist_p"):
             assert f"{side}_{j}" in ROBOT_JOINTS
+
+
+def test_a_target_is_found_even_when_the_arm_wandered_out_of_view(make_reach):
+    """Targets are drawn near the current configuration, then near the task posture."""
+    env = make_reach(retarget_every=1, redefine_self_at=1)
+    env.reset(seed=0)
+    u = env.unwrapped
+    far = u._range[:, 0]  # every active joint at its lower limit: the elbow leaves the view
+    u.data.qpos[u._qpos_idx] = far
+    u.data.ctrl[u._act_idx] = far
+    obs, _, _, _, info = env.step(np.zeros(4, np.float32))
+    assert info["self_site"] == "l_elbow" and not info["self_in_view"]
+    assert 32 <= obs["target"][0] <= 287 and 24 <= obs["target"][1] <= 215
