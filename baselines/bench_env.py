@@ -1,5 +1,6 @@
 """``dije-gym bench env``: env steps/s with the head-camera image, beside Gymnasium's
-Reacher-v5 rendering rgb_array at the same size in the same process, and ground-truth time.
+Reacher-v5 rendering rgb_array at the same size in the same process, ground-truth time, and
+the env wrapped in ``DIJEWrapper`` (the whole DIJE pipeline per step).
 
 Pinned to one CPU core by default (the renderer's threads included) so that the figure does
 not depend on how many cores the machine has.
@@ -77,6 +78,16 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
                 "ground_truth_on_demand_ms": on_demand,
             }
         )
+    for flow in ("dis", "gt"):  # the full DIJE observation: flow, estimator, labels, tracker
+        import cv2
+
+        cv2.setNumThreads(1)
+        wrapped = dije_gym.DIJEWrapper(
+            gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height), flow=flow
+        )
+        sps = _steps_per_second(wrapped, steps, False, f"DIJEWrapper flow={flow}")
+        wrapped.close()
+        rows.append({"env": f"DIJEWrapper(DIJE/Reach-v0, walk), flow={flow}", "steps_per_s": sps})
     base = rows[0]["steps_per_s"]
     for row in rows:
         row["ratio"] = row["steps_per_s"] / base

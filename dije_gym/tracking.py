@@ -20,10 +20,20 @@ tracker fuses the two as a one-step Kalman filter on the displacement s of the p
 - fusion: s = s_pred + S / (S + obs_var) (s_obs - s_pred).
 
 While the robot stands still S = 0 and the point stays put, whatever moves in front of it.
+
+Flow alone still drifts: DIS underestimates the motion of a thin limb by a few hundredths of
+a pixel a frame, which adds up to several pixels over an episode. Given the camera images,
+the tracker therefore also anchors the point to its appearance ("template update with drift
+correction", Matthews, Ishikawa & Baker 2004): a key patch around the point is matched
+(normalised cross-correlation, sub-pixel peak) in a small window around the flow's estimate,
+which it replaces when the match is good; when the match is poor while the flow was trusted,
+the appearance has changed (the limb turned) and the key is taken anew there. Between key
+updates the position does not drift.
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from dije_gym.validation import check_count, check_number
@@ -43,6 +53,20 @@ def sample(field: np.ndarray, point: np.ndarray) -> np.ndarray:
     return (1 - fv) * top + fv * bottom
 
 
+def _grey(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+
+
+def _peak(values: np.ndarray, i: int) -> float:
+    """Sub-pixel offset of a maximum at ``i`` from the parabola through it and its neighbours."""
+    if not 0 < i < len(values) - 1:
+        return 0.0
+    left, mid, right = float(values[i - 1]), float(values[i]), float(values[i + 1])
+    denom = left - 2 * mid + right
+    return 0.0 if denom >= 0 else 0.5 * (left - right) / denom
+
+
 class SelfPointTracker:
     """Tracks one image point of the robot body with flow and the dense Jacobian.
 
@@ -54,6 +78,9 @@ class SelfPointTracker:
         obs_var: variance of the observed flow at the point, px^2.
         consistency_px: largest residual |flow(p + s) - s| of an accepted measurement, px.
         iterations: fixed-point iterations for s_obs.
+        key_radius: half-size of the key patch, px (0 turns the appearance anchor off).
+        key_search: how far from the flow's estimate the key is searched, px.
+        key_score: smallest normalised cross-correlation of a good match.
     """
 
     def __init__(
@@ -65,6 +92,9 @@ class SelfPointTracker:
         obs_var: float = 0.05,
         consistency_px: float = 0.5,
         iterations: int = 5,
+        key_radius: int = 6,
+        key_search: int = 3,
+        key_score: float = 0.9,
     ) -> None:
         self.width = check_count("width", width, "pixels")
         self.height = check_count("height", height, "pixels")
@@ -73,16 +103,25 @@ class SelfPointTracker:
         self.obs_var = check_number("obs_var", obs_var, "px^2")
         self.consistency_px = check_number("consistency_px", consistency_px, "px")
         self.iterations = check_count("iterations", iterations, "iterations")
+        self.key_radius = 0 if key_radius == 0 else check_count("key_radius", key_radius, "pixels")
+        self.key_search = check_count("key_search", key_search, "pixels")
+        self.key_score = check_number("key_score", key_score, "correlation")
+        if self.key_score >= 1:
+            raise ValueError(f"key_score must be below 1, got {key_score!r}")
         self.point = np.zeros(2)
         self.accepted = False
+        self._key: np.ndarray | None = None
 
-    def reset(self, point) -> None:
-        """Start at the pixel (u, v) the user gave."""
+    def reset(self, point, image: np.ndarray | None = None) -> None:
+        """Start at the pixel (u, v) the user gave, in ``image`` (RGB or grey; the first key)."""
         point = np.asarray(point, np.float64)
         if point.shape != (2,) or not np.all(np.isfinite(point)):
             raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
         self.point = point.copy()
         self.accepted = False
+        self._key = None
+        if image is not None and self.key_radius:
+            self._take_key(_grey(image))
 
     def predict(self, J: np.ndarray, p: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, float]:
         """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
@@ -92,8 +131,11 @@ class SelfPointTracker:
         variance = float(sample(p, self.point) @ (dq * dq)) + (self.rel_std**2) * float(s_pred @ s_pred)
         return s_pred, variance
 
-    def update(self, flow: np.ndarray, s_pred: np.ndarray, variance: float) -> np.ndarray:
-        """Advance one frame with the measured flow (H, W, 2) px; returns the new point."""
+    def update(
+        self, flow: np.ndarray, s_pred: np.ndarray, variance: float, image: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Advance one frame with the measured flow (H, W, 2) px and the current camera image
+        (for the appearance anchor; optional); returns the new point."""
         s_obs = self._measure(flow, s_pred)
         if s_obs is not None:
             d2 = float(np.sum((s_obs - s_pred) ** 2))
@@ -105,7 +147,39 @@ class SelfPointTracker:
         else:
             s = s_pred + variance / (variance + self.obs_var) * (s_obs - s_pred)
         self.point = self.point + s
+        if image is not None and self.key_radius and self.accepted:
+            self._anchor(_grey(image))
         return self.point.copy()
+
+    def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The (2 half + 1)^2 patch centred on the point's pixel, and that pixel; None at the
+        border."""
+        c = np.rint(self.point).astype(int)
+        if not (half <= c[0] < self.width - half and half <= c[1] < self.height - half):
+            return None
+        return grey[c[1] - half : c[1] + half + 1, c[0] - half : c[0] + half + 1], c
+
+    def _take_key(self, grey: np.ndarray) -> None:
+        window = self._window(grey, self.key_radius)
+        self._key = None if window is None else window[0].copy()
+        if window is not None:
+            self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
+
+    def _anchor(self, grey: np.ndarray) -> None:
+        if self._key is None:
+            self._take_key(grey)
+            return
+        window = self._window(grey, self.key_radius + self.key_search)
+        if window is None:
+            return
+        region, centre = window
+        scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED)
+        iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        if not np.isfinite(scores[iy, ix]) or scores[iy, ix] < self.key_score:
+            self._take_key(grey)  # the appearance changed: a new key where the flow says
+            return
+        offset = np.array([ix + _peak(scores[iy, :], ix), iy + _peak(scores[:, ix], iy)]) - self.key_search
+        self.point = centre + offset + self._key_offset
 
     def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
         s = np.asarray(s_pred, np.float64)

@@ -154,7 +154,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         if not keep:
             self.estimator.reset()
             self.recognizer.reset(seed=self._child_seed())
-        self.tracker.reset(obs["self_point"])
+        self.tracker.reset(obs["self_point"], obs["image"])
         self._self_point = np.array(obs["self_point"])
         self._image = obs["image"]
         self._flow_now = np.zeros((self.height, self.width, 2), np.float32)
@@ -182,10 +182,10 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self.estimator.step(flow, dq)
         self._labels = self.recognizer.update(self.estimator.J)
         if redefined:  # the user clicked a new self point: start there
-            self.tracker.reset(obs["self_point"])
+            self.tracker.reset(obs["self_point"], obs["image"])
             self._self_point = np.array(obs["self_point"])
         else:
-            self.tracker.update(flow, s_pred, variance)
+            self.tracker.update(flow, s_pred, variance, obs["image"])
         self._image = obs["image"]
         self._flow_now = flow
         info["tracker_accepted"] = self.tracker.accepted

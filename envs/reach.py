@@ -42,6 +42,10 @@ class ReachEnv(ServoEnv):
     | `target` | (2,) | float32 | target pixel p_target (u column, v row) | px |
     | `self_point` | (2,) | float32 | pixel of the tracked point at reset (the paper's mouse click); updated when the point is redefined | px |
 
+    The tracked point is the surface point the camera sees at the self site's pixel when it
+    is defined (what a click there marks), fixed to the limb it lies on; the site itself where
+    that surface is not the limb around it (hidden or out of view).
+
     Privileged values in `info`: `p_self` (true pixel of the tracked point every frame),
     `p_target`, `distance_px`, `within_success_px`, `success` / `is_success`, `self_site`,
     `self_in_view`, `reward_dist`, `reward_success`, `frame`.

@@ -21,7 +21,6 @@ from dije_gym.camera import world_to_camera
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
 from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
-from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
 from dije_gym.validation import check_count, check_number, is_int
 from dije_gym.viz import draw_markers
 
@@ -40,9 +39,6 @@ HELD_ARMATURE = 1e3
 # Geom groups the camera renders (MuJoCo's default visual flags: 0, 1, 2; collision geoms
 # are in group 3), for the ray that finds the surface seen at the self site's pixel.
 RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)
-# The surface seen at a site's pixel is the limb around it only when it lies this close (m:
-# a limb's radius with room to spare); farther, another part of the body hides the site.
-SURFACE_REACH_M = 0.08
 
 
 def _check_size(name: str, value: Any) -> int:
@@ -215,11 +211,11 @@ class ServoEnv(gym.Env, EzPickle):
         """Fix the self point to the body surface the camera sees at the site's pixel.
 
         A user marks a point by clicking on the image, that is on the visible surface, and an
-        image-based tracker follows that surface point (on whichever robot or tool body shows
-        there: at the wrist site it is the forearm); the site itself lies inside the limb and
-        moves differently in the image (by ~1 px a frame when the forearm turns about its
-        axis). Where the ray to the site meets no robot or tool body within
-        ``SURFACE_REACH_M`` of the site (the site is hidden or out of view), the site is used.
+        image-based tracker follows that surface point, on the limb around the site: its body
+        or the body next to it in the chain (at the wrist site the forearm shows, at the elbow
+        the upper arm). The site itself lies inside the limb and moves differently in the
+        image (by ~1 px a frame when the forearm turns about its axis). Where the ray to the
+        site meets another body first (the site is hidden) or nothing, the site is used.
         """
         data, model = self.data, self.model
         site_id = model.site(site).id
@@ -230,10 +226,8 @@ class ServoEnv(gym.Env, EzPickle):
         head = int(model.cam_bodyid[self.physics.camera_id])
         x = mujoco.mj_ray(model, data, cam_pos, point - cam_pos, RENDERED_GROUPS, 1, head, geom)
         hit = int(model.geom_bodyid[geom[0]]) if x >= 0 else -1
-        surface = cam_pos + x * (point - cam_pos)
-        near = np.linalg.norm(surface - point) < SURFACE_REACH_M
-        if hit >= 0 and near and self.physics.body_labels[hit] in (LABEL_ROBOT, LABEL_TOOL):
-            body, point = hit, surface
+        if hit >= 0 and body in (hit, model.body_parentid[hit]) or hit == model.body_parentid[body]:
+            body, point = hit, cam_pos + x * (point - cam_pos)
         self._self_body = body
         self._self_local = data.xmat[body].reshape(3, 3).T @ (point - data.xpos[body])
 

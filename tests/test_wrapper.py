@@ -3,6 +3,7 @@
 import pickle
 import warnings
 
+import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -167,3 +168,29 @@ def test_tracker_rejects_flow_the_joints_do_not_explain():
     assert tracker.accepted and abs(point[0] - 30.0 - 12.0) < 0.1
     with pytest.raises(ValueError, match="finite pixel"):
         tracker.reset((np.nan, 1.0))
+
+
+def _shifted(texture, shift):
+    m = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    return cv2.warpAffine(texture, m, (texture.shape[1], texture.shape[0]), flags=cv2.INTER_LINEAR)
+
+
+@pytest.mark.parametrize("key_radius, bound", [(0, None), (6, 0.3)])
+def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
+    """A texture moving 1 px a frame, measured by a flow that says 0.9 px: integrating the flow
+    alone falls 0.1 px a frame behind; the key-patch anchor holds the point on the texture."""
+    rng = np.random.default_rng(0)
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
+    tracker = SelfPointTracker(100, 80, key_radius=key_radius)
+    start = np.array([40.0, 40.0])
+    tracker.reset(start, texture.astype(np.uint8))
+    flow = np.zeros((80, 100, 2), np.float32)
+    flow[..., 0] = 0.9
+    for k in range(1, 31):
+        image = _shifted(texture, (k * 1.0, 0.0)).astype(np.uint8)
+        tracker.update(flow, np.array([0.9, 0.0]), variance=4.0, image=image)
+    error = np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
+    if bound is None:
+        assert error == pytest.approx(3.0, abs=0.05)
+    else:
+        assert error < bound, error
