@@ -1,15 +1,17 @@
 """``dije-gym bench servo``: the controllers side by side on the servo tasks.
 
 Each episode is ``frames`` long (600 = 20 s) with a new target every ``retarget_every``
-frames (200) and, at frame ``redefine_at`` (400), p_self redefined from the wrist to the elbow
-(with a new target for it: the paper's second click). Every controller runs on the same
+frames (200) and, at frame ``redefine_at`` (400, or the first later frame where the elbow is
+in view), p_self redefined from the wrist to the elbow with a new target for it (the paper's
+second click). Every controller runs on the same
 wrapped env (``DIJEWrapper``, DIS flow by default), so the privileged ones see the same
 scene; the learning ones start from J = 0 in every episode. Per episode:
 
 - success on the first target (``info["success"]``: 10 frames within success_px) and the
   frame of the first success (from reset, so it includes the exploration);
 - per target segment: reached or not, and the pixel error at its last frame;
-- frames from the redefinition until p_self is first within success_px;
+- frames from the redefinition until p_self is first within success_px (episodes where the
+  elbow never came into view have no redefinition and count in neither direction);
 - the tracker's error: median |p_self_est - p_self| over the frames p_self is in view.
 """
 
@@ -74,7 +76,8 @@ def run_servo_episode(
     policy = make_controller(controller, env, seed, **(controller_kwargs or {}))
     obs, info = env.reset(seed=seed)
     policy.reset()
-    first_success, back, reached = None, None, False
+    first_success, back, reached, redefined_at = None, None, False, None
+    initial_site = info["self_site"]
     segments, track_error, trace = [], [], []
     writer = None
     if record is not None:
@@ -91,8 +94,10 @@ def run_servo_episode(
         reached = reached or info["success"]
         if info["success"] and first_success is None:
             first_success = k
-        if redefine_at is not None and k >= redefine_at and back is None and info["within_success_px"]:
-            back = k - redefine_at
+        if redefined_at is None and info["self_site"] != initial_site:
+            redefined_at = k
+        if redefined_at is not None and back is None and info["within_success_px"]:
+            back = k - redefined_at
         if info["self_in_view"]:
             track_error.append(float(np.linalg.norm(obs["p_self_est"] - info["p_self"])))
         trace.append([k, *info["p_self"], *obs["p_self_est"], *info["p_target"]])
@@ -114,6 +119,7 @@ def run_servo_episode(
         "task": task,
         "first_success": first_success,
         "segments": segments,
+        "redefined_at": redefined_at,
         "back_after_redefine": back,
         "track_error_px": float(np.median(track_error)) if track_error else float("nan"),
         "trace": trace if record is not None else None,
@@ -170,7 +176,7 @@ def summarize(results: list[dict]) -> list[dict]:
             firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
             first_target = [r["segments"][0]["reached"] for r in runs]
             segments = [s for r in runs for s in r["segments"]]
-            backs = [r["back_after_redefine"] for r in runs]
+            backs = [r["back_after_redefine"] for r in runs if r["redefined_at"] is not None]
             backs_ok = [b for b in backs if b is not None]
             rows.append(
                 {
@@ -182,7 +188,8 @@ def summarize(results: list[dict]) -> list[dict]:
                     "targets_reached": float(np.mean([s["reached"] for s in segments])),
                     "final_px": float(np.median([s["final_px"] for s in segments])),
                     "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
-                    "back_rate": float(np.mean([b is not None for b in backs])),
+                    "redefined": len(backs),
+                    "back_rate": float(np.mean([b is not None for b in backs])) if backs else float("nan"),
                     "median_back": float(np.median(backs_ok)) if backs_ok else float("nan"),
                 }
             )
@@ -197,22 +204,21 @@ def format_summary(rows: list[dict]) -> str:
     lines = [
         "| controller | distractor | seeds | first target reached | median frames to first success | "
         "targets reached | median final error px | median tracking error px | "
-        "back within success_px after redefinition | median frames back |",
+        "back within success_px after redefinition (episodes redefined) | median frames back |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['controller']} | {r['distractor']} | {r['seeds']} | {r['success_rate']:.0%} | "
             f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
-            f"{r['final_px']:.1f} | {_cell(r['track_px'], '.1f')} | {r['back_rate']:.0%} | "
+            f"{r['final_px']:.1f} | {_cell(r['track_px'], '.1f')} | "
+            f"{_cell(100 * r['back_rate'], '.0f')} % ({r['redefined']}) | "
             f"{_cell(r['median_back'], '.0f')} |"
         )
     return "\n".join(lines)
 
 
-def plot_trace(
-    result: dict, path: str | Path, retarget_every: int = 200, redefine_at: int | None = 400
-) -> None:
+def plot_trace(result: dict, path: str | Path, retarget_every: int = 200) -> None:
     """p_self (true and tracked) and p_target against time, u and v: the paper's result plot."""
     import matplotlib
 
@@ -228,8 +234,8 @@ def plot_trace(
         ax.plot(seconds, t[:, 5 + i], "g-", label="p_target")
         for f in range(retarget_every, int(t[-1, 0]) + 1, retarget_every):
             ax.axvline(f / 30.0, color="k", alpha=0.2)
-        if redefine_at is not None:
-            ax.axvline(redefine_at / 30.0, color="b", alpha=0.4, ls=":", label="p_self redefined")
+        if result["redefined_at"] is not None:
+            ax.axvline(result["redefined_at"] / 30.0, color="b", alpha=0.4, ls=":", label="p_self redefined")
         ax.set_ylabel(f"{name} (px)")
         ax.grid(alpha=0.3)
     title = f"{result['controller']} servo, {result['distractor']} distractor, seed {result['seed']}"

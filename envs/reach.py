@@ -89,7 +89,7 @@ class ReachEnv(ServoEnv):
     | `target_margin`, `target_joint_spread` | 0.1, 0.5 | target sampling: image margin fraction, joint spread (rad) |
     | `reset_noise_scale` | 0.05 | rad of start noise on the active joints |
     | `retarget_every` | None | draw a new target every N frames |
-    | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N the tracked point becomes that site (the paper's wrist-to-elbow click) |
+    | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N (or the first later frame where that site is in view) the tracked point becomes that site, with a new target for it (the paper's wrist-to-elbow click) |
     | `shadows`, `multisample` | False, False | costlier rendering of the colour image (ground truth is unaffected) |
 
     ## Version History

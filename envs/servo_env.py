@@ -300,6 +300,7 @@ class ServoEnv(gym.Env, EzPickle):
         physics.forward()
         self._frame = 0
         self.self_site = self._initial_self_site
+        self._redefined = False
         self._attach_self_point(self.self_site)
         self._prev_poses = FramePoses.capture(self.data)
         self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
@@ -356,11 +357,14 @@ class ServoEnv(gym.Env, EzPickle):
         self.physics.forward()
         self._joint_delta = self.data.qpos[self._qpos_idx] - self._prev_qpos
 
-        if self.redefine_self_at is not None and self._frame == self.redefine_self_at:
+        retarget = self.retarget_every is not None and self._frame % self.retarget_every == 0
+        if self._redefinition_due():
             self.self_site = self.redefine_self_site
+            self._redefined = True
             self._attach_self_point(self.self_site)
             self._self_point = self.self_point_pixel().astype(np.float32)
-        if self.retarget_every is not None and self._frame % self.retarget_every == 0:
+            retarget = True  # the old target was the old point's
+        if retarget:
             self._target = self._sample_target()
             self._success_count = 0
         self._image = self.physics.render_rgb()
@@ -371,6 +375,14 @@ class ServoEnv(gym.Env, EzPickle):
         info = self._info(distance)
         reward = info["reward_dist"] + info["reward_success"]
         return self._obs(), reward, False, False, info
+
+    def _redefinition_due(self) -> bool:
+        """From frame ``redefine_self_at`` on, once the new site is in view: a user cannot click
+        on a point the camera does not show."""
+        if self.redefine_self_at is None or self._redefined or self._frame < self.redefine_self_at:
+            return False
+        u, v = self.project_site(self.redefine_self_site)
+        return bool(0 <= u <= self.width - 1 and 0 <= v <= self.height - 1)
 
     def _distance(self) -> float:
         return float(np.linalg.norm(self.self_point_pixel() - self._target))

@@ -292,8 +292,9 @@ def test_robot_joint_names_follow_the_paper():
 
 
 def test_a_target_is_found_even_when_the_arm_wandered_out_of_view(make_reach):
-    """Targets are drawn near the current configuration, then near the task posture."""
-    env = make_reach(retarget_every=1, redefine_self_at=1)
+    """Targets are drawn near the current configuration, then near the task posture; and a
+    redefinition waits until the new point is in view."""
+    env = make_reach(self_site="l_elbow", retarget_every=1, redefine_self_at=1, redefine_self_site="l_wrist")
     env.reset(seed=0)
     u = env.unwrapped
     far = u._range[:, 0]  # every active joint at its lower limit: the elbow leaves the view
@@ -302,3 +303,15 @@ def test_a_target_is_found_even_when_the_arm_wandered_out_of_view(make_reach):
     obs, _, _, _, info = env.step(np.zeros(4, np.float32))
     assert info["self_site"] == "l_elbow" and not info["self_in_view"]
     assert 32 <= obs["target"][0] <= 287 and 24 <= obs["target"][1] <= 215
+    wu, wv = u.project_site("l_wrist")
+    assert not (0 <= wu <= 319 and 0 <= wv <= 239)  # the wrist is out of view too: no click yet
+
+
+def test_redefinition_draws_a_target_for_the_new_point(make_reach):
+    env = make_reach(redefine_self_at=3)
+    obs, _ = env.reset(seed=0)
+    before = obs["target"].copy()
+    for _ in range(3):
+        obs, _, _, _, info = env.step(np.zeros(4, np.float32))
+    assert info["self_site"] == "l_elbow"
+    assert not np.array_equal(obs["target"], before)

@@ -159,4 +159,4 @@ def test_servo_episode_reports_every_metric():
     result = run_servo_episode("dije", "walk", 0, frames=40, retarget_every=20, redefine_at=30)
     assert len(result["segments"]) == 2
     assert result["track_error_px"] < 20.0
-    assert result["trace"] is None
+    assert result["trace"] is None and result["redefined_at"] in (None, *range(30, 41))
