@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--q", type=_positive_float, default=None, help="estimator q, (px/rad)^2 per frame")
     est.add_argument("--r", type=_positive_float, default=None, help="estimator r, px^2")
     est.add_argument("--p0", type=_positive_float, default=None, help="estimator p0, (px/rad)^2")
+    est.add_argument("--p-max", type=_positive_float, default=None, help="estimator p_max, (px/rad)^2")
+    est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
     servo = bench_sub.add_parser("servo", help="servo controllers x distractors on Reach: success, tracking")
     servo.add_argument("--controllers", default="dije,oracle,broyden,sparse_kf,random")
@@ -128,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
             summarize,
         )
 
-        kwargs = {k: getattr(args, k) for k in ("q", "r", "p0") if getattr(args, k) is not None}
+        kwargs = {k: getattr(args, k) for k in ("q", "r", "p0", "p_max") if getattr(args, k) is not None}
+        if args.no_transport_p:
+            kwargs["transport_p"] = False
         results = bench_estimator(
             args.seeds,
             tuple(args.distractors.split(",")),
@@ -145,7 +149,10 @@ def main(argv: list[str] | None = None) -> int:
             figure = record_process_figure(args.out, seconds=args.seconds, estimator_kwargs=kwargs or None)
         table = format_summary(summarize(results))
         (Path(args.out) / "summary.md").write_text(table + "\n")
-        params = ", ".join(f"{k}={v:g}" for k, v in kwargs.items()) or "default estimator parameters"
+        params = (
+            ", ".join(f"{k}={v}" if isinstance(v, bool) else f"{k}={v:g}" for k, v in kwargs.items())
+            or "default estimator parameters"
+        )
         print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling; {params}")
         print(table)
         print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
