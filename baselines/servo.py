@@ -51,6 +51,7 @@ class ImageJacobianServo:
             (px/rad)^2.
         explore_min, explore_max: bounds of the exploration, frames.
         explore_spread, explore_speed: babbling box half-width (rad) and speed (of max_dq).
+        max_speed: the largest servo action, as a fraction of max_dq per frame.
         seed: seed of the exploration's generator.
     """
 
@@ -67,6 +68,7 @@ class ImageJacobianServo:
         explore_max: int = 150,
         explore_spread: float = 0.15,
         explore_speed: float = 0.3,
+        max_speed: float = 1.0,
         seed: int | None = None,
     ) -> None:
         self.gain = check_number("gain", gain, "fraction of the error per command")
@@ -75,6 +77,9 @@ class ImageJacobianServo:
         self.explore_var = check_number("explore_var", explore_var, "(px/rad)^2")
         self.explore_min = int(explore_min)
         self.explore_max = check_count("explore_max", explore_max, "frames")
+        self.max_speed = check_number("max_speed", max_speed, "fraction of max_dq")
+        if self.max_speed > 1:
+            raise ValueError(f"max_speed must be in (0, 1], got {max_speed!r}")
         if not 0 <= self.explore_min <= self.explore_max:
             raise ValueError(f"explore_min must be in 0..explore_max ({explore_max}), got {explore_min!r}")
         self.env = env
@@ -128,7 +133,8 @@ class ImageJacobianServo:
             error = np.asarray(obs["target"], np.float64) - self.point(obs)
             self._rate = self.gain * damped_pinv(J, self.damping) @ error / self.period
         self._frame += 1
-        return np.clip(self._rate / self.max_dq, -1.0, 1.0).astype(self.action_space.dtype)
+        limit = self.max_speed
+        return np.clip(self._rate / self.max_dq, -limit, limit).astype(self.action_space.dtype)
 
 
 class DIJEServo(ImageJacobianServo):

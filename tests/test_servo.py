@@ -140,6 +140,7 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
         ({"damping": -1.0}, "damping must be"),
         ({"explore_min": 10, "explore_max": 5}, "explore_min must be"),
         ({"explore_var": float("nan")}, "explore_var must be"),
+        ({"max_speed": 1.5}, "max_speed must be in"),
     ],
 )
 def test_bad_configuration_raises(wrapped, kwargs, match):
