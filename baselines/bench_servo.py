@@ -12,7 +12,8 @@ scene; the learning ones start from J = 0 in every episode. Per episode:
 - per target segment: reached or not, and the pixel error at its last frame;
 - frames from the redefinition until p_self is first within success_px (episodes where the
   elbow never came into view have no redefinition and count in neither direction);
-- the tracker's error: median |p_self_est - p_self| over the frames p_self is in view.
+- the tracker's error: median |p_self_est - p_self| over the frames p_self is in view;
+- the frames a learning controller explored before its first servo command.
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ def run_servo_episode(
     policy.reset()
     first_success, back, reached, redefined_at = None, None, False, None
     initial_site = info["self_site"]
+    explored = None if not getattr(policy, "learns", False) else 0
     segments, track_error, trace = [], [], []
     writer = None
     if record is not None:
@@ -86,6 +88,8 @@ def run_servo_episode(
         writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
     for k in range(1, frames + 1):
         action = policy.act(obs)
+        if explored is not None and explored == k - 1 and policy.exploring:
+            explored = k  # still in the first exploration
         before_retarget = info
         obs, _, _, _, info = env.step(action)
         if k % retarget_every == 0:  # the target just moved: close the segment on the frame before
@@ -119,6 +123,7 @@ def run_servo_episode(
         "task": task,
         "first_success": first_success,
         "segments": segments,
+        "explored_frames": explored,
         "redefined_at": redefined_at,
         "back_after_redefine": back,
         "track_error_px": float(np.median(track_error)) if track_error else float("nan"),
@@ -176,6 +181,7 @@ def summarize(results: list[dict]) -> list[dict]:
             firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
             first_target = [r["segments"][0]["reached"] for r in runs]
             segments = [s for r in runs for s in r["segments"]]
+            explored = [r["explored_frames"] for r in runs if r["explored_frames"] is not None]
             backs = [r["back_after_redefine"] for r in runs if r["redefined_at"] is not None]
             backs_ok = [b for b in backs if b is not None]
             rows.append(
@@ -188,6 +194,7 @@ def summarize(results: list[dict]) -> list[dict]:
                     "targets_reached": float(np.mean([s["reached"] for s in segments])),
                     "final_px": float(np.median([s["final_px"] for s in segments])),
                     "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
+                    "explored": float(np.median(explored)) if explored else float("nan"),
                     "redefined": len(backs),
                     "back_rate": float(np.mean([b is not None for b in backs])) if backs else float("nan"),
                     "median_back": float(np.median(backs_ok)) if backs_ok else float("nan"),
@@ -202,14 +209,16 @@ def _cell(value: float, fmt: str) -> str:
 
 def format_summary(rows: list[dict]) -> str:
     lines = [
-        "| controller | distractor | seeds | first target reached | median frames to first success | "
+        "| controller | distractor | seeds | median frames explored | first target reached | "
+        "median frames to first success | "
         "targets reached | median final error px | median tracking error px | "
         "back within success_px after redefinition (episodes redefined) | median frames back |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['controller']} | {r['distractor']} | {r['seeds']} | {r['success_rate']:.0%} | "
+            f"| {r['controller']} | {r['distractor']} | {r['seeds']} | {_cell(r['explored'], '.0f')} | "
+            f"{r['success_rate']:.0%} | "
             f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
             f"{r['final_px']:.1f} | {_cell(r['track_px'], '.1f')} | "
             f"{_cell(100 * r['back_rate'], '.0f')} % ({r['redefined']}) | "

@@ -159,5 +159,6 @@ def test_learning_servos_need_the_wrapper(make_reach):
 def test_servo_episode_reports_every_metric():
     result = run_servo_episode("dije", "walk", 0, frames=40, retarget_every=20, redefine_at=30)
     assert len(result["segments"]) == 2
+    assert 30 <= result["explored_frames"] <= 150  # explore_min..explore_max
     assert result["track_error_px"] < 20.0
     assert result["trace"] is None and result["redefined_at"] in (None, *range(30, 41))
