@@ -40,6 +40,7 @@ def run_episode(
     estimator_kwargs: dict | None = None,
     record: Path | None = None,
     babble_speed: float = 1.0,
+    babble_spread: float = 0.4,
 ) -> dict:
     """One babbling episode; returns time series per (flow, transport) and per flow."""
     import cv2
@@ -56,7 +57,7 @@ def run_episode(
     env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None)
     u = env.unwrapped
     obs, _ = env.reset(seed=seed)
-    policy = MotorBabbling(env, seed=seed, speed=babble_speed)
+    policy = MotorBabbling(env, seed=seed, speed=babble_speed, spread=babble_spread)
     backends = {name: make_flow(name, u.ground_truth) for name in flows}
     nj = len(u.active_joints)
     kwargs = estimator_kwargs or {}
@@ -147,6 +148,8 @@ def bench_estimator(
     flows: tuple[str, ...] = FLOW_ORDER,
     transports: tuple[str, ...] = TRANSPORT_ORDER,
     estimator_kwargs: dict | None = None,
+    babble_speed: float = 1.0,
+    babble_spread: float = 0.4,
 ) -> list[dict]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -158,6 +161,8 @@ def bench_estimator(
             "flows": flows,
             "transports": transports,
             "estimator_kwargs": estimator_kwargs,
+            "babble_speed": babble_speed,
+            "babble_spread": babble_spread,
         }
         for d in distractors
         for s in range(seeds)

@@ -76,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--p-max", type=_positive_float, default=None, help="estimator p_max, (px/rad)^2")
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
+    est.add_argument(
+        "--babble-speed", type=_positive_float, default=1.0, help="largest babbling action, of max_dq (1.0)"
+    )
+    est.add_argument(
+        "--babble-spread", type=_positive_float, default=0.4, help="babbling box half-width, rad"
+    )
     servo = bench_sub.add_parser("servo", help="servo controllers x distractors on Reach: success, tracking")
     servo.add_argument("--controllers", default="dije,oracle,broyden,sparse_kf,random")
     servo.add_argument("--distractors", default="none,walk,chair")
@@ -142,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             tuple(args.flows.split(",")),
             tuple(args.transports.split(",")),
             kwargs or None,
+            args.babble_speed,
+            args.babble_spread,
         )
         plot_j_error(results, Path(args.out) / "j_error.png")
         figure = None
@@ -153,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
             ", ".join(f"{k}={v}" if isinstance(v, bool) else f"{k}={v:g}" for k, v in kwargs.items())
             or "default estimator parameters"
         )
-        print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of babbling; {params}")
+        babble = f"babbling speed {args.babble_speed:g}, spread {args.babble_spread:g} rad"
+        print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of {babble}; {params}")
         print(table)
         print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
     elif args.command == "bench" and args.bench == "servo":
