@@ -1,6 +1,7 @@
 """``dije-gym bench estimator``: DIJE measured against the exact ground truth on Reach.
 
-The robot babbles (``MotorBabbling``, seeded) for ``seconds``; every frame each flow backend
+The robot babbles (``MotorBabbling``, seeded; by default as gently as the servo explores) for
+``seconds``; every frame each flow backend
 computes the flow once and feeds one estimator per transport mode (all see the same motion),
 and each estimator feeds its own ``SelfRecognizer``. Every ``every`` frames, against the
 ground truth:
@@ -27,6 +28,9 @@ import numpy as np
 from tqdm import tqdm
 
 TRANSPORT_ORDER = ("observed", "predicted", "fixed_point", "none")
+# The babbling of the servo's exploration (``ImageJacobianServo``): at full speed in a 0.4 rad
+# box a limb moves ~15 px a frame, which outruns both the flow and the transport (README).
+BABBLE_SPEED, BABBLE_SPREAD = 0.3, 0.15
 FLOW_ORDER = ("farneback", "dis_medium", "gt")
 
 
@@ -39,8 +43,8 @@ def run_episode(
     every: int = 30,
     estimator_kwargs: dict | None = None,
     record: Path | None = None,
-    babble_speed: float = 1.0,
-    babble_spread: float = 0.4,
+    babble_speed: float = BABBLE_SPEED,
+    babble_spread: float = BABBLE_SPREAD,
 ) -> dict:
     """One babbling episode; returns time series per (flow, transport) and per flow."""
     import cv2
@@ -148,8 +152,8 @@ def bench_estimator(
     flows: tuple[str, ...] = FLOW_ORDER,
     transports: tuple[str, ...] = TRANSPORT_ORDER,
     estimator_kwargs: dict | None = None,
-    babble_speed: float = 1.0,
-    babble_spread: float = 0.4,
+    babble_speed: float = BABBLE_SPEED,
+    babble_spread: float = BABBLE_SPREAD,
 ) -> list[dict]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -183,11 +187,21 @@ def record_process_figure(
     transport: str = "fixed_point",
     seconds: float = 20.0,
     estimator_kwargs: dict | None = None,
+    babble_speed: float = BABBLE_SPEED,
+    babble_spread: float = BABBLE_SPREAD,
 ) -> Path:
     """One episode of one configuration, written as the paper's process figure (PNG + MP4)."""
     path = Path(out_dir) / f"process_{distractor}_{flow}_{transport}"
     run_episode(
-        seed, distractor, seconds, (flow,), (transport,), estimator_kwargs=estimator_kwargs, record=path
+        seed,
+        distractor,
+        seconds,
+        (flow,),
+        (transport,),
+        estimator_kwargs=estimator_kwargs,
+        record=path,
+        babble_speed=babble_speed,
+        babble_spread=babble_spread,
     )
     return path
 

@@ -77,10 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
     est.add_argument(
-        "--babble-speed", type=_positive_float, default=1.0, help="largest babbling action, of max_dq (1.0)"
+        "--babble-speed", type=_positive_float, default=0.3, help="largest babbling action, of max_dq (0.3)"
     )
     est.add_argument(
-        "--babble-spread", type=_positive_float, default=0.4, help="babbling box half-width, rad"
+        "--babble-spread", type=_positive_float, default=0.15, help="babbling box half-width, rad (0.15)"
     )
     servo = bench_sub.add_parser("servo", help="servo controllers x distractors on Reach: success, tracking")
     servo.add_argument("--controllers", default="dije,oracle,broyden,sparse_kf,random")
@@ -154,7 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         plot_j_error(results, Path(args.out) / "j_error.png")
         figure = None
         if not args.no_figure:
-            figure = record_process_figure(args.out, seconds=args.seconds, estimator_kwargs=kwargs or None)
+            figure = record_process_figure(
+                args.out,
+                seconds=args.seconds,
+                estimator_kwargs=kwargs or None,
+                babble_speed=args.babble_speed,
+                babble_spread=args.babble_spread,
+            )
         table = format_summary(summarize(results))
         (Path(args.out) / "summary.md").write_text(table + "\n")
         params = (

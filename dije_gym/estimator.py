@@ -56,7 +56,8 @@ class DenseJacobianEstimator:
         r: observation noise variance of the flow, px^2.
         p0: initial variance, (px/rad)^2; also the variance of content entering the view.
         p_max: upper bound of p, (px/rad)^2: p grows by q every still frame.
-        transport_p: move p with J (True) or leave it in place.
+        transport_p: move p with J (True) or leave it in place; measured on Reach (README), the
+            J error is the same either way and labels differ within the seed spread.
         fixed_point_iterations: iterations of the fixed-point transport.
 
     Attributes ``J`` (H, W, 2, Nj) and ``p`` (H, W, Nj) are the live float32 state, assignable
