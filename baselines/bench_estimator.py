@@ -20,12 +20,11 @@ figure as PNG + MP4 (flow and each J column in HSV, the cluster map, the self la
 
 from __future__ import annotations
 
-import json
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+
+from dije_gym.baselines.episodes import run_jobs
 
 TRANSPORT_ORDER = ("observed", "predicted", "fixed_point", "none")
 # The babbling of the servo's exploration (``ImageJacobianServo``): at full speed in a 0.4 rad
@@ -139,10 +138,6 @@ def _j_error(J: np.ndarray, J_gt: np.ndarray, mask: np.ndarray) -> float:
     return float(np.median(np.linalg.norm(J[mask] - gt, axis=(1, 2)) / np.linalg.norm(gt, axis=(1, 2))))
 
 
-def _job(args):
-    return run_episode(**args)
-
-
 def bench_estimator(
     seeds: int = 5,
     distractors: tuple[str, ...] = ("none", "walk", "chair"),
@@ -155,8 +150,6 @@ def bench_estimator(
     babble_speed: float = BABBLE_SPEED,
     babble_spread: float = BABBLE_SPREAD,
 ) -> list[dict]:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     jobs = [
         {
             "seed": s,
@@ -171,12 +164,7 @@ def bench_estimator(
         for d in distractors
         for s in range(seeds)
     ]
-    results = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for result in tqdm(pool.map(_job, jobs), total=len(jobs), desc="bench estimator", unit="episode"):
-            results.append(result)
-    (out / "results.json").write_text(json.dumps(results))
-    return results
+    return run_jobs(run_episode, jobs, workers, out_dir, "bench estimator")
 
 
 def record_process_figure(

@@ -18,12 +18,11 @@ scene; the learning ones start from J = 0 in every episode. Per episode:
 
 from __future__ import annotations
 
-import json
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+
+from dije_gym.baselines.episodes import run_jobs
 
 CONTROLLERS = ("dije", "oracle", "broyden", "sparse_kf", "random")
 DISTRACTORS = ("none", "walk", "chair")
@@ -131,10 +130,6 @@ def run_servo_episode(
     }
 
 
-def _job(kwargs):
-    return run_servo_episode(**kwargs)
-
-
 def bench_servo(
     controllers: tuple[str, ...] = CONTROLLERS,
     distractors: tuple[str, ...] = DISTRACTORS,
@@ -150,8 +145,6 @@ def bench_servo(
     for name in controllers:
         if name not in CONTROLLERS:
             raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     jobs = [
         {
             "controller": c,
@@ -165,10 +158,7 @@ def bench_servo(
         for d in distractors
         for s in range(seeds)
     ]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        results = list(tqdm(pool.map(_job, jobs), total=len(jobs), desc="bench servo", unit="episode"))
-    (out / "results.json").write_text(json.dumps(results))
-    return results
+    return run_jobs(run_servo_episode, jobs, workers, out_dir, "bench servo")
 
 
 def summarize(results: list[dict]) -> list[dict]:

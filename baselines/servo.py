@@ -56,6 +56,8 @@ class ImageJacobianServo:
     """
 
     learns = True
+    # Observation keys the controller reads beyond the task's own (``DIJEWrapper``'s).
+    required_keys: tuple[str, ...] = ()
 
     def __init__(
         self,
@@ -82,6 +84,12 @@ class ImageJacobianServo:
             raise ValueError(f"max_speed must be in (0, 1], got {max_speed!r}")
         if not 0 <= self.explore_min <= self.explore_max:
             raise ValueError(f"explore_min must be in 0..explore_max ({explore_max}), got {explore_min!r}")
+        missing = [k for k in self.required_keys if k not in env.observation_space.spaces]
+        if missing:
+            raise ValueError(
+                f"{type(self).__name__} needs the observation keys {missing}: wrap the env in "
+                "dije_gym.DIJEWrapper"
+            )
         self.env = env
         self.max_dq = float(env.unwrapped.max_dq)
         self.action_space = env.action_space
@@ -140,15 +148,7 @@ class ImageJacobianServo:
 class DIJEServo(ImageJacobianServo):
     """The paper's markerless servo: J_self and p_self_est from ``DIJEWrapper``."""
 
-    KEYS = ("J_self", "J_self_var", "p_self_est")
-
-    def __init__(self, env: gym.Env, **kwargs) -> None:
-        missing = [k for k in self.KEYS if k not in env.observation_space.spaces]
-        if missing:
-            raise ValueError(
-                f"DIJEServo needs the observation keys {missing}: wrap the env in dije_gym.DIJEWrapper"
-            )
-        super().__init__(env, **kwargs)
+    required_keys = ("J_self", "J_self_var", "p_self_est")
 
     def point(self, obs: dict) -> np.ndarray:
         return np.asarray(obs["p_self_est"], np.float64)

@@ -19,13 +19,7 @@ from dije_gym.validation import check_number
 
 
 class _SparseServo(ImageJacobianServo):
-    def __init__(self, env: gym.Env, **kwargs) -> None:
-        if "p_self_est" not in env.observation_space.spaces:
-            raise ValueError(
-                f"{type(self).__name__} needs the observation key 'p_self_est': wrap the env in "
-                "dije_gym.DIJEWrapper"
-            )
-        super().__init__(env, **kwargs)
+    required_keys = ("p_self_est",)
 
     def reset(self) -> None:
         self._previous: np.ndarray | None = None

@@ -30,7 +30,8 @@ _DIS_PRESETS = {
 }
 
 
-def _grey(image: np.ndarray) -> np.ndarray:
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """uint8 (H, W) grey from RGB or grey uint8; ValueError otherwise."""
     image = np.asarray(image)
     if image.dtype != np.uint8:
         raise ValueError(f"images must be uint8, got {image.dtype}")
@@ -51,7 +52,7 @@ class OpenCVFlow:
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in _DIS_PRESETS else None
 
     def __call__(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
-        prev_grey, grey = _grey(previous), _grey(current)
+        prev_grey, grey = to_grey(previous), to_grey(current)
         if prev_grey.shape != grey.shape:
             raise ValueError(f"frames differ in shape: {prev_grey.shape} and {grey.shape}")
         if self._dis is not None:

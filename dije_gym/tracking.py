@@ -36,6 +36,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from dije_gym.flow import to_grey
 from dije_gym.validation import check_count, check_number
 
 
@@ -51,11 +52,6 @@ def sample(field: np.ndarray, point: np.ndarray) -> np.ndarray:
     top = (1 - fu) * field[v0, u0].astype(np.float64) + fu * field[v0, u1]
     bottom = (1 - fu) * field[v1, u0].astype(np.float64) + fu * field[v1, u1]
     return (1 - fv) * top + fv * bottom
-
-
-def _grey(image: np.ndarray) -> np.ndarray:
-    image = np.asarray(image)
-    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
 def _peak(values: np.ndarray, i: int) -> float:
@@ -121,7 +117,7 @@ class SelfPointTracker:
         self.accepted = False
         self._key = None
         if image is not None and self.key_radius:
-            self._take_key(_grey(image))
+            self._take_key(to_grey(image))
 
     def predict(self, J: np.ndarray, p: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, float]:
         """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
@@ -148,7 +144,7 @@ class SelfPointTracker:
             s = s_pred + variance / (variance + self.obs_var) * (s_obs - s_pred)
         self.point = self.point + s
         if image is not None and self.key_radius and self.accepted:
-            self._anchor(_grey(image))
+            self._anchor(to_grey(image))
         return self.point.copy()
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:

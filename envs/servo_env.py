@@ -226,7 +226,8 @@ class ServoEnv(gym.Env, EzPickle):
         head = int(model.cam_bodyid[self.physics.camera_id])
         x = mujoco.mj_ray(model, data, cam_pos, point - cam_pos, RENDERED_GROUPS, 1, head, geom)
         hit = int(model.geom_bodyid[geom[0]]) if x >= 0 else -1
-        if hit >= 0 and body in (hit, model.body_parentid[hit]) or hit == model.body_parentid[body]:
+        limb = (body, int(model.body_parentid[body]))  # the site's body and its parent
+        if hit >= 0 and (hit in limb or int(model.body_parentid[hit]) == body):
             body, point = hit, cam_pos + x * (point - cam_pos)
         self._self_body = body
         self._self_local = data.xmat[body].reshape(3, 3).T @ (point - data.xpos[body])
