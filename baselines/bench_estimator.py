@@ -10,6 +10,7 @@ ground truth:
   |J_est - J_gt|_F / |J_gt|_F;
 - self IoU: the self label against the moving-robot mask;
 - leak-out: the fraction of the person's pixels labelled self;
+- the same two for the label after ``MotionGate`` (the wrapper's default ``self_label``);
 - the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend;
 - whether the person's image touches the moving arm (the overlap frames).
 
@@ -31,6 +32,7 @@ TRANSPORT_ORDER = ("observed", "predicted", "fixed_point", "none")
 # box a limb moves ~15 px a frame, which outruns both the flow and the transport (README).
 BABBLE_SPEED, BABBLE_SPREAD = 0.3, 0.15
 FLOW_ORDER = ("farneback", "dis_medium", "gt")
+METRICS = ("j_error", "iou", "leak", "iou_gated", "leak_gated")
 
 
 def run_episode(
@@ -54,7 +56,7 @@ def run_episode(
     from dije_gym.baselines import MotorBabbling
     from dije_gym.estimator import DenseJacobianEstimator
     from dije_gym.flow import make_flow
-    from dije_gym.self_recognition import SelfRecognizer, motion_magnitude_label
+    from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
 
     cv2.setNumThreads(1)
     env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None)
@@ -67,7 +69,8 @@ def run_episode(
     configs = [(f, t) for f in flows for t in transports]
     estimators = {c: DenseJacobianEstimator(u.height, u.width, nj, transport=c[1], **kwargs) for c in configs}
     recognizers = {c: SelfRecognizer(seed=seed) for c in configs}
-    series: dict = {f"{f}/{t}": {"frame": [], "j_error": [], "iou": [], "leak": []} for f, t in configs}
+    gates = {c: MotionGate() for c in configs}
+    series: dict = {f"{f}/{t}": {m: [] for m in ("frame", *METRICS)} for f, t in configs}
     baseline: dict = {f: {"frame": [], "iou": []} for f in flows}
     overlap_frames: list[int] = []
     frames = int(round(seconds * u.metadata["render_fps"]))
@@ -93,17 +96,20 @@ def run_episode(
             for transport in transports:
                 c = (name, transport)
                 J = estimators[c].step(flow, obs["joint_delta"])
-                label = recognizers[c].update(J).astype(bool)
+                raw = recognizers[c].update(J)
+                gated = gates[c].update(raw, flow, estimators[c].innovation).astype(bool)
+                label = raw.astype(bool)
                 if measure:
                     s = series[f"{name}/{transport}"]
                     s["frame"].append(k)
                     s["j_error"].append(_j_error(J, gt.jacobian, moving))
-                    s["iou"].append(_iou(label, moving))
-                    s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
+                    for suffix, lab in (("", label), ("_gated", gated)):
+                        s["iou" + suffix].append(_iou(lab, moving))
+                        s["leak" + suffix].append(float((lab & person).sum() / max(person.sum(), 1)))
                 if record is not None and c == (flows[0], transports[0]):
                     from dije_gym.baselines.process_figure import process_frame
 
-                    frame = process_frame(obs["image"], flow, J, recognizers[c], label)
+                    frame = process_frame(obs["image"], flow, J, recognizers[c], gated)
                     if writer is None:
                         import imageio.v2 as imageio
 
@@ -245,10 +251,8 @@ def summarize(results: list[dict], last_seconds: float = 5.0) -> list[dict]:
         runs = [r for r in results if r["distractor"] == distractor]
         for key in runs[0]["series"]:
             flow = key.split("/")[0]
-            per_seed: dict[str, list[float]] = {
-                m: []
-                for m in ("j_error", "iou", "leak", "iou_overlap", "baseline_iou", "baseline_iou_overlap")
-            }
+            names = (*METRICS, "iou_overlap", "iou_gated_overlap", "baseline_iou", "baseline_iou_overlap")
+            per_seed: dict[str, list[float]] = {m: [] for m in names}
             for r in runs:
                 s, b = r["series"][key], r["baseline"][flow]
                 start = max(s["frame"]) - 30 * last_seconds
@@ -260,9 +264,10 @@ def summarize(results: list[dict], last_seconds: float = 5.0) -> list[dict]:
                 def tail_overlap(f, start=start, overlap=overlap):
                     return f > start and f in overlap
 
-                for metric in ("j_error", "iou", "leak"):
+                for metric in METRICS:
                     per_seed[metric].append(_mean_over(s["frame"], s[metric], tail))
-                per_seed["iou_overlap"].append(_mean_over(s["frame"], s["iou"], tail_overlap))
+                for metric in ("iou", "iou_gated"):
+                    per_seed[metric + "_overlap"].append(_mean_over(s["frame"], s[metric], tail_overlap))
                 per_seed["baseline_iou"].append(_mean_over(b["frame"], b["iou"], tail))
                 per_seed["baseline_iou_overlap"].append(_mean_over(b["frame"], b["iou"], tail_overlap))
             rows.append(
@@ -274,10 +279,21 @@ def summarize(results: list[dict], last_seconds: float = 5.0) -> list[dict]:
 def format_summary(rows: list[dict]) -> str:
     lines = [
         "| distractor | flow / transport | median J rel. error | self IoU | self IoU, overlap frames | "
-        "person labelled self | motion-magnitude IoU | motion-magnitude IoU, overlap frames |",
-        "|---|---|---|---|---|---|---|---|",
+        "person labelled self | gated: self IoU | gated: IoU, overlap frames | gated: person labelled self | "
+        "motion-magnitude IoU | motion-magnitude IoU, overlap frames |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    metrics = ("j_error", "iou", "iou_overlap", "leak", "baseline_iou", "baseline_iou_overlap")
+    metrics = (
+        "j_error",
+        "iou",
+        "iou_overlap",
+        "leak",
+        "iou_gated",
+        "iou_gated_overlap",
+        "leak_gated",
+        "baseline_iou",
+        "baseline_iou_overlap",
+    )
     for r in rows:
         cells = ["-" if np.isnan(r[m][0]) else f"{r[m][0]:.2f} +- {r[m][1]:.2f}" for m in metrics]
         lines.append(f"| {r['distractor']} | {r['config']} | " + " | ".join(cells) + " |")

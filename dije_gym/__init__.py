@@ -31,6 +31,7 @@ _LAZY = {
     "DIJEWrapper": "dije_gym.wrapper",
     "DenseJacobianEstimator": "dije_gym.estimator",
     "SelfRecognizer": "dije_gym.self_recognition",
+    "MotionGate": "dije_gym.self_recognition",
     "make_flow": "dije_gym.flow",
 }
 
@@ -48,6 +49,7 @@ __all__ = [
     "DIJEWrapper",
     "DenseJacobianEstimator",
     "SelfRecognizer",
+    "MotionGate",
     "make_flow",
     "LABEL_BACKGROUND",
     "LABEL_DISTRACTOR",

@@ -111,10 +111,29 @@ def _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0, y0, w
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
-def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flow, transport_p, J_out, p_out):
+def step(
+    J,
+    p,
+    flow,
+    dq,
+    pred,
+    width,
+    mode,
+    iterations,
+    q,
+    r,
+    p0,
+    p_max,
+    max_flow,
+    transport_p,
+    J_out,
+    p_out,
+    innovation,
+):
     """One estimator step on flat views: J, J_out (H W, 2 Nj) with the u row first, p, p_out
     (H W, Nj), flow and ``pred`` = J @ dq (H W, 2). Flow that is not finite or longer than
-    ``max_flow`` px leaves the pixel's state as it was."""
+    ``max_flow`` px leaves the pixel's state as it was (and its ``innovation`` 0); elsewhere
+    ``innovation`` (H W, 2) is the flow the transported J did not predict, u - J_{k|k-1} dq."""
     n, m = J.shape
     nj = m // 2
     height = n // width
@@ -137,6 +156,8 @@ def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flo
                     J_out[i, k] = J[i, k]
                 for j in range(nj):
                     p_out[i, j] = p[i, j]
+                innovation[i, 0] = 0.0
+                innovation[i, 1] = 0.0
                 continue
             # -- transport: J_{k|k-1} = interp(J_{k-1}, x - s)
             if mode == NONE:
@@ -190,6 +211,8 @@ def step(J, p, flow, dq, pred, width, mode, iterations, q, r, p0, p_max, max_flo
                 e1 -= jt[nj + j] * dq[j]
                 denom += pp[j] * dq2[j]
             inv = np.float32(1.0) / denom
+            innovation[i, 0] = e0
+            innovation[i, 1] = e1
             for j in range(nj):
                 gain = pp[j] * dq[j] * inv
                 J_out[i, j] = jt[j] + e0 * gain

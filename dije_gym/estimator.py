@@ -61,8 +61,11 @@ class DenseJacobianEstimator:
         fixed_point_iterations: iterations of the fixed-point transport.
 
     Attributes ``J`` (H, W, 2, Nj) and ``p`` (H, W, Nj) are the live float32 state, assignable
-    in place (warm starts, tests). ``step`` double-buffers: after a step they are other
-    arrays, so read ``est.J`` (or the return value) anew rather than keeping an old one.
+    in place (warm starts, tests). ``innovation`` (H, W, 2) px is the last step's flow that the
+    transported J did not predict, u - J_{k|k-1} dq (0 where the flow was invalid): the
+    evidence ``MotionGate`` uses to tell the robot from other moving things. ``step``
+    double-buffers: after a step they are other arrays, so read ``est.J`` (or the return
+    value) anew rather than keeping an old one.
     """
 
     def __init__(
@@ -72,7 +75,7 @@ class DenseJacobianEstimator:
         n_joints: int,
         transport: str = "fixed_point",
         q: float = 100.0,
-        r: float = 1.0,
+        r: float = 0.25,
         p0: float = 1e4,
         p_max: float = 1e5,
         transport_p: bool = True,
@@ -104,12 +107,14 @@ class DenseJacobianEstimator:
         self._J_next = np.empty_like(self.J)
         self._p_next = np.empty_like(self.p)
         self._pred = np.zeros(shape + (2,), np.float64)
+        self.innovation = np.zeros(shape + (2,), np.float32)
         self.reset()
 
     def reset(self) -> None:
         """Forget everything: J = 0, p = p0."""
         self.J[...] = 0.0
         self.p[...] = self.p0
+        self.innovation[...] = 0.0
         self.frames = 0
 
     def _check(self, flow: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -158,6 +163,7 @@ class DenseJacobianEstimator:
             self.transport_p,
             J_next,
             self._p_next.reshape(n, -1),
+            self.innovation.reshape(n, 2),
         )
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J

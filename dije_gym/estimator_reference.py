@@ -77,8 +77,9 @@ def reference_step(
     transport_p: bool,
     iterations: int = 3,
     max_flow: float = np.inf,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One estimator step; returns the new (J, p) in float64."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One estimator step; returns the new (J, p) and the innovation u - J_{k|k-1} dq (0 where
+    the flow is invalid), in float64."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -99,4 +100,4 @@ def reference_step(
     p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
     J_new = np.where(finite[..., None, None], J_new, J)
     p_new = np.where(finite[..., None], p_new, p)
-    return J_new, p_new
+    return J_new, p_new, np.where(finite[..., None], innovation, 0.0)

@@ -179,6 +179,58 @@ class SelfRecognizer:
             self._thread = None
 
 
+class MotionGate:
+    """Keeps a self label only where the pixel moves the way its J predicts.
+
+    Algorithm 2 sees only J. A person's pixels whose flow happened to correlate with dq for a
+    while carry a J like the arm's and take the arm's cluster: the leak-out that remains with
+    the predicted transport. The estimator's innovation u - J_{k|k-1} dq tells them apart:
+    on the robot it is a small part of the flow, on anything else moving about as large as the
+    flow. Per pixel, exponential averages (weight ``alpha``, about 1 / alpha frames) of
+    |innovation|^2 and |u|^2; where the motion average is above ``min_motion`` px^2 and the
+    innovation average above ``ratio`` times it, the pixel is not self. Still pixels keep the
+    clustering's label. Defaults measured on Reach (README).
+
+    Args:
+        ratio: largest share of the motion energy the prediction may miss on a self pixel.
+        alpha: weight of the newest frame in the averages, in (0, 1].
+        min_motion: motion energy, px^2 per frame^2, below which the gate does not judge.
+    """
+
+    def __init__(self, ratio: float = 0.25, alpha: float = 0.2, min_motion: float = 0.05) -> None:
+        self.ratio = check_number("ratio", ratio, "share of the motion energy")
+        if not 0 < check_number("alpha", alpha, "weight") <= 1:
+            raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")
+        self.alpha = float(alpha)
+        self.min_motion = check_number("min_motion", min_motion, "px^2", allow_low=True)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the averages."""
+        self.motion: np.ndarray | None = None
+        self.unexplained: np.ndarray | None = None
+
+    def update(self, label: np.ndarray, flow: np.ndarray, innovation: np.ndarray) -> np.ndarray:
+        """Fold in one frame's flow and innovation (H, W, 2) px; return ``label`` (H, W)
+        with the pixels whose motion J does not explain set to 0."""
+        flow = np.nan_to_num(np.asarray(flow, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        innovation = np.asarray(innovation, np.float32)
+        if flow.shape != innovation.shape or flow.shape[:2] != label.shape or flow.shape[2:] != (2,):
+            raise ValueError(
+                f"flow {flow.shape} and innovation {innovation.shape} must be (H, W, 2) "
+                f"for a label {label.shape}"
+            )
+        motion = np.einsum("hwc,hwc->hw", flow, flow)
+        unexplained = np.einsum("hwc,hwc->hw", innovation, innovation)
+        if self.motion is None or self.motion.shape != motion.shape:
+            self.motion, self.unexplained = motion, unexplained
+        else:
+            self.motion += self.alpha * (motion - self.motion)
+            self.unexplained += self.alpha * (unexplained - self.unexplained)
+        rejected = (self.motion > self.min_motion) & (self.unexplained > self.ratio * self.motion)
+        return np.where(rejected, 0, label).astype(label.dtype)
+
+
 def motion_magnitude_label(flow: np.ndarray, threshold: float = 0.5) -> np.ndarray:
     """The baseline family the paper argues against: self where |flow| > ``threshold`` px.
 

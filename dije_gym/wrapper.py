@@ -18,7 +18,7 @@ from gymnasium.utils import EzPickle
 
 from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.flow import FLOW_BACKENDS, make_flow
-from dije_gym.self_recognition import SelfRecognizer
+from dije_gym.self_recognition import MotionGate, SelfRecognizer
 from dije_gym.tracking import SelfPointTracker, sample
 from dije_gym.validation import check_count
 
@@ -63,6 +63,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).
         tracker_kwargs: ``SelfPointTracker`` arguments.
+        motion_gate: drop self labels where the estimator's prediction misses most of the
+            flow (``MotionGate``); off, ``self_label`` is the paper's Algorithm 2 alone.
+        gate_kwargs: ``MotionGate`` arguments.
         stride: keep every ``stride``-th row and column of ``dense_jacobian`` (for RL).
         include_flow: add the ``flow`` key.
         keep_estimate: keep J, p and the clusters across episodes (a robot keeps what it
@@ -77,6 +80,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         estimator_kwargs: dict[str, Any] | None = None,
         recognizer_kwargs: dict[str, Any] | None = None,
         tracker_kwargs: dict[str, Any] | None = None,
+        motion_gate: bool = True,
+        gate_kwargs: dict[str, Any] | None = None,
         stride: int = 1,
         include_flow: bool = False,
         keep_estimate: bool = False,
@@ -89,6 +94,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             estimator_kwargs=estimator_kwargs,
             recognizer_kwargs=recognizer_kwargs,
             tracker_kwargs=tracker_kwargs,
+            motion_gate=motion_gate,
+            gate_kwargs=gate_kwargs,
             stride=stride,
             include_flow=include_flow,
             keep_estimate=keep_estimate,
@@ -101,6 +108,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             estimator_kwargs,
             recognizer_kwargs,
             tracker_kwargs,
+            motion_gate,
+            gate_kwargs,
             stride,
             include_flow,
             keep_estimate,
@@ -127,6 +136,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             transport=transport,
         )
         self.recognizer = _build(SelfRecognizer, "recognizer_kwargs", recognizer_kwargs)
+        self.gate = _build(MotionGate, "gate_kwargs", gate_kwargs) if motion_gate else None
         self.tracker = _build(
             SelfPointTracker, "tracker_kwargs", tracker_kwargs, width=self.width, height=self.height
         )
@@ -159,6 +169,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self._image = obs["image"]
         self._flow_now = np.zeros((self.height, self.width, 2), np.float32)
         self._labels = self.recognizer.assign(self.estimator.J)
+        if self.gate is not None:
+            self.gate.reset()
         info["tracker_accepted"] = False
         return self._augment(obs), info
 
@@ -181,6 +193,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
         self.estimator.step(flow, dq)
         self._labels = self.recognizer.update(self.estimator.J)
+        if self.gate is not None:
+            self._labels = self.gate.update(self._labels, flow, self.estimator.innovation)
         if redefined:  # the user clicked a new self point: start there
             self.tracker.reset(obs["self_point"], obs["image"])
             self._self_point = np.array(obs["self_point"])

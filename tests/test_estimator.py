@@ -21,7 +21,7 @@ def assert_matches_reference(est, J0, p0, flow, dq):
     est.J[...] = J0
     est.p[...] = p0
     est.step(flow, dq)
-    J_ref, p_ref = reference_step(
+    J_ref, p_ref, innovation_ref = reference_step(
         J0,
         p0,
         flow,
@@ -37,6 +37,8 @@ def assert_matches_reference(est, J0, p0, flow, dq):
     )
     np.testing.assert_allclose(est.J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())
     np.testing.assert_allclose(est.p, p_ref, rtol=0, atol=1e-5 * np.abs(p_ref).max())
+    scale = max(np.abs(innovation_ref).max(), np.abs(np.nan_to_num(flow, posinf=0, neginf=0)).max(), 1e-6)
+    np.testing.assert_allclose(est.innovation, innovation_ref, rtol=0, atol=1e-5 * scale)
 
 
 @pytest.mark.parametrize("seed", range(4))

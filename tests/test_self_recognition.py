@@ -5,8 +5,10 @@ import pytest
 
 from conftest import rollout
 from dije_gym import LABEL_ROBOT
+from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.flow import FLOW_BACKENDS, make_flow
 from dije_gym.self_recognition import (
+    MotionGate,
     SelfRecognizer,
     kmeans,
     motion_magnitude_label,
@@ -90,6 +92,61 @@ def test_kmeans_finds_separated_clusters():
 def test_bad_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         SelfRecognizer(**kwargs)
+
+
+def test_motion_gate_rejects_motion_the_joints_do_not_explain():
+    """Estimator and gate on a synthetic scene: a robot block moving as J_true dq, a person
+    block walking on its own, still background. Every pixel starts labelled self."""
+    rng = np.random.default_rng(0)
+    height, width, nj = 30, 40, 3
+    J_true = np.array([[150.0, -40.0, 60.0], [20.0, 120.0, -90.0]])
+    robot = np.zeros((height, width), bool)
+    robot[5:15, 5:18] = True
+    person = np.zeros((height, width), bool)
+    person[15:28, 22:38] = True
+    est = DenseJacobianEstimator(height, width, nj, transport="none")
+    gate = MotionGate()
+    label = np.ones((height, width), np.uint8)
+    heading = 0.0
+    for _ in range(60):
+        dq = rng.normal(0, 0.01, nj)
+        heading += rng.normal(0, 0.3)
+        flow = np.zeros((height, width, 2), np.float32)
+        flow[robot] = J_true @ dq + rng.normal(0, 0.05, 2)
+        flow[person] = [np.cos(heading), np.sin(heading)]
+        est.step(flow, dq)
+        gated = gate.update(label, flow, est.innovation)
+    assert gated.dtype == np.uint8
+    assert gated[robot].mean() > 0.95
+    assert gated[person].mean() == 0.0
+    assert gated[~robot & ~person].all()  # still pixels are the clustering's to judge
+
+
+def test_motion_gate_averages_by_hand():
+    gate = MotionGate(ratio=0.5, alpha=0.5, min_motion=0.1)
+    label = np.ones((1, 2), np.uint8)
+    flow = np.array([[[1.0, 0.0], [1.0, 0.0]]], np.float32)
+    # pixel 0: innovation 0.6 (energy 0.36 < 0.5), pixel 1: 0.8 (0.64 > 0.5)
+    out = gate.update(label, flow, np.array([[[0.6, 0.0], [0.8, 0.0]]], np.float32))
+    np.testing.assert_array_equal(out, [[1, 0]])
+    # averages: motion (1 + 0) / 2 = 0.5; pixel 1's innovation energy (0.64 + 0) / 2 = 0.32 > 0.25
+    out = gate.update(label, np.zeros_like(flow), np.zeros_like(flow))
+    np.testing.assert_allclose(gate.motion, [[0.5, 0.5]])
+    np.testing.assert_allclose(gate.unexplained, [[0.18, 0.32]])
+    np.testing.assert_array_equal(out, [[1, 0]])
+    gate.reset()
+    assert gate.update(label, np.zeros_like(flow), np.zeros_like(flow)).all()
+
+
+@pytest.mark.parametrize("kwargs", [{"ratio": 0}, {"alpha": 0}, {"alpha": 1.5}, {"min_motion": -1}])
+def test_motion_gate_bad_parameters_raise(kwargs):
+    with pytest.raises(ValueError):
+        MotionGate(**kwargs)
+
+
+def test_motion_gate_shape_mismatch_raises():
+    with pytest.raises(ValueError, match="must be"):
+        MotionGate().update(np.ones((4, 4), np.uint8), np.zeros((4, 5, 2)), np.zeros((4, 5, 2)))
 
 
 def test_motion_magnitude_label():

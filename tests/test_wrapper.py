@@ -120,6 +120,20 @@ def test_redefinition_restarts_the_tracker_at_the_new_point(make_wrapped):
     assert np.linalg.norm(frames[8][0]["p_self_est"] - frames[8][1]["p_self"]) < 1.0
 
 
+def test_self_label_is_algorithm_2_without_the_gate_and_a_subset_with_it(make_wrapped):
+    labels = {}
+    for gate in (False, True):
+        env = make_wrapped({"flow": "gt", "motion_gate": gate}, distractor="walk")
+        run = _babble(env, 3, 40)
+        obs = run[-1][0]
+        raw = env.recognizer.assign(env.estimator.J)
+        if not gate:
+            np.testing.assert_array_equal(obs["self_label"], raw)
+        labels[gate] = obs["self_label"]
+    assert labels[False].any()
+    assert np.all(labels[True] <= labels[False]) and labels[True].sum() < labels[False].sum()
+
+
 def test_wrapped_env_pickles(make_wrapped):
     env = make_wrapped({"flow": "dis_fast", "stride": 4}, distractor="chair")
     clone = pickle.loads(pickle.dumps(env))
@@ -142,6 +156,8 @@ def test_wrapped_env_pickles(make_wrapped):
         ({"estimator_kwargs": {"qq": 1.0}}, "bad estimator_kwargs"),
         ({"tracker_kwargs": {"gate": 0}}, "gate must be"),
         ({"recognizer_kwargs": {"n_clusters": 1}}, "n_clusters"),
+        ({"gate_kwargs": {"ratio": 0.0}}, "ratio must be"),
+        ({"gate_kwargs": {"thresh": 1.0}}, "bad gate_kwargs"),
     ],
 )
 def test_bad_configuration_raises(make_reach, kwargs, match):
