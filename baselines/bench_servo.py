@@ -26,6 +26,16 @@ from dije_gym.baselines.episodes import run_jobs
 
 CONTROLLERS = ("dije", "oracle", "broyden", "sparse_kf", "random")
 DISTRACTORS = ("none", "walk", "chair")
+TASKS = {"reach": "DIJE/Reach-v0", "vacuum": "DIJE/Vacuum-v0"}
+
+
+def task_id(name: str) -> str:
+    """``reach`` -> ``DIJE/Reach-v0``; a full id passes through."""
+    if name in TASKS.values():
+        return name
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; valid: {', '.join(TASKS)}")
+    return TASKS[name]
 
 
 def make_controller(name: str, env, seed: int, **kwargs):
@@ -139,14 +149,18 @@ def bench_servo(
     out_dir: str | Path = "outputs/bench_servo",
     frames: int = 600,
     servo_kwargs: dict | None = None,
+    tasks: tuple[str, ...] = tuple(TASKS),
 ) -> list[dict]:
-    """All controllers x distractors x seeds in parallel processes; results.json in out_dir.
-    ``servo_kwargs`` go to every ``ImageJacobianServo`` (gain, period, ...), not to random."""
+    """All tasks x controllers x distractors x seeds in parallel processes; results.json in
+    out_dir. ``servo_kwargs`` go to every ``ImageJacobianServo`` (gain, period, ...), not to
+    random."""
     for name in controllers:
         if name not in CONTROLLERS:
             raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+    ids = [task_id(t) for t in tasks]
     jobs = [
         {
+            "task": t,
             "controller": c,
             "distractor": d,
             "seed": s,
@@ -154,6 +168,7 @@ def bench_servo(
             "frames": frames,
             "controller_kwargs": None if c == "random" else servo_kwargs,
         }
+        for t in ids
         for c in controllers
         for d in distractors
         for s in range(seeds)
@@ -163,33 +178,32 @@ def bench_servo(
 
 def summarize(results: list[dict]) -> list[dict]:
     rows = []
-    for c in dict.fromkeys(r["controller"] for r in results):
-        for d in dict.fromkeys(r["distractor"] for r in results):
-            runs = [r for r in results if r["controller"] == c and r["distractor"] == d]
-            if not runs:
-                continue
-            firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
-            first_target = [r["segments"][0]["reached"] for r in runs]
-            segments = [s for r in runs for s in r["segments"]]
-            explored = [r["explored_frames"] for r in runs if r["explored_frames"] is not None]
-            backs = [r["back_after_redefine"] for r in runs if r["redefined_at"] is not None]
-            backs_ok = [b for b in backs if b is not None]
-            rows.append(
-                {
-                    "controller": c,
-                    "distractor": d,
-                    "seeds": len(runs),
-                    "success_rate": float(np.mean(first_target)),
-                    "median_first_success": float(np.median(firsts)) if firsts else float("nan"),
-                    "targets_reached": float(np.mean([s["reached"] for s in segments])),
-                    "final_px": float(np.median([s["final_px"] for s in segments])),
-                    "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
-                    "explored": float(np.median(explored)) if explored else float("nan"),
-                    "redefined": len(backs),
-                    "back_rate": float(np.mean([b is not None for b in backs])) if backs else float("nan"),
-                    "median_back": float(np.median(backs_ok)) if backs_ok else float("nan"),
-                }
-            )
+    groups = dict.fromkeys((r["task"], r["controller"], r["distractor"]) for r in results)
+    for t, c, d in groups:
+        runs = [r for r in results if (r["task"], r["controller"], r["distractor"]) == (t, c, d)]
+        firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
+        first_target = [r["segments"][0]["reached"] for r in runs]
+        segments = [s for r in runs for s in r["segments"]]
+        explored = [r["explored_frames"] for r in runs if r["explored_frames"] is not None]
+        backs = [r["back_after_redefine"] for r in runs if r["redefined_at"] is not None]
+        backs_ok = [b for b in backs if b is not None]
+        rows.append(
+            {
+                "task": t,
+                "controller": c,
+                "distractor": d,
+                "seeds": len(runs),
+                "success_rate": float(np.mean(first_target)),
+                "median_first_success": float(np.median(firsts)) if firsts else float("nan"),
+                "targets_reached": float(np.mean([s["reached"] for s in segments])),
+                "final_px": float(np.median([s["final_px"] for s in segments])),
+                "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
+                "explored": float(np.median(explored)) if explored else float("nan"),
+                "redefined": len(backs),
+                "back_rate": float(np.mean([b is not None for b in backs])) if backs else float("nan"),
+                "median_back": float(np.median(backs_ok)) if backs_ok else float("nan"),
+            }
+        )
     return rows
 
 
@@ -199,15 +213,16 @@ def _cell(value: float, fmt: str) -> str:
 
 def format_summary(rows: list[dict]) -> str:
     lines = [
-        "| controller | distractor | seeds | median frames explored | first target reached | "
+        "| task | controller | distractor | seeds | median frames explored | first target reached | "
         "median frames to first success | "
         "targets reached | median final error px | median tracking error px | "
         "back within success_px after redefinition (episodes redefined) | median frames back |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['controller']} | {r['distractor']} | {r['seeds']} | {_cell(r['explored'], '.0f')} | "
+            f"| {r['task']} | {r['controller']} | {r['distractor']} | {r['seeds']} | "
+            f"{_cell(r['explored'], '.0f')} | "
             f"{r['success_rate']:.0%} | "
             f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
             f"{r['final_px']:.1f} | {_cell(r['track_px'], '.1f')} | "
@@ -237,7 +252,10 @@ def plot_trace(result: dict, path: str | Path, retarget_every: int = 200) -> Non
             ax.axvline(result["redefined_at"] / 30.0, color="b", alpha=0.4, ls=":", label="p_self redefined")
         ax.set_ylabel(f"{name} (px)")
         ax.grid(alpha=0.3)
-    title = f"{result['controller']} servo, {result['distractor']} distractor, seed {result['seed']}"
+    title = (
+        f"{result['task']}: {result['controller']} servo, {result['distractor']} distractor, "
+        f"seed {result['seed']}"
+    )
     axes[0].set_title(title)
     axes[1].set_xlabel("time (s)")
     axes[0].legend(fontsize=7, ncol=4)
@@ -247,10 +265,15 @@ def plot_trace(result: dict, path: str | Path, retarget_every: int = 200) -> Non
 
 
 def record_servo(
-    out_dir: str | Path, controller: str = "dije", distractor: str = "walk", seed: int = 0, flow: str = "dis"
+    out_dir: str | Path,
+    controller: str = "dije",
+    distractor: str = "walk",
+    seed: int = 0,
+    flow: str = "dis",
+    task: str = "reach",
 ) -> Path:
     """One recorded episode: MP4 and the p_self vs p_target plot (PNG)."""
-    path = Path(out_dir) / f"servo_{controller}_{distractor}"
-    result = run_servo_episode(controller, distractor, seed, flow=flow, record=path)
+    path = Path(out_dir) / f"servo_{task}_{controller}_{distractor}"
+    result = run_servo_episode(controller, distractor, seed, task=task_id(task), flow=flow, record=path)
     plot_trace(result, path.with_suffix(".png"))
     return path

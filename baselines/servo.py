@@ -166,4 +166,4 @@ class OracleServo(ImageJacobianServo):
         return self.env.unwrapped.self_point_pixel()
 
     def jacobian(self, obs: dict) -> tuple[np.ndarray, np.ndarray | None]:
-        return self.env.unwrapped.self_point_jacobian(), None
+        return self.env.unwrapped.motion_jacobian(), None

@@ -1,6 +1,6 @@
 """dije_gym: DIJE (dense image Jacobian estimation) on a simulated humanoid, for Gymnasium.
 
-Importing the package registers ``DIJE/Reach-v0`` and picks a headless OpenGL backend for
+Importing the package registers ``DIJE/Reach-v0``, ``DIJE/Vacuum-v0`` and picks a headless OpenGL backend for
 MuJoCo when none is set (see ``dije_gym._gl``).
 """
 
@@ -20,12 +20,12 @@ from dije_gym.labels import (  # noqa: E402
 
 __version__ = "0.1.0"
 
-if "DIJE/Reach-v0" not in registry:
-    register(
-        id="DIJE/Reach-v0",
-        entry_point="dije_gym.envs.reach:ReachEnv",
-        max_episode_steps=600,
-    )
+for _name, _entry in (
+    ("Reach", "dije_gym.envs.reach:ReachEnv"),
+    ("Vacuum", "dije_gym.envs.vacuum:VacuumEnv"),
+):
+    if f"DIJE/{_name}-v0" not in registry:
+        register(id=f"DIJE/{_name}-v0", entry_point=_entry, max_episode_steps=600)
 
 _LAZY = {
     "DIJEWrapper": "dije_gym.wrapper",

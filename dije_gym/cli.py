@@ -82,7 +82,12 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument(
         "--babble-spread", type=_positive_float, default=0.15, help="babbling box half-width, rad (0.15)"
     )
-    servo = bench_sub.add_parser("servo", help="servo controllers x distractors on Reach: success, tracking")
+    vac = bench_sub.add_parser(
+        "vacuum-resistance", help="the vacuum cleaner's resistance forwards vs sideways (N s/m)"
+    )
+    vac.add_argument("--force", type=_positive_float, default=2.0, help="push, N")
+    servo = bench_sub.add_parser("servo", help="servo controllers x distractors x tasks: success, tracking")
+    servo.add_argument("--tasks", default="reach,vacuum", help="comma-separated: reach, vacuum")
     servo.add_argument("--controllers", default="dije,oracle,broyden,sparse_kf,random")
     servo.add_argument("--distractors", default="none,walk,chair")
     servo.add_argument("--seeds", type=_positive_int, default=10)
@@ -171,6 +176,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of {babble}; {params}")
         print(table)
         print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
+    elif args.command == "bench" and args.bench == "vacuum-resistance":
+        from dije_gym.baselines.bench_vacuum import measure_resistance
+
+        r = measure_resistance(args.force)
+        print(f"machine: {_machine()}; push {args.force:g} N for 1 s, speed over the last 0.5 s")
+        print("| direction | speed m/s | resistance N s/m |\n|---|---|---|")
+        for name in ("forward", "sideways"):
+            print(f"| {name} | {r[name + '_speed']:.4f} | {r[name + '_resistance']:.1f} |")
+        print(f"ratio sideways / forward: {r['ratio']:.0f}")
     elif args.command == "bench" and args.bench == "servo":
         from dije_gym.baselines.bench_servo import bench_servo, format_summary, record_servo, summarize
 
@@ -183,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             args.out,
             args.frames,
             args.servo_kwargs,
+            tuple(args.tasks.split(",")),
         )
         table = format_summary(summarize(results))
         (Path(args.out) / "summary.md").write_text(table + "\n")
@@ -190,8 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"machine: {_machine()}; {args.seeds} seeds, {args.frames} frames, flow={args.flow}{extra}")
         print(table)
         if not args.no_video:
-            video = record_servo(args.out, flow=args.flow)
-            print(f"wrote {video}.mp4, {video}.png")
+            for task in args.tasks.split(","):
+                video = record_servo(args.out, flow=args.flow, task=task)
+                print(f"wrote {video}.mp4, {video}.png")
     return 0
 
 

@@ -89,7 +89,7 @@ class SelfPointTracker:
         consistency_px: float = 0.5,
         iterations: int = 5,
         key_radius: int = 6,
-        key_search: int = 3,
+        key_search: int = 6,
         key_score: float = 0.9,
     ) -> None:
         self.width = check_count("width", width, "pixels")
@@ -143,8 +143,12 @@ class SelfPointTracker:
         else:
             s = s_pred + variance / (variance + self.obs_var) * (s_obs - s_pred)
         self.point = self.point + s
-        if image is not None and self.key_radius and self.accepted:
-            self._anchor(to_grey(image))
+        if image is not None and self.key_radius:
+            # Flow the gate rejected may be right and J wrong (early on, or on a tool whose
+            # passive joints J does not model): a good match of the key still moves the point,
+            # so that a wrong prediction cannot strand it on the background. Only accepted
+            # flow may take a new key.
+            self._anchor(to_grey(image), rekey=self.accepted)
         return self.point.copy()
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -161,9 +165,10 @@ class SelfPointTracker:
         if window is not None:
             self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
 
-    def _anchor(self, grey: np.ndarray) -> None:
+    def _anchor(self, grey: np.ndarray, rekey: bool) -> None:
         if self._key is None:
-            self._take_key(grey)
+            if rekey:
+                self._take_key(grey)
             return
         window = self._window(grey, self.key_radius + self.key_search)
         if window is None:
@@ -172,7 +177,8 @@ class SelfPointTracker:
         scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED)
         iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
         if not np.isfinite(scores[iy, ix]) or scores[iy, ix] < self.key_score:
-            self._take_key(grey)  # the appearance changed: a new key where the flow says
+            if rekey:
+                self._take_key(grey)  # the appearance changed: a new key where the flow says
             return
         offset = np.array([ix + _peak(scores[iy, :], ix), iy + _peak(scores[:, ix], iy)]) - self.key_search
         self.point = centre + offset + self._key_offset

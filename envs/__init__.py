@@ -3,5 +3,6 @@
 from dije_gym.envs.distractor import DISTRACTOR_MODES
 from dije_gym.envs.reach import ReachEnv
 from dije_gym.envs.servo_env import ServoEnv
+from dije_gym.envs.vacuum import VacuumEnv
 
-__all__ = ["DISTRACTOR_MODES", "ReachEnv", "ServoEnv"]
+__all__ = ["DISTRACTOR_MODES", "ReachEnv", "ServoEnv", "VacuumEnv"]

@@ -7,6 +7,7 @@ split).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 
@@ -14,6 +15,7 @@ import mujoco
 import numpy as np
 
 from dije_gym._gl import make_renderer
+from dije_gym.envs.tools import attach_tool
 from dije_gym.labels import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT, LABEL_TOOL
 
 ROBOT_ROOT_BODY = "base"
@@ -95,6 +97,9 @@ class HumanoidPhysics:
         shadows: render shadows in the colour image (3-30x slower on a CPU).
         multisample: 4x multisample anti-aliasing and trilinear texture filtering of the colour
             image (by default: neither, see ``_cheap_texture_filtering``).
+        tool, tool_hand: a tool file (``tools.attach_tool``) and the hand that holds it.
+        edit: called with the ``mujoco.MjSpec`` before it is compiled (a task's additions,
+            e.g. the rake's sliding grip).
     """
 
     def __init__(
@@ -104,8 +109,16 @@ class HumanoidPhysics:
         height: int,
         shadows: bool = False,
         multisample: bool = False,
+        tool: str | None = None,
+        tool_hand: str = "left",
+        edit: Callable[[mujoco.MjSpec], None] | None = None,
     ) -> None:
-        self.model = mujoco.MjModel.from_xml_path(asset_path(scene))
+        spec = mujoco.MjSpec.from_file(asset_path(scene))
+        if tool is not None:
+            attach_tool(spec, tool, tool_hand)
+        if edit is not None:
+            edit(spec)
+        self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.width, self.height = width, height
         self.camera_name = CAMERA_NAME

@@ -20,7 +20,9 @@ from gymnasium.utils import EzPickle
 from dije_gym.camera import world_to_camera
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
+from dije_gym.envs.tools import TIP_SITE, TOOL_PREFIX, hand_site, robot_contacts, tool_path
 from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
 from dije_gym.validation import check_count, check_number, is_int
 from dije_gym.viz import draw_markers
 
@@ -39,6 +41,9 @@ HELD_ARMATURE = 1e3
 # Geom groups the camera renders (MuJoCo's default visual flags: 0, 1, 2; collision geoms
 # are in group 3), for the ray that finds the surface seen at the self site's pixel.
 RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)
+# Frames simulated from a random servo target to find where a closed chain takes the point.
+TARGET_SETTLE_FRAMES = 30
+TOOL_TIP_SITE = TOOL_PREFIX + TIP_SITE
 
 
 def _check_size(name: str, value: Any) -> int:
@@ -60,6 +65,15 @@ class ServoEnv(gym.Env, EzPickle):
     posture: dict[str, float] = {}
     default_self_site: str = ""
     default_redefine_site: str = ""
+    default_tool: str | None = None
+    default_max_dq: float = 0.05
+    default_tool_hand: str = "left"
+    # Frames simulated at reset before the first observation, for passive joints (a tool's
+    # swivel, a sliding grip) to come to rest; and whether targets are drawn by simulating
+    # (closed chains and passive joints: where the physics takes the point) rather than by
+    # kinematics alone.
+    settle_frames: int = 0
+    simulate_targets: bool = False
     stage: Stage = Stage((0.0, 0.0), (2.0, 0.0), (1.0, 0.0))
 
     def __init__(
@@ -69,7 +83,7 @@ class ServoEnv(gym.Env, EzPickle):
         height: int = 240,
         render_mode: str | None = None,
         active_joints: list[str] | tuple[str, ...] | None = None,
-        max_dq: float = 0.05,
+        max_dq: float | None = None,
         self_site: str | None = None,
         success_px: float | None = None,
         success_frames: int = 10,
@@ -83,6 +97,8 @@ class ServoEnv(gym.Env, EzPickle):
         redefine_self_site: str | None = None,
         shadows: bool = False,
         multisample: bool = False,
+        tool: str | None = None,
+        tool_hand: str | None = None,
     ) -> None:
         EzPickle.__init__(
             self,
@@ -105,6 +121,8 @@ class ServoEnv(gym.Env, EzPickle):
             redefine_self_site,
             shadows,
             multisample,
+            tool,
+            tool_hand,
         )
         self.width = _check_size("width", width)
         self.height = _check_size("height", height)
@@ -129,7 +147,9 @@ class ServoEnv(gym.Env, EzPickle):
             )
         self.render_mode = render_mode
         self.active_joints = joints
-        self.max_dq = check_number("max_dq", max_dq, "rad per frame")
+        self.max_dq = check_number(
+            "max_dq", self.default_max_dq if max_dq is None else max_dq, "rad per frame"
+        )
         self.success_px = (
             6.0 * self.width / 320 if success_px is None else check_number("success_px", success_px, "px")
         )
@@ -148,9 +168,24 @@ class ServoEnv(gym.Env, EzPickle):
         self.retarget_every = check_count("retarget_every", retarget_every, "frames", optional=True)
         self.redefine_self_at = check_count("redefine_self_at", redefine_self_at, "frames", optional=True)
 
-        self.physics = HumanoidPhysics(self.scene_file, self.width, self.height, shadows, multisample)
+        self.tool = self.default_tool if tool is None else tool
+        self.tool_hand = self.default_tool_hand if tool_hand is None else tool_hand
+        hand_site(self.tool_hand)  # a clear error for an unknown hand before building anything
+        if self.tool is not None and self_site is None and self.default_tool is None:
+            self_site = TOOL_TIP_SITE  # a user's tool on a body task: its tip is the point
+        self.physics = HumanoidPhysics(
+            self.scene_file,
+            self.width,
+            self.height,
+            shadows,
+            multisample,
+            tool=None if self.tool is None else str(tool_path(self.tool)),
+            tool_hand=self.tool_hand,
+            edit=self._edit_spec,
+        )
         try:
             self._bind(self_site, redefine_self_site, distractor)
+            self._check_tool_clear()
         except Exception:
             self.physics.close()  # free the GL context of an env that will never exist
             raise
@@ -206,6 +241,49 @@ class ServoEnv(gym.Env, EzPickle):
         self._gt = GroundTruthCamera(self.model, self.physics.camera_id, self.width, self.height)
         self._scratch = mujoco.MjData(self.model)
 
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
+        """A task's additions to the model before it is compiled.
+
+        With a tool in hand, the joints that are not active are locked by joint equality
+        constraints at the task posture. The large armature alone (``HELD_ARMATURE``) holds
+        joints that carry no load, but a tool's weight sags them slowly (a 16 s oscillation
+        with the servo's stiffness), motion that no active joint explains.
+        """
+        if self.tool is None:
+            return
+        for joint in ROBOT_JOINTS:
+            if joint not in self.active_joints:
+                lock = spec.add_equality()
+                lock.type, lock.objtype = mujoco.mjtEq.mjEQ_JOINT, mujoco.mjtObj.mjOBJ_JOINT
+                lock.name, lock.name1 = f"hold_{joint}", joint
+                lock.data[:5] = [self.posture.get(joint, 0.0), 0.0, 0.0, 0.0, 0.0]
+
+    def _set_posture(self, data: mujoco.MjData, noise: np.ndarray | None = None) -> None:
+        """Task posture (plus ``noise`` on the active joints) as joint angles and servo targets."""
+        qpos = self._posture.copy()
+        if noise is not None:
+            active = [ROBOT_JOINTS.index(j) for j in self.active_joints]
+            qpos[active] = np.clip(qpos[active] + noise, self._range[:, 0], self._range[:, 1])
+        data.qpos[self._all_qpos] = qpos
+        data.ctrl[self._all_act] = qpos
+
+    def _check_tool_clear(self) -> None:
+        """A tool must not touch the robot (other than the hand holding it) in the task posture."""
+        if self.tool is None:
+            return
+        data = self._scratch
+        mujoco.mj_resetData(self.model, data)
+        self._set_posture(data)
+        mujoco.mj_forward(self.model, data)
+        labels = self.physics.body_labels
+        pairs = robot_contacts(self.model, data, labels == LABEL_TOOL, labels == LABEL_ROBOT)
+        if pairs:
+            raise ValueError(
+                f"tool {str(self.tool)!r} in the {self.tool_hand} hand collides with the robot at reset "
+                f"(tool geom, robot geom): {pairs}; move its geoms away from the body or give them "
+                "contype=0 conaffinity=0"
+            )
+
     # -- geometry --------------------------------------------------------------------------
     def _attach_self_point(self, site: str) -> None:
         """Fix the self point to the body surface the camera sees at the site's pixel.
@@ -250,6 +328,32 @@ class ServoEnv(gym.Env, EzPickle):
         point_cam = world_to_camera(self.self_point_world()[None], cam_pos, mat)
         return self._gt.jacobian(self.data, point_cam, np.array([self._self_body]), self._dof_idx)[0]
 
+    def motion_jacobian(self, delta: float = 0.02, frames: int = 10) -> np.ndarray:
+        """The image Jacobian (2, Nj) px/rad the tracked point actually follows.
+
+        Where nothing but the active joints moves it (``simulate_targets`` False) this is
+        ``self_point_jacobian``. Where passive joints move with them (a tool's swivel, a closed
+        chain) it is measured: ``frames`` frames are simulated from a copy of the state with
+        each active servo target moved by ``delta`` rad in turn, and J solves
+        dp = J dq over those runs (dq the measured joint motion, dp the pixel motion, both
+        relative to a run with the targets unchanged). Nothing of the env's state changes.
+        """
+        if not self.simulate_targets:
+            return self.self_point_jacobian()
+        scratch, n = self._scratch, len(self.active_joints)
+        runs = []
+        for i in range(-1, n):
+            mujoco.mj_copyData(scratch, self.model, self.data)
+            if i >= 0:
+                scratch.ctrl[self._act_idx[i]] += delta
+            mujoco.mj_step(self.model, scratch, nstep=frames * N_SUBSTEPS)
+            mujoco.mj_forward(self.model, scratch)
+            runs.append((scratch.qpos[self._qpos_idx].copy(), self.self_point_pixel(scratch)))
+        (q0, p0), rest = runs[0], runs[1:]
+        dq = np.stack([q - q0 for q, _ in rest], axis=1)  # (Nj, Nj): column i = run i
+        dp = np.stack([p - p0 for _, p in rest], axis=1)  # (2, Nj)
+        return dp @ np.linalg.pinv(dq)
+
     def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
         """Pixel (u, v) of a site in the head camera (float64)."""
         data = self.data if data is None else data
@@ -270,11 +374,18 @@ class ServoEnv(gym.Env, EzPickle):
             lo = np.maximum(self._range[:, 0], centre - self.target_joint_spread)
             hi = np.minimum(self._range[:, 1], centre + self.target_joint_spread)
             for _ in range(100):
-                scratch.qpos[:] = self.data.qpos
-                scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
-                scratch.qpos[self._qpos_idx] = self.np_random.uniform(lo, hi)
-                mujoco.mj_kinematics(self.model, scratch)
-                mujoco.mj_camlight(self.model, scratch)
+                q = self.np_random.uniform(lo, hi)
+                if self.simulate_targets:
+                    mujoco.mj_copyData(scratch, self.model, self.data)
+                    scratch.ctrl[self._act_idx] = q
+                    mujoco.mj_step(self.model, scratch, nstep=TARGET_SETTLE_FRAMES * N_SUBSTEPS)
+                    mujoco.mj_forward(self.model, scratch)
+                else:
+                    scratch.qpos[:] = self.data.qpos
+                    scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
+                    scratch.qpos[self._qpos_idx] = q
+                    mujoco.mj_kinematics(self.model, scratch)
+                    mujoco.mj_camlight(self.model, scratch)
                 uv = self.self_point_pixel(scratch)
                 if self._in_margin(uv):
                     return uv.astype(np.float32)
@@ -290,15 +401,16 @@ class ServoEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         physics = self.physics
         mujoco.mj_resetData(self.model, self.data)
-        qpos = self._posture.copy()
-        active = [ROBOT_JOINTS.index(j) for j in self.active_joints]
-        noise = self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, len(active))
-        qpos[active] = np.clip(qpos[active] + noise, self._range[:, 0], self._range[:, 1])
-        self.data.qpos[self._all_qpos] = qpos
-        self.data.ctrl[self._all_act] = qpos
+        n = len(self.active_joints)
+        self._set_posture(
+            self.data, self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, n)
+        )
         self.distractor.reset(self.np_random)
         self.distractor.apply(self.data, 0.0)
         physics.forward()
+        if self.settle_frames:
+            physics.step(self.settle_frames * N_SUBSTEPS)
+            physics.forward()
         self._frame = 0
         self.self_site = self._initial_self_site
         self._redefined = False

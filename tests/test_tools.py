@@ -1,0 +1,203 @@
+"""Tools: a user's tool file attached to a hand (errors included), and DIJE/Vacuum-v0."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import dije_gym  # noqa: F401
+from conftest import rollout
+from dije_gym import LABEL_TOOL
+
+# A hook the project does not ship: its grip frame is turned and off the body's origin, and
+# its tip sits on a second, nested body.
+HOOK = """
+<mujoco model="hook">
+  <compiler angle="degree"/>
+  <worldbody>
+    <body name="hook" pos="1 2 3" euler="10 20 30">
+      <geom type="capsule" size="0.012" fromto="0 0 0.02 0 0 -0.2" rgba="0.9 0.5 0.1 1"
+            contype="0" conaffinity="0"/>
+      <site name="grip" pos="0 0 0.01" euler="0 0 90"/>
+      <body name="bend" pos="0 0 -0.2" euler="0 60 0">
+        <geom type="capsule" size="0.012" fromto="0 0 0 0 0 -0.12" contype="0" conaffinity="0"/>
+        <site name="tip" pos="0 0 -0.12"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def write(tmp_path, text, name="tool.xml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("hand", ["left", "right"])
+def test_a_user_tool_is_held_at_the_grip_and_its_tip_is_the_self_point(tmp_path, hand):
+    env = gym.make("DIJE/Reach-v0", tool=write(tmp_path, HOOK), tool_hand=hand)
+    u = env.unwrapped
+    # Reach's camera looks at the left arm: a right-hand tool is out of view, so no target
+    # could be drawn for it; give one.
+    obs, info = env.reset(seed=0, options={"target": (160.0, 120.0)})
+    assert info["self_site"] == "tool_tip"
+    side = hand[0]
+    np.testing.assert_allclose(u.data.site("tool_grip").xpos, u.data.site(f"{side}_grip").xpos, atol=1e-9)
+    np.testing.assert_allclose(u.data.site("tool_grip").xmat, u.data.site(f"{side}_grip").xmat, atol=1e-9)
+    tip_body = u.model.body(u.model.site("tool_tip").bodyid[0])
+    assert tip_body.name == "tool_bend" and u.model.body(tip_body.parentid[0]).name == "tool_hook"
+    assert u.model.body(u.model.body("tool_hook").parentid[0]).name == f"{side}_hand"
+    env.close()
+
+
+def test_a_user_tool_moves_with_the_hand_and_is_labelled_tool(tmp_path):
+    env = gym.make("DIJE/Reach-v0", tool=write(tmp_path, HOOK))
+    u = env.unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    rollout(env, seed=1, steps=5)
+    gt = u.ground_truth()
+    tool = gt.labels == LABEL_TOOL
+    assert tool.sum() > 20
+    # The tool rides on the left hand: the active (left arm) joints move its pixels.
+    assert np.median(np.linalg.norm(gt.jacobian[tool], axis=(-2, -1))) > 10
+    # The tip site is where the self point is when it is in view.
+    assert np.linalg.norm(u.self_point_pixel() - u.project_site("tool_tip")) < 15
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        (HOOK.replace('name="grip"', 'name="handle"'), r"lacks the site\(s\) \['grip'\]"),
+        (HOOK.replace('name="tip"', 'name="end"'), r"lacks the site\(s\) \['tip'\]"),
+        (
+            HOOK.replace("<worldbody>", '<worldbody><body name="extra"><geom size="0.01"/></body>'),
+            "exactly one body",
+        ),
+        (
+            HOOK.replace('<site name="grip" pos="0 0 0.01" euler="0 0 90"/>', "").replace(
+                '<site name="tip"', '<site name="grip"/><site name="tip"'
+            ),
+            "must be on the tool's body",
+        ),
+        ("<mujoco><worldbody><body></mujoco>", "not valid MJCF"),
+    ],
+)
+def test_bad_tool_files_raise(tmp_path, text, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("DIJE/Reach-v0", tool=write(tmp_path, text))
+
+
+def test_missing_tool_file_and_unknown_hand_raise(tmp_path):
+    with pytest.raises(ValueError, match="not found; give a path to an MJCF file or one of"):
+        gym.make("DIJE/Reach-v0", tool=str(tmp_path / "nope.xml"))
+    with pytest.raises(ValueError, match="unknown tool_hand 'middle'; valid: left, right"):
+        gym.make("DIJE/Reach-v0", tool=write(tmp_path, HOOK), tool_hand="middle")
+
+
+def test_a_tool_that_collides_with_the_robot_at_reset_raises(tmp_path):
+    # A ball round the hand, big enough to take in the forearm and the head.
+    bar = HOOK.replace(
+        '<geom type="capsule" size="0.012" fromto="0 0 0.02 0 0 -0.2" rgba="0.9 0.5 0.1 1"\n'
+        '            contype="0" conaffinity="0"/>',
+        '<geom name="ball" type="sphere" size="0.5"/>',
+    )
+    with pytest.raises(ValueError, match="collides with the robot at reset"):
+        gym.make("DIJE/Reach-v0", tool=write(tmp_path, bar))
+
+
+@pytest.fixture
+def vacuum():
+    env = gym.make("DIJE/Vacuum-v0", distractor="walk")
+    yield env
+    env.close()
+
+
+def test_vacuum_passes_check_env_and_holds_the_cleaner_on_the_floor(vacuum):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(vacuum.unwrapped, skip_render_check=True)
+    u = vacuum.unwrapped
+    obs, info = vacuum.reset(seed=0)
+    assert u.active_joints == ("l_shoulder_p", "l_elbow_p", "l_wrist_p")
+    assert info["self_site"] == "tool_tip" and info["self_in_view"]
+    wheels = [u.model.geom(f"tool_wheel_{w}").id for w in ("fl", "fr", "rl", "rr")]
+    on_floor = {
+        c.geom1 if c.geom2 == u.model.geom("floor").id else c.geom2 for c in u.data.contact[: u.data.ncon]
+    }
+    assert on_floor and on_floor <= set(wheels)  # it rides on its wheels only
+    assert (u.ground_truth().labels == LABEL_TOOL).sum() > 200
+    assert not u.physics.warnings()
+
+
+def test_vacuum_same_seed_same_bits(vacuum):
+    a = rollout(vacuum, seed=3, steps=8)
+    b = rollout(vacuum, seed=3, steps=8)
+    for x, y in zip(a, b, strict=True):
+        for k in x:
+            np.testing.assert_array_equal(x[k], y[k])
+
+
+def test_vacuum_targets_lie_on_the_line_the_head_rolls_on(vacuum):
+    u = vacuum.unwrapped
+    for seed in range(4):
+        obs, info = vacuum.reset(seed=seed)
+        head = u.model.site("tool_tip").bodyid[0]
+        forward = u.data.xmat[head].reshape(3, 3)[:, 0]
+        # The line's image: the projections of points along the forward axis.
+        line = np.array(
+            [
+                u._gt.project_world(u.self_point_world() + t * forward * [1, 1, 0], u.data)[0]
+                for t in (-0.25, 0.12)
+            ]
+        )
+        d = line[1] - line[0]
+        offset = obs["target"] - line[0]
+        distance_to_line = abs(d[0] * offset[1] - d[1] * offset[0]) / np.linalg.norm(d)
+        assert distance_to_line < 1.0
+
+
+def test_vacuum_motion_jacobian_predicts_the_heads_motion_and_the_tree_jacobian_does_not(vacuum):
+    """The passive swivel and wheels move the head: the measured J explains its motion."""
+    u = vacuum.unwrapped
+    vacuum.reset(seed=1)
+    J_motion, J_tree = u.motion_jacobian(), u.self_point_jacobian()
+    before, q_before = u.self_point_pixel(), u.data.qpos[u._qpos_idx].copy()
+    for _ in range(6):
+        vacuum.step(np.array([1.0, 0.0, 0.0], np.float32))
+    for _ in range(6):
+        vacuum.step(np.zeros(3, np.float32))
+    moved = u.self_point_pixel() - before
+    dq = u.data.qpos[u._qpos_idx] - q_before
+    assert np.linalg.norm(moved) > 2
+    assert np.linalg.norm(J_motion @ dq - moved) < 0.3 * np.linalg.norm(moved)
+    assert np.linalg.norm(J_tree @ dq - moved) > 0.5 * np.linalg.norm(moved)
+
+
+def test_vacuum_oracle_reaches_its_target():
+    from dije_gym.baselines import OracleServo
+
+    env = dije_gym.DIJEWrapper(gym.make("DIJE/Vacuum-v0"), flow="gt")
+    obs, info = env.reset(seed=2)
+    policy = OracleServo(env)
+    policy.reset()
+    for _ in range(200):
+        obs, _, _, _, info = env.step(policy.act(obs))
+        if info["success"]:
+            break
+    assert info["success"], info["distance_px"]
+    env.close()
+
+
+def test_the_vacuum_head_rolls_forwards_and_resists_sideways():
+    from dije_gym.baselines.bench_vacuum import measure_resistance
+
+    r = measure_resistance(force=2.0)
+    assert r["forward_speed"] > 0.02  # m/s under 2 N: it rolls
+    assert r["ratio"] > 10
