@@ -1,9 +1,11 @@
 """``dije-gym bench servo``: the controllers side by side on the servo tasks.
 
-Each episode is ``frames`` long (600 = 20 s) with a new target every ``retarget_every``
-frames (200) and, at frame ``redefine_at`` (400, or the first later frame where the elbow is
-in view), p_self redefined from the wrist to the elbow with a new target for it (the paper's
-second click). Every controller runs on the same
+Tasks: Reach (the wrist), Rake and Vacuum (the tool's head). Each episode is ``frames``
+long (600 = 20 s) with a new target every ``retarget_every`` frames (200) and, at frame
+``redefine_at`` (400, or the first later frame where the new site is in view), p_self
+redefined with a new target for it (the paper's second click: on Reach from the wrist to the
+elbow, on the tool tasks from the tool's head to the left wrist). Every controller runs on
+the same
 wrapped env (``DIJEWrapper``, DIS flow by default), so the privileged ones see the same
 scene; the learning ones start from J = 0 in every episode. Per episode:
 
@@ -11,7 +13,7 @@ scene; the learning ones start from J = 0 in every episode. Per episode:
   frame of the first success (from reset, so it includes the exploration);
 - per target segment: reached or not, and the pixel error at its last frame;
 - frames from the redefinition until p_self is first within success_px (episodes where the
-  elbow never came into view have no redefinition and count in neither direction);
+  new site never came into view have no redefinition and count in neither direction);
 - the tracker's error: median |p_self_est - p_self| over the frames p_self is in view;
 - the frames a learning controller explored before its first servo command.
 """
@@ -26,7 +28,7 @@ from dije_gym.baselines.episodes import run_jobs
 
 CONTROLLERS = ("dije", "oracle", "broyden", "sparse_kf", "random")
 DISTRACTORS = ("none", "walk", "chair")
-TASKS = {"reach": "DIJE/Reach-v0", "vacuum": "DIJE/Vacuum-v0"}
+TASKS = {"reach": "DIJE/Reach-v0", "rake": "DIJE/Rake-v0", "vacuum": "DIJE/Vacuum-v0"}
 
 
 def task_id(name: str) -> str:

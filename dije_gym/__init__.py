@@ -1,7 +1,7 @@
 """dije_gym: DIJE (dense image Jacobian estimation) on a simulated humanoid, for Gymnasium.
 
-Importing the package registers ``DIJE/Reach-v0``, ``DIJE/Vacuum-v0`` and picks a headless OpenGL backend for
-MuJoCo when none is set (see ``dije_gym._gl``).
+Importing the package registers ``DIJE/Reach-v0``, ``DIJE/Rake-v0`` and ``DIJE/Vacuum-v0`` and
+picks a headless OpenGL backend for MuJoCo when none is set (see ``dije_gym._gl``).
 """
 
 from dije_gym._gl import choose_backend
@@ -22,6 +22,7 @@ __version__ = "0.1.0"
 
 for _name, _entry in (
     ("Reach", "dije_gym.envs.reach:ReachEnv"),
+    ("Rake", "dije_gym.envs.rake:RakeEnv"),
     ("Vacuum", "dije_gym.envs.vacuum:VacuumEnv"),
 ):
     if f"DIJE/{_name}-v0" not in registry:

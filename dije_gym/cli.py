@@ -87,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     vac.add_argument("--force", type=_positive_float, default=2.0, help="push, N")
     servo = bench_sub.add_parser("servo", help="servo controllers x distractors x tasks: success, tracking")
-    servo.add_argument("--tasks", default="reach,vacuum", help="comma-separated: reach, vacuum")
+    servo.add_argument("--tasks", default="reach,rake,vacuum", help="comma-separated: reach, rake, vacuum")
     servo.add_argument("--controllers", default="dije,oracle,broyden,sparse_kf,random")
     servo.add_argument("--distractors", default="none,walk,chair")
     servo.add_argument("--seeds", type=_positive_int, default=10)

@@ -107,6 +107,7 @@ class SelfPointTracker:
         self.point = np.zeros(2)
         self.accepted = False
         self._key: np.ndarray | None = None
+        self._key_mask: np.ndarray | None = None
 
     def reset(self, point, image: np.ndarray | None = None) -> None:
         """Start at the pixel (u, v) the user gave, in ``image`` (RGB or grey; the first key)."""
@@ -116,6 +117,7 @@ class SelfPointTracker:
         self.point = point.copy()
         self.accepted = False
         self._key = None
+        self._key_mask = None
         if image is not None and self.key_radius:
             self._take_key(to_grey(image))
 
@@ -128,10 +130,17 @@ class SelfPointTracker:
         return s_pred, variance
 
     def update(
-        self, flow: np.ndarray, s_pred: np.ndarray, variance: float, image: np.ndarray | None = None
+        self,
+        flow: np.ndarray,
+        s_pred: np.ndarray,
+        variance: float,
+        image: np.ndarray | None = None,
+        label: np.ndarray | None = None,
     ) -> np.ndarray:
         """Advance one frame with the measured flow (H, W, 2) px and the current camera image
-        (for the appearance anchor; optional); returns the new point."""
+        (for the appearance anchor; optional); returns the new point. ``label`` (H, W), the
+        self label, restricts a new key to the robot's own pixels, so that the background
+        seen around a thin limb or tool does not drag the match."""
         s_obs = self._measure(flow, s_pred)
         if s_obs is not None:
             d2 = float(np.sum((s_obs - s_pred) ** 2))
@@ -148,7 +157,7 @@ class SelfPointTracker:
             # passive joints J does not model): a good match of the key still moves the point,
             # so that a wrong prediction cannot strand it on the background. Only accepted
             # flow may take a new key.
-            self._anchor(to_grey(image), rekey=self.accepted)
+            self._anchor(to_grey(image), rekey=self.accepted, label=label)
         return self.point.copy()
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -159,26 +168,33 @@ class SelfPointTracker:
             return None
         return grey[c[1] - half : c[1] + half + 1, c[0] - half : c[0] + half + 1], c
 
-    def _take_key(self, grey: np.ndarray) -> None:
+    def _take_key(self, grey: np.ndarray, label: np.ndarray | None = None) -> None:
         window = self._window(grey, self.key_radius)
         self._key = None if window is None else window[0].copy()
-        if window is not None:
-            self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
+        self._key_mask = None
+        if window is None:
+            return
+        self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
+        if label is not None:
+            mask = self._window(label, self.key_radius)[0]
+            # Half the key at least must be self: a mask of a few pixels matches anywhere.
+            if mask.mean() >= 0.5 and not mask.all():
+                self._key_mask = (mask > 0).astype(np.uint8)
 
-    def _anchor(self, grey: np.ndarray, rekey: bool) -> None:
+    def _anchor(self, grey: np.ndarray, rekey: bool, label: np.ndarray | None = None) -> None:
         if self._key is None:
             if rekey:
-                self._take_key(grey)
+                self._take_key(grey, label)
             return
         window = self._window(grey, self.key_radius + self.key_search)
         if window is None:
             return
         region, centre = window
-        scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED)
+        scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED, mask=self._key_mask)
         iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
         if not np.isfinite(scores[iy, ix]) or scores[iy, ix] < self.key_score:
             if rekey:
-                self._take_key(grey)  # the appearance changed: a new key where the flow says
+                self._take_key(grey, label)  # the appearance changed: a new key where the flow says
             return
         offset = np.array([ix + _peak(scores[iy, :], ix), iy + _peak(scores[:, ix], iy)]) - self.key_search
         self.point = centre + offset + self._key_offset

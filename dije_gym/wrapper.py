@@ -199,7 +199,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             self.tracker.reset(obs["self_point"], obs["image"])
             self._self_point = np.array(obs["self_point"])
         else:
-            self.tracker.update(flow, s_pred, variance, obs["image"])
+            self.tracker.update(flow, s_pred, variance, obs["image"], self._labels)
         self._image = obs["image"]
         self._flow_now = flow
         info["tracker_accepted"] = self.tracker.accepted

@@ -67,6 +67,11 @@ class ServoEnv(gym.Env, EzPickle):
     default_redefine_site: str = ""
     default_tool: str | None = None
     default_max_dq: float = 0.05
+    default_target_joint_spread: float = 0.5
+    # How far (rad) a servo target may lead the measured angle (None: no limit). Where a
+    # closed chain or a tool's load stalls a joint, increments would otherwise pile up in its
+    # target (wind-up) and release later in a jerk.
+    max_target_lead: float | None = None
     default_tool_hand: str = "left"
     # Frames simulated at reset before the first observation, for passive joints (a tool's
     # swivel, a sliding grip) to come to rest; and whether targets are drawn by simulating
@@ -90,7 +95,7 @@ class ServoEnv(gym.Env, EzPickle):
         distance_reward_weight: float = 1.0,
         success_reward_weight: float = 1.0,
         target_margin: float = 0.1,
-        target_joint_spread: float = 0.5,
+        target_joint_spread: float | None = None,
         reset_noise_scale: float = 0.05,
         retarget_every: int | None = None,
         redefine_self_at: int | None = None,
@@ -163,7 +168,11 @@ class ServoEnv(gym.Env, EzPickle):
         self.target_margin = check_number("target_margin", target_margin, "image fraction", allow_low=True)
         if self.target_margin >= 0.5:
             raise ValueError(f"target_margin must be below 0.5 of the image, got {target_margin}")
-        self.target_joint_spread = check_number("target_joint_spread", target_joint_spread, "rad")
+        self.target_joint_spread = check_number(
+            "target_joint_spread",
+            self.default_target_joint_spread if target_joint_spread is None else target_joint_spread,
+            "rad",
+        )
         self.reset_noise_scale = check_number("reset_noise_scale", reset_noise_scale, "rad", allow_low=True)
         self.retarget_every = check_count("retarget_every", retarget_every, "frames", optional=True)
         self.redefine_self_at = check_count("redefine_self_at", redefine_self_at, "frames", optional=True)
@@ -461,6 +470,9 @@ class ServoEnv(gym.Env, EzPickle):
             raise RuntimeError("call reset() before step()")
         a = self._validate_action(action)
         ctrl = self.data.ctrl[self._act_idx] + a * self.max_dq
+        if self.max_target_lead is not None:
+            q = self.data.qpos[self._qpos_idx]
+            ctrl = np.clip(ctrl, q - self.max_target_lead, q + self.max_target_lead)
         self.data.ctrl[self._act_idx] = np.clip(ctrl, self._range[:, 0], self._range[:, 1])
         self._prev_poses = FramePoses.capture(self.data)
         self._prev_qpos = self.data.qpos[self._qpos_idx].copy()

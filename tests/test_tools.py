@@ -3,6 +3,7 @@
 import warnings
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -112,6 +113,19 @@ def test_a_tool_that_collides_with_the_robot_at_reset_raises(tmp_path):
         gym.make("DIJE/Reach-v0", tool=write(tmp_path, bar))
 
 
+TOOL_TASKS = {
+    "Vacuum": ("l_shoulder_p", "l_elbow_p", "l_wrist_p"),
+    "Rake": ("l_shoulder_p", "l_elbow_p", "r_elbow_p"),
+}
+
+
+@pytest.fixture(params=list(TOOL_TASKS))
+def tool_task(request):
+    env = gym.make(f"DIJE/{request.param}-v0", distractor="walk")
+    yield request.param, env
+    env.close()
+
+
 @pytest.fixture
 def vacuum():
     env = gym.make("DIJE/Vacuum-v0", distractor="walk")
@@ -119,29 +133,85 @@ def vacuum():
     env.close()
 
 
-def test_vacuum_passes_check_env_and_holds_the_cleaner_on_the_floor(vacuum):
+@pytest.fixture
+def rake():
+    env = gym.make("DIJE/Rake-v0", distractor="walk")
+    yield env
+    env.close()
+
+
+def test_tool_task_passes_check_env_with_the_tool_tip_in_view(tool_task):
+    name, env = tool_task
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(vacuum.unwrapped, skip_render_check=True)
-    u = vacuum.unwrapped
-    obs, info = vacuum.reset(seed=0)
-    assert u.active_joints == ("l_shoulder_p", "l_elbow_p", "l_wrist_p")
+        check_env(env.unwrapped, skip_render_check=True)
+    u = env.unwrapped
+    obs, info = env.reset(seed=0)
+    assert u.active_joints == TOOL_TASKS[name]
     assert info["self_site"] == "tool_tip" and info["self_in_view"]
-    wheels = [u.model.geom(f"tool_wheel_{w}").id for w in ("fl", "fr", "rl", "rr")]
-    on_floor = {
-        c.geom1 if c.geom2 == u.model.geom("floor").id else c.geom2 for c in u.data.contact[: u.data.ncon]
-    }
-    assert on_floor and on_floor <= set(wheels)  # it rides on its wheels only
-    assert (u.ground_truth().labels == LABEL_TOOL).sum() > 200
+    assert (u.ground_truth().labels == LABEL_TOOL).sum() > 1000
     assert not u.physics.warnings()
 
 
-def test_vacuum_same_seed_same_bits(vacuum):
-    a = rollout(vacuum, seed=3, steps=8)
-    b = rollout(vacuum, seed=3, steps=8)
+def test_tool_task_same_seed_same_bits(tool_task):
+    _, env = tool_task
+    a = rollout(env, seed=3, steps=8)
+    b = rollout(env, seed=3, steps=8)
     for x, y in zip(a, b, strict=True):
         for k in x:
             np.testing.assert_array_equal(x[k], y[k])
+
+
+@pytest.mark.parametrize("action, match", [([np.nan, 0, 0], "NaN or inf"), ([0, 0], "shape")])
+def test_tool_task_bad_actions_raise(tool_task, action, match):
+    _, env = tool_task
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(np.array(action, np.float32))
+
+
+def test_tool_task_motion_jacobian_predicts_the_tips_motion_and_the_tree_jacobian_does_not(tool_task):
+    """Passive joints move with the active ones (the vacuum's swivel and wheels, the rake's
+    pivot and sleeve): the measured J explains the tip's motion, the tree J does not."""
+    name, env = tool_task
+    u = env.unwrapped
+    env.reset(seed=1)
+    J_motion, J_tree = u.motion_jacobian(), u.self_point_jacobian()
+    before, q_before = u.self_point_pixel(), u.data.qpos[u._qpos_idx].copy()
+    for _ in range(6):
+        env.step(np.array([1.0, 0.0, 0.0], np.float32))
+    for _ in range(6):
+        env.step(np.zeros(3, np.float32))
+    moved = u.self_point_pixel() - before
+    dq = u.data.qpos[u._qpos_idx] - q_before
+    assert np.linalg.norm(moved) > 2
+    assert np.linalg.norm(J_motion @ dq - moved) < 0.3 * np.linalg.norm(moved)
+    assert np.linalg.norm(J_tree @ dq - moved) > 0.5 * np.linalg.norm(moved)
+
+
+@pytest.mark.parametrize("name, seed", [("Vacuum", 2), ("Rake", 1)])
+def test_tool_task_oracle_reaches_its_target(name, seed):
+    from dije_gym.baselines import OracleServo
+
+    env = dije_gym.DIJEWrapper(gym.make(f"DIJE/{name}-v0"), flow="gt")
+    obs, info = env.reset(seed=seed)
+    policy = OracleServo(env)
+    policy.reset()
+    for _ in range(200):
+        obs, _, _, _, info = env.step(policy.act(obs))
+        if info["success"]:
+            break
+    assert info["success"], info["distance_px"]
+    env.close()
+
+
+def test_the_vacuum_rides_on_its_wheels(vacuum):
+    u = vacuum.unwrapped
+    vacuum.reset(seed=0)
+    wheels = [u.model.geom(f"tool_wheel_{w}").id for w in ("fl", "fr", "rl", "rr")]
+    floor = u.model.geom("floor").id
+    on_floor = {c.geom1 if c.geom2 == floor else c.geom2 for c in u.data.contact[: u.data.ncon]}
+    assert on_floor and on_floor <= set(wheels)
 
 
 def test_vacuum_targets_lie_on_the_line_the_head_rolls_on(vacuum):
@@ -163,41 +233,48 @@ def test_vacuum_targets_lie_on_the_line_the_head_rolls_on(vacuum):
         assert distance_to_line < 1.0
 
 
-def test_vacuum_motion_jacobian_predicts_the_heads_motion_and_the_tree_jacobian_does_not(vacuum):
-    """The passive swivel and wheels move the head: the measured J explains its motion."""
-    u = vacuum.unwrapped
-    vacuum.reset(seed=1)
-    J_motion, J_tree = u.motion_jacobian(), u.self_point_jacobian()
-    before, q_before = u.self_point_pixel(), u.data.qpos[u._qpos_idx].copy()
-    for _ in range(6):
-        vacuum.step(np.array([1.0, 0.0, 0.0], np.float32))
-    for _ in range(6):
-        vacuum.step(np.zeros(3, np.float32))
-    moved = u.self_point_pixel() - before
-    dq = u.data.qpos[u._qpos_idx] - q_before
-    assert np.linalg.norm(moved) > 2
-    assert np.linalg.norm(J_motion @ dq - moved) < 0.3 * np.linalg.norm(moved)
-    assert np.linalg.norm(J_tree @ dq - moved) > 0.5 * np.linalg.norm(moved)
-
-
-def test_vacuum_oracle_reaches_its_target():
-    from dije_gym.baselines import OracleServo
-
-    env = dije_gym.DIJEWrapper(gym.make("DIJE/Vacuum-v0"), flow="gt")
-    obs, info = env.reset(seed=2)
-    policy = OracleServo(env)
-    policy.reset()
-    for _ in range(200):
-        obs, _, _, _, info = env.step(policy.act(obs))
-        if info["success"]:
-            break
-    assert info["success"], info["distance_px"]
-    env.close()
-
-
 def test_the_vacuum_head_rolls_forwards_and_resists_sideways():
     from dije_gym.baselines.bench_vacuum import measure_resistance
 
     r = measure_resistance(force=2.0)
     assert r["forward_speed"] > 0.02  # m/s under 2 N: it rolls
     assert r["ratio"] > 10
+
+
+def test_the_rake_is_held_in_both_hands_and_the_left_hand_slides(rake):
+    """The closed chain: the left grip stays on the shaft while the left arm alone moves the
+    rake's head (along the tree it moves nothing of the rake) and slides along the shaft."""
+    u = rake.unwrapped
+    rake.reset(seed=0)
+    slide = u.model.joint("tool_slide").qposadr[0]
+    s0, tip0 = u.data.qpos[slide], u.self_point_pixel()
+    J_tree = u.self_point_jacobian()
+    np.testing.assert_allclose(J_tree[:, :2], 0.0, atol=1e-9)  # l_shoulder_p, l_elbow_p
+    for _ in range(25):
+        rake.step(np.array([0.0, 1.0, 0.0], np.float32))  # l_elbow_p only
+        gap = np.linalg.norm(u.data.site("tool_hold").xpos - u.data.site("l_grip").xpos)
+        assert gap < 3e-3
+    assert abs(u.data.qpos[slide] - s0) > 5e-3  # m along the shaft
+    assert np.linalg.norm(u.self_point_pixel() - tip0) > 5  # px
+
+
+def test_the_rakes_ground_truth_jacobian_is_the_tree_jacobian(rake):
+    """Finite differences of the kinematics with every other joint held (no physics)."""
+    u = rake.unwrapped
+    rollout(rake, seed=2, steps=5)
+    J = u.self_point_jacobian()
+    scratch = mujoco.MjData(u.model)
+    eps = 1e-6
+    fd = np.zeros_like(J)
+    for j, adr in enumerate(u._qpos_idx):
+        uv = []
+        for sign in (1, -1):
+            scratch.qpos[:] = u.data.qpos
+            scratch.mocap_pos[:], scratch.mocap_quat[:] = u.data.mocap_pos, u.data.mocap_quat
+            scratch.qpos[adr] += sign * eps
+            mujoco.mj_kinematics(u.model, scratch)
+            mujoco.mj_camlight(u.model, scratch)
+            uv.append(u.self_point_pixel(scratch))
+        fd[:, j] = (uv[0] - uv[1]) / (2 * eps)
+    np.testing.assert_allclose(J, fd, atol=1e-3 * np.abs(fd).max())
+    assert np.abs(fd[:, 2]).max() > 10  # r_elbow_p moves the head along the tree

@@ -210,3 +210,54 @@ def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
         assert error == pytest.approx(3.0, abs=0.05)
     else:
         assert error < bound, error
+
+
+@pytest.mark.parametrize("use_label, bound", [(False, None), (True, 1.0)])
+def test_a_key_masked_by_the_self_label_follows_a_thin_bar_over_a_static_background(use_label, bound):
+    """A 7 px bar moves 1 px a frame over a static textured floor; the flow says 0.8 px (the
+    bias of flow on thin structures). A key that includes the floor re-keys as the floor
+    slides under it and drifts with the flow; the self-label mask keeps the key on the bar."""
+    rng = np.random.default_rng(1)
+    height, width = 80, 120
+    floor = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
+    bar = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
+    rows = slice(37, 44)
+
+    def frame(shift):
+        image, label = floor.copy(), np.zeros((height, width), np.uint8)
+        image[rows] = _shifted(bar, (shift, 0.0))[rows]
+        label[rows] = 1
+        return image.astype(np.uint8), label
+
+    tracker = SelfPointTracker(width, height)
+    start = np.array([30.0, 40.0])
+    image, label = frame(0.0)
+    tracker.reset(start, image)
+    flow = np.zeros((height, width, 2), np.float32)
+    flow[rows, :, 0] = 0.8
+    for k in range(1, 41):
+        image, label = frame(float(k))
+        tracker.update(flow, np.array([0.8, 0.0]), 4.0, image, label if use_label else None)
+    error = np.linalg.norm(tracker.point - (start + (40.0, 0.0)))
+    if bound is None:
+        assert error > 3.0, error  # without the mask the key slides with the floor
+    else:
+        assert error < bound, error
+
+
+def test_the_anchor_moves_the_point_when_the_gate_rejects_right_flow():
+    """J says the point stands still (a wrong prediction with a small variance), the texture
+    and the flow move 1 px a frame: the gate rejects the flow, the key match still follows."""
+    rng = np.random.default_rng(2)
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
+    tracker = SelfPointTracker(100, 80)
+    start = np.array([40.0, 40.0])
+    tracker.reset(start, texture.astype(np.uint8))
+    flow = np.zeros((80, 100, 2), np.float32)
+    flow[..., 0] = 1.0
+    for k in range(1, 21):
+        tracker.update(
+            flow, np.zeros(2), variance=0.01, image=_shifted(texture, (float(k), 0.0)).astype(np.uint8)
+        )
+        assert not tracker.accepted
+    assert np.linalg.norm(tracker.point - (start + (20.0, 0.0))) < 0.5
