@@ -46,6 +46,7 @@ def run_episode(
     record: Path | None = None,
     babble_speed: float = BABBLE_SPEED,
     babble_spread: float = BABBLE_SPREAD,
+    gate_kwargs: dict | None = None,
 ) -> dict:
     """One babbling episode; returns time series per (flow, transport) and per flow."""
     import cv2
@@ -69,7 +70,7 @@ def run_episode(
     configs = [(f, t) for f in flows for t in transports]
     estimators = {c: DenseJacobianEstimator(u.height, u.width, nj, transport=c[1], **kwargs) for c in configs}
     recognizers = {c: SelfRecognizer(seed=seed) for c in configs}
-    gates = {c: MotionGate() for c in configs}
+    gates = {c: MotionGate(**(gate_kwargs or {})) for c in configs}
     series: dict = {f"{f}/{t}": {m: [] for m in ("frame", *METRICS)} for f, t in configs}
     baseline: dict = {f: {"frame": [], "iou": []} for f in flows}
     overlap_frames: list[int] = []
@@ -155,6 +156,7 @@ def bench_estimator(
     estimator_kwargs: dict | None = None,
     babble_speed: float = BABBLE_SPEED,
     babble_spread: float = BABBLE_SPREAD,
+    gate_kwargs: dict | None = None,
 ) -> list[dict]:
     jobs = [
         {
@@ -166,6 +168,7 @@ def bench_estimator(
             "estimator_kwargs": estimator_kwargs,
             "babble_speed": babble_speed,
             "babble_spread": babble_spread,
+            "gate_kwargs": gate_kwargs,
         }
         for d in distractors
         for s in range(seeds)

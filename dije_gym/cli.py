@@ -74,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--r", type=_positive_float, default=None, help="estimator r, px^2")
     est.add_argument("--p0", type=_positive_float, default=None, help="estimator p0, (px/rad)^2")
     est.add_argument("--p-max", type=_positive_float, default=None, help="estimator p_max, (px/rad)^2")
+    est.add_argument("--gate-ratio", type=_positive_float, default=None, help="MotionGate ratio")
+    est.add_argument("--gate-alpha", type=_positive_float, default=None, help="MotionGate alpha, in (0, 1]")
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
     est.add_argument(
@@ -144,6 +146,11 @@ def main(argv: list[str] | None = None) -> int:
         kwargs = {k: getattr(args, k) for k in ("q", "r", "p0", "p_max") if getattr(args, k) is not None}
         if args.no_transport_p:
             kwargs["transport_p"] = False
+        gate = {
+            k: getattr(args, f"gate_{k}")
+            for k in ("ratio", "alpha")
+            if getattr(args, f"gate_{k}") is not None
+        }
         results = bench_estimator(
             args.seeds,
             tuple(args.distractors.split(",")),
@@ -155,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             kwargs or None,
             args.babble_speed,
             args.babble_spread,
+            gate or None,
         )
         plot_j_error(results, Path(args.out) / "j_error.png")
         figure = None
@@ -171,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         params = (
             ", ".join(f"{k}={v}" if isinstance(v, bool) else f"{k}={v:g}" for k, v in kwargs.items())
             or "default estimator parameters"
-        )
+        ) + "".join(f", gate {k}={v:g}" for k, v in gate.items())
         babble = f"babbling speed {args.babble_speed:g}, spread {args.babble_spread:g} rad"
         print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of {babble}; {params}")
         print(table)

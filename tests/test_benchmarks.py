@@ -22,7 +22,9 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
     )
     series = result["series"]["gt/predicted"]
     assert series["frame"] == [10, 20, 30]
-    assert all(0 <= v <= 1 for v in series["iou"] + series["leak"])
+    assert all(0 <= v <= 1 for v in series["iou"] + series["leak"] + series["iou_gated"])
+    # the gated label is a subset of Algorithm 2's: it cannot label more of the person
+    assert all(g <= r for g, r in zip(series["leak_gated"], series["leak"], strict=True))
     # with exact flow, one second of babbling already beats the zero initial J (error 1.0)
     assert series["j_error"][-1] < 0.9
     assert (tmp_path / "figure.png").is_file() and (tmp_path / "figure.mp4").stat().st_size > 1000

@@ -156,6 +156,17 @@ def test_learning_servos_need_the_wrapper(make_reach):
         make_controller("pid", make_reach(), 0)
 
 
+@pytest.mark.parametrize("task", ["rake", "vacuum"])
+def test_servo_episode_runs_on_the_tool_tasks(task):
+    from dije_gym.baselines.bench_servo import summarize, task_id
+
+    result = run_servo_episode("oracle", "walk", 0, task=task_id(task), frames=30, retarget_every=15)
+    assert result["task"] == f"DIJE/{task.capitalize()}-v0" and len(result["segments"]) == 2
+    assert summarize([result])[0]["task"] == result["task"]
+    with pytest.raises(ValueError, match="unknown task 'mop'; valid: reach, rake, vacuum"):
+        task_id("mop")
+
+
 def test_servo_episode_reports_every_metric():
     result = run_servo_episode("dije", "walk", 0, frames=40, retarget_every=20, redefine_at=30)
     assert len(result["segments"]) == 2
