@@ -93,6 +93,11 @@ class RakeEnv(ServoEnv):
 
     def _edit_spec(self, spec: mujoco.MjSpec) -> None:
         super()._edit_spec(spec)
+        if spec.site("tool_hold") is None:
+            raise ValueError(
+                f"tool {str(self.tool)!r} has no 'hold' site: DIJE/Rake-v0 joins the left hand to "
+                "a tool's 'hold' site (on a body that slides along the shaft)"
+            )
         grip = spec.add_equality()
         grip.type, grip.objtype = mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtObj.mjOBJ_SITE
         grip.name, grip.name1, grip.name2 = "left_hand_on_shaft", "tool_hold", "l_grip"

@@ -91,6 +91,7 @@ class ReachEnv(ServoEnv):
     | `retarget_every` | None | draw a new target every N frames |
     | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N (or the first later frame where that site is in view) the tracked point becomes that site, with a new target for it (the paper's wrist-to-elbow click) |
     | `shadows`, `multisample` | False, False | costlier rendering of the colour image (ground truth is unaffected) |
+    | `tool`, `tool_hand` | None, `"left"` | an MJCF tool file (a body with `grip` and `tip` sites) held in that hand; its tip becomes the self point (`dije_gym.envs.tools`) |
 
     ## Version History
     - v0: initial release.

@@ -6,8 +6,9 @@ coincides with the hand's ``l_grip`` / ``r_grip`` site) and a site named ``tip``
 the tool (the point the tasks servo). Its elements are renamed with the prefix ``tool_``
 (bodies ``tool_<name>``, the sites ``tool_grip`` and ``tool_tip``), which is also what labels
 its pixels ``LABEL_TOOL`` in the ground truth. The tool may have joints of its own (a vacuum
-cleaner's swivel and wheels): they are passive. Files are MJCF with angles in radians unless
-the tool's ``<compiler angle=...>`` says otherwise.
+cleaner's swivel and wheels): they are passive. Angles follow the tool file's own
+``<compiler angle=...>`` (MJCF's default, degrees, when it has none), as when it is loaded
+alone.
 """
 
 from __future__ import annotations
@@ -25,14 +26,15 @@ GRIP_SITE, TIP_SITE = "grip", "tip"
 
 def tool_path(tool: str | Path) -> Path:
     """A user's tool file, or the name of one shipped in ``dije_gym.assets/tools``
-    (``"rake"``, ``"vacuum"``, ``"stick"``)."""
+    (``"rake"``, ``"vacuum"``)."""
     path = Path(tool)
     if path.suffix == "" and not path.exists():
         shipped = resources.files("dije_gym.assets") / "tools" / f"{tool}.xml"
         if shipped.is_file():
             return Path(str(shipped))
     if not path.is_file():
-        shipped = sorted(p.name[:-4] for p in (resources.files("dije_gym.assets") / "tools").iterdir())
+        folder = resources.files("dije_gym.assets") / "tools"
+        shipped = sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".xml"))
         raise ValueError(
             f"tool file {str(tool)!r} not found; give a path to an MJCF file or one of {shipped}"
         )
@@ -51,6 +53,7 @@ def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str) -> None:
     path = tool_path(tool)
     try:
         child = mujoco.MjSpec.from_file(str(path))
+        compiled = child.compile()  # also resolves the grip's orientation (euler, axisangle, ...)
     except Exception as err:  # MuJoCo's parse errors carry the line: pass them on
         raise ValueError(f"tool file {str(path)!r} is not valid MJCF: {err}") from None
     bodies = list(child.worldbody.bodies)
@@ -73,7 +76,6 @@ def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str) -> None:
             f"the {GRIP_SITE!r} site must be on the tool's body {top.name!r}, not on {grip.parent.name!r}"
         )
     # Place the body so that the grip frame lands on the hand's site: body pose = grip pose^-1.
-    compiled = child.compile()  # resolves the grip's orientation (euler, axisangle, ...)
     grip_id = compiled.site(GRIP_SITE).id
     inverse = np.zeros(4)
     mujoco.mju_negQuat(inverse, compiled.site_quat[grip_id])
@@ -86,15 +88,15 @@ def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str) -> None:
 
 def robot_contacts(
     model: mujoco.MjModel, data: mujoco.MjData, tool_bodies: np.ndarray, robot_bodies: np.ndarray
-):
-    """Names of (tool geom, robot geom) pairs in contact in ``data``."""
+) -> list[tuple[str, str]]:
+    """Names of the (tool geom, robot geom) pairs in contact in ``data``; the masks are per body."""
+
+    def name(geom: int) -> str:
+        return model.geom(geom).name or f"geom {geom}"
+
     pairs = []
     for c in data.contact[: data.ncon]:
-        b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
-        for g_tool, bt, br in ((c.geom1, b1, b2), (c.geom2, b2, b1)):
-            if tool_bodies[bt] and robot_bodies[br]:
-                other = c.geom2 if g_tool == c.geom1 else c.geom1
-                pairs.append(
-                    (model.geom(g_tool).name or f"geom {g_tool}", model.geom(other).name or f"geom {other}")
-                )
+        for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            if tool_bodies[model.geom_bodyid[mine]] and robot_bodies[model.geom_bodyid[other]]:
+                pairs.append((name(mine), name(other)))
     return pairs

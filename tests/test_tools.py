@@ -278,3 +278,8 @@ def test_the_rakes_ground_truth_jacobian_is_the_tree_jacobian(rake):
         fd[:, j] = (uv[0] - uv[1]) / (2 * eps)
     np.testing.assert_allclose(J, fd, atol=1e-3 * np.abs(fd).max())
     assert np.abs(fd[:, 2]).max() > 10  # r_elbow_p moves the head along the tree
+
+
+def test_the_rake_task_needs_a_hold_site_on_the_tool(tmp_path):
+    with pytest.raises(ValueError, match="has no 'hold' site"):
+        gym.make("DIJE/Rake-v0", tool=write(tmp_path, HOOK))
