@@ -2,12 +2,13 @@
 frame's own render, the projected motion of named sites, and the distractor's overlap."""
 
 import cv2
+import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
 
 from conftest import rollout
-from dije_gym import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT
+from dije_gym import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT, LABEL_TOOL
 
 
 def project(model, data, cam_id, points):
@@ -43,6 +44,20 @@ def moved_env(make_reach, request):
     return env
 
 
+@pytest.fixture(
+    params=[None, NECK_AND_ARMS, "Rake", "Vacuum"], ids=["reach_joints", "neck_and_arms", "rake", "vacuum"]
+)
+def moved_any_env(make_reach, request):
+    """Reach with either joint set, and the tool tasks (whose tool pixels carry J too)."""
+    if request.param in ("Rake", "Vacuum"):
+        env = gym.make(f"DIJE/{request.param}-v0", distractor="walk")
+        request.addfinalizer(env.close)
+    else:
+        env = make_reach(distractor="walk", active_joints=request.param)
+    rollout(env, seed=4, steps=20)
+    return env
+
+
 def test_labels_depth_and_shapes(moved_env):
     gt = moved_env.unwrapped.ground_truth()
     assert gt.depth.shape == (240, 320) and gt.depth.dtype == np.float32
@@ -58,11 +73,12 @@ def test_labels_depth_and_shapes(moved_env):
     assert "l_upper_arm" in names or "l_forearm_link" in names
 
 
-def test_dense_jacobian_matches_finite_differences(moved_env):
-    u = moved_env.unwrapped
+def test_dense_jacobian_matches_finite_differences(moved_any_env):
+    """The tree Jacobian of every robot and tool pixel (passive joints held, DESIGN.md)."""
+    u = moved_any_env.unwrapped
     gt = u.ground_truth()
-    robot = gt.labels == LABEL_ROBOT
-    points, bodies, cam = surface_points(moved_env, gt, robot)
+    robot = (gt.labels == LABEL_ROBOT) | (gt.labels == LABEL_TOOL)
+    points, bodies, cam = surface_points(moved_any_env, gt, robot)
     keep = np.random.default_rng(0).choice(len(points), size=min(2000, len(points)), replace=False)
     points, bodies = points[keep], bodies[keep]
     xpos, xmat = u.data.xpos[bodies], u.data.xmat[bodies].reshape(-1, 3, 3)
@@ -107,9 +123,9 @@ def test_flow_is_j_times_the_joint_displacement_for_small_motions(make_reach, jo
     assert np.median(rel) < 0.05, np.median(rel)
 
 
-def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_env):
+def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_any_env):
     """x - flow, looked up in the previous frame's depth, is the same body-fixed point."""
-    u = moved_env.unwrapped
+    u = moved_any_env.unwrapped
     prev_depth, prev_body = u.physics.render_depth_segmentation(u._prev_poses)
     gt = u.ground_truth()
     cam = u.model.camera(u.camera_name).id
@@ -125,7 +141,7 @@ def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_en
     p_prev = pc @ poses.cam_xmat[cam].reshape(3, 3).T + poses.cam_xpos[cam]
     bodies = gt.body_id[mask]
     local_prev = np.einsum("nji,nj->ni", poses.xmat[bodies].reshape(-1, 3, 3), p_prev - poses.xpos[bodies])
-    points, _, _ = surface_points(moved_env, gt, mask)
+    points, _, _ = surface_points(moved_any_env, gt, mask)
     local_now = np.einsum("nji,nj->ni", u.data.xmat[bodies].reshape(-1, 3, 3), points - u.data.xpos[bodies])
     err = np.linalg.norm(local_prev - local_now, axis=1)
     moving = np.linalg.norm(gt.flow[mask], axis=1) > 0.5
