@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -101,6 +102,23 @@ def build_parser() -> argparse.ArgumentParser:
     servo.add_argument(
         "--servo-kwargs", type=json.loads, default=None, help="JSON for the servos, e.g. '{\"period\": 7}'"
     )
+    train = sub.add_parser("train", help="train an SB3 agent (PPO, SAC, TD3) on a task and observation set")
+    train.add_argument("--task", default="reach", help="reach, rake or vacuum (default: reach)")
+    train.add_argument("--algo", default="sac", help="ppo, sac or td3 (default: sac)")
+    train.add_argument("--obs", default="dije", help="privileged, dije or dije_maps (default: dije)")
+    train.add_argument("--steps", type=_positive_int, default=50_000)
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--n-envs", type=_positive_int, default=1, help="parallel envs (SubprocVecEnv when > 1)"
+    )
+    train.add_argument("--distractor", default="walk")
+    train.add_argument("--out", default="runs", help="run folder: model, checkpoints, TensorBoard logs")
+    train.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides of the defaults")
+    evaluate = sub.add_parser("eval", help="evaluate a saved agent: a row in the servo benchmark's columns")
+    evaluate.add_argument("model", help="model.zip written by dije-gym train")
+    evaluate.add_argument("--episodes", type=_positive_int, default=10)
+    evaluate.add_argument("--distractor", default="walk")
+    evaluate.add_argument("--frames", type=_positive_int, default=200)
     return parser
 
 
@@ -216,6 +234,36 @@ def main(argv: list[str] | None = None) -> int:
             for task in args.tasks.split(","):
                 video = record_servo(args.out, flow=args.flow, task=task)
                 print(f"wrote {video}.mp4, {video}.png")
+    elif args.command == "train":
+        from dije_gym.baselines.train import train
+
+        path = train(
+            args.task,
+            args.algo,
+            args.obs,
+            args.steps,
+            args.seed,
+            args.out,
+            args.n_envs,
+            args.distractor,
+            overrides=args.hyperparams,
+        )
+        print(f"wrote {path}; TensorBoard: tensorboard --logdir {path.parent / 'tb'}")
+    elif args.command == "eval":
+        from dije_gym.baselines.train import evaluate
+
+        r = evaluate(args.model, args.episodes, args.distractor, args.frames)
+        print(f"machine: {_machine()}; {r['episodes']} episodes of {args.frames} frames, {r['distractor']}")
+        print(
+            "| task | agent | trained steps | first target reached | median frames to first success | "
+            "median final error px |"
+        )
+        print("|---|---|---|---|---|---|")
+        first = "-" if math.isnan(r["median_first_success"]) else f"{r['median_first_success']:.0f}"
+        print(
+            f"| {r['task']} | {r['algo']} on {r['obs_set']} (seed {r['seed']}) | {r['steps']} | "
+            f"{r['success_rate']:.0%} | {first} | {r['median_final_px']:.1f} |"
+        )
     return 0
 
 

@@ -1,0 +1,136 @@
+"""Stable-Baselines3 agents on the DIJE tasks: observation sets, a features extractor for
+float J maps, and the environment factory the training and evaluation commands share.
+
+Observation sets (``OBS_SETS``), all scaled to about [-1, 1]:
+
+- ``privileged``: the true p_self, the target, their difference and the joint angles: what
+  an RL agent with a perfect marker tracker would see (the sim's ground truth).
+- ``dije``: what the DIJE wrapper gives: J_self (/ 400 px/rad), log10 of its variance, the
+  tracked p_self_est, the target and their difference, and the joint angles.
+- ``dije_maps``: ``dije`` plus the dense Jacobian and the self label downsampled
+  (``MAP_STRIDE``) as a float image (2 Nj + 1 channels) for ``DIJEMapExtractor``: SB3's
+  image extractor expects uint8 pixels in [0, 255], J is a signed float.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+OBS_SETS = ("privileged", "dije", "dije_maps")
+# px/rad: |J| of the wrist is 100-1000 here; dividing by this brings it to about 1.
+J_SCALE = 400.0
+MAP_STRIDE = 16
+MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry huge noisy J
+
+
+def _normalise(uv: np.ndarray, width: int, height: int) -> np.ndarray:
+    return 2.0 * np.asarray(uv, np.float32) / np.array([width - 1, height - 1], np.float32) - 1.0
+
+
+class RLObservation(gym.ObservationWrapper):
+    """Turns a DIJE task's (or ``DIJEWrapper``'s) Dict observation into one of ``OBS_SETS``.
+
+    Args:
+        env: the task, wrapped in ``DIJEWrapper`` for the ``dije`` sets.
+        obs_set: one of ``OBS_SETS``.
+    """
+
+    def __init__(self, env: gym.Env, obs_set: str) -> None:
+        super().__init__(env)
+        if obs_set not in OBS_SETS:
+            raise ValueError(f"unknown obs set {obs_set!r}; valid: {', '.join(OBS_SETS)}")
+        space = env.observation_space
+        if obs_set != "privileged" and "J_self" not in space.spaces:
+            raise ValueError(f"obs set {obs_set!r} needs the env wrapped in DIJEWrapper")
+        self.obs_set = obs_set
+        self.width, self.height = space["image"].shape[1], space["image"].shape[0]
+        nj = space["joint_pos"].shape[0]
+        size = 6 + nj + (3 * nj if obs_set != "privileged" else 0)
+        vector = spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        if obs_set == "dije_maps":
+            h, w = space["dense_jacobian"].shape[:2]
+            maps = spaces.Box(-MAP_LIMIT, MAP_LIMIT, (2 * nj + 1, h, w), np.float32)
+            self.observation_space = spaces.Dict({"vector": vector, "maps": maps})
+        else:
+            self.observation_space = vector
+
+    def observation(self, obs: dict) -> Any:
+        w, h = self.width, self.height
+        target = _normalise(obs["target"], w, h)
+        if self.obs_set == "privileged":
+            point = _normalise(self.env.unwrapped.self_point_pixel(), w, h)
+            extra: list[np.ndarray] = []
+        else:
+            point = _normalise(obs["p_self_est"], w, h)
+            extra = [
+                np.asarray(obs["J_self"], np.float32).ravel() / J_SCALE,
+                np.log10(np.asarray(obs["J_self_var"], np.float32) + 1.0) / 5.0,
+            ]
+        vector = np.concatenate(
+            [point, target, target - point, np.asarray(obs["joint_pos"], np.float32), *extra]
+        ).astype(np.float32)
+        if self.obs_set != "dije_maps":
+            return vector
+        J = np.asarray(obs["dense_jacobian"], np.float32)  # (h, w, 2, Nj) at the wrapper's stride
+        h_map, w_map = J.shape[:2]
+        label = np.asarray(obs["self_label"], np.float32)[::MAP_STRIDE, ::MAP_STRIDE][:h_map, :w_map]
+        maps = np.concatenate([J.reshape(h_map, w_map, -1).transpose(2, 0, 1) / J_SCALE, label[None]])
+        return {"vector": vector, "maps": np.clip(maps, -MAP_LIMIT, MAP_LIMIT).astype(np.float32)}
+
+
+def make_rl_env(
+    task: str = "reach",
+    obs_set: str = "dije",
+    distractor: str = "walk",
+    flow: str = "dis",
+    max_episode_steps: int = 200,
+) -> gym.Env:
+    """A task (``reach``, ``rake``, ``vacuum``) as an SB3 env: episodes of
+    ``max_episode_steps`` frames, ``DIJEWrapper`` for the ``dije`` sets, the observation set,
+    and ``info["is_success"]`` (SB3's success-rate logging) from the task."""
+    import dije_gym
+    from dije_gym.baselines.bench_servo import task_id
+
+    env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps)
+    if obs_set not in OBS_SETS:
+        raise ValueError(f"unknown obs set {obs_set!r}; valid: {', '.join(OBS_SETS)}")
+    if obs_set != "privileged":
+        env = dije_gym.DIJEWrapper(env, flow=flow, stride=MAP_STRIDE)
+    return RLObservation(env, obs_set)
+
+
+def map_extractor_class():
+    """``DIJEMapExtractor`` (defined on first use: it imports torch)."""
+    import torch
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+    class DIJEMapExtractor(BaseFeaturesExtractor):
+        """A small CNN over the float J + self-label map, concatenated with an MLP of the
+        vector part (``dije_maps``). Unlike SB3's ``NatureCNN`` it takes signed floats as they
+        are (no /255) and is sized for the ~15 x 20 maps of a 16 px stride."""
+
+        def __init__(self, observation_space: spaces.Dict, features_dim: int = 128) -> None:
+            super().__init__(observation_space, features_dim)
+            channels, height, width = observation_space["maps"].shape
+            self.cnn = torch.nn.Sequential(
+                torch.nn.Conv2d(channels, 32, 3, padding=1),
+                torch.nn.ReLU(),
+                torch.nn.Conv2d(32, 32, 3, stride=2, padding=1),
+                torch.nn.ReLU(),
+                torch.nn.AdaptiveAvgPool2d((4, 4)),
+                torch.nn.Flatten(),
+            )
+            vector_size = observation_space["vector"].shape[0]
+            self.head = torch.nn.Sequential(
+                torch.nn.Linear(32 * 16 + vector_size, features_dim), torch.nn.ReLU()
+            )
+
+        def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+            maps = self.cnn(observations["maps"])
+            return self.head(torch.cat([maps, observations["vector"]], dim=1))
+
+    return DIJEMapExtractor

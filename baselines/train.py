@@ -1,0 +1,144 @@
+"""``dije-gym train`` / ``dije-gym eval``: SB3 agents (PPO, SAC, TD3) on the DIJE tasks.
+
+Read top to bottom: the hyperparameters per algorithm (RL-Zoo style, one dict per algorithm,
+overrides per observation set), the environment (``rl.make_rl_env``, vectorised with
+``SubprocVecEnv`` when ``n_envs`` > 1: the wrapped envs pickle), the model, the callbacks
+(progress bar, checkpoints), ``learn`` with TensorBoard logs, the saved model; then the
+evaluation that reports the servo benchmark's columns.
+
+The defaults are SB3's and RL Zoo's usual ones for small continuous-control tasks, with
+short episodes (200 frames) and a replay buffer sized for the map observations; they are
+starting points, not yet tuned on these tasks (README).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
+
+ALGOS = ("ppo", "sac", "td3")
+HYPERPARAMS: dict[str, dict[str, Any]] = {
+    "ppo": {"n_steps": 512, "batch_size": 64, "gae_lambda": 0.95, "gamma": 0.98, "learning_rate": 3e-4},
+    "sac": {"buffer_size": 100_000, "learning_starts": 1000, "batch_size": 256, "gamma": 0.98},
+    "td3": {"buffer_size": 100_000, "learning_starts": 1000, "batch_size": 256, "gamma": 0.98},
+}
+# A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry.
+MAP_OVERRIDES: dict[str, dict[str, Any]] = {"sac": {"buffer_size": 30_000}, "td3": {"buffer_size": 30_000}}
+
+
+def hyperparams(algo: str, obs_set: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The keyword arguments of the SB3 model for ``algo`` on ``obs_set``."""
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; valid: {', '.join(ALGOS)}")
+    if obs_set not in OBS_SETS:
+        raise ValueError(f"unknown obs set {obs_set!r}; valid: {', '.join(OBS_SETS)}")
+    params = dict(HYPERPARAMS[algo])
+    if obs_set == "dije_maps":
+        params.update(MAP_OVERRIDES.get(algo, {}))
+        params["policy_kwargs"] = {"features_extractor_class": map_extractor_class()}
+    params.update(overrides or {})
+    return params
+
+
+def _progress_callback(total: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, desc="train", unit="step")
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return Progress()
+
+
+def train(
+    task: str = "reach",
+    algo: str = "sac",
+    obs_set: str = "dije",
+    steps: int = 50_000,
+    seed: int = 0,
+    out_dir: str | Path = "runs",
+    n_envs: int = 1,
+    distractor: str = "walk",
+    checkpoint_every: int = 10_000,
+    overrides: dict[str, Any] | None = None,
+) -> Path:
+    """Train one agent; returns the saved model's path (``<out>/<task>_<algo>_<obs>_s<seed>``)."""
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    params = hyperparams(algo, obs_set, overrides)
+    run = Path(out_dir) / f"{task}_{algo}_{obs_set}_s{seed}"
+    run.mkdir(parents=True, exist_ok=True)
+    env = make_vec_env(
+        make_rl_env,
+        n_envs=n_envs,
+        seed=seed,
+        env_kwargs={"task": task, "obs_set": obs_set, "distractor": distractor},
+        vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
+        monitor_kwargs={"info_keywords": ("is_success",)},
+    )
+    policy = "MultiInputPolicy" if obs_set == "dije_maps" else "MlpPolicy"
+    model_cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+    model = model_cls(policy, env, seed=seed, tensorboard_log=str(run / "tb"), verbose=0, **params)
+    callbacks = [
+        _progress_callback(steps),
+        CheckpointCallback(max(checkpoint_every // n_envs, 1), str(run / "checkpoints"), name_prefix=algo),
+    ]
+    model.learn(total_timesteps=steps, callback=callbacks, tb_log_name=algo)
+    path = run / "model.zip"
+    model.save(path)
+    config = {"task": task, "algo": algo, "obs_set": obs_set, "steps": steps, "seed": seed}
+    (run / "config.json").write_text(json.dumps({**config, "distractor": distractor, "n_envs": n_envs}))
+    env.close()
+    return path
+
+
+def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk", frames: int = 200) -> dict:
+    """Run a saved agent deterministically on ``episodes`` seeded episodes of its task; returns
+    the servo benchmark's columns (first target reached, median frames to first success,
+    median final error)."""
+    import stable_baselines3 as sb3
+
+    model_path = Path(model_path)
+    config = json.loads((model_path.parent / "config.json").read_text())
+    model_cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[config["algo"]]
+    model = model_cls.load(model_path, device="cpu")
+    env = make_rl_env(config["task"], config["obs_set"], distractor, max_episode_steps=frames)
+    firsts, finals = [], []
+    for episode in range(episodes):
+        obs, info = env.reset(seed=10_000 + episode)  # seeds the training never drew
+        first = None
+        for k in range(1, frames + 1):
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            if info["success"] and first is None:
+                first = k
+            if terminated or truncated:
+                break
+        firsts.append(first)
+        finals.append(info["distance_px"])
+    env.close()
+    reached = [f for f in firsts if f is not None]
+    return {
+        **config,
+        "distractor": distractor,
+        "episodes": episodes,
+        "success_rate": float(np.mean([f is not None for f in firsts])),
+        "median_first_success": float(np.median(reached)) if reached else float("nan"),
+        "median_final_px": float(np.median(finals)),
+    }

@@ -1,0 +1,102 @@
+"""SB3 on the DIJE tasks: observation sets, the float-map extractor, tiny training runs."""
+
+import numpy as np
+import pytest
+import torch
+
+from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
+from dije_gym.baselines.train import ALGOS, evaluate, hyperparams, train
+from dije_gym.cli import main
+
+TINY = {
+    "ppo": {"n_steps": 32, "batch_size": 16, "n_epochs": 1},
+    "sac": {"learning_starts": 32, "batch_size": 16, "buffer_size": 200},
+    "td3": {"learning_starts": 32, "batch_size": 16, "buffer_size": 200},
+}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("obs_set", OBS_SETS)
+def test_observation_sets_fit_their_spaces(obs_set):
+    env = make_rl_env("reach", obs_set, max_episode_steps=20)
+    obs, info = env.reset(seed=0)
+    for _ in range(3):
+        assert env.observation_space.contains(obs)
+        obs, _, _, _, info = env.step(env.action_space.sample())
+    vector = obs["vector"] if obs_set == "dije_maps" else obs
+    # the first two entries are p_self in [-1, 1] image coordinates: true or tracked
+    expected = 2 * info["p_self"] / np.array([319, 239]) - 1
+    tolerance = 1e-5 if obs_set == "privileged" else 0.1
+    np.testing.assert_allclose(vector[:2], expected, atol=tolerance)
+    env.close()
+
+
+def test_the_map_extractor_takes_signed_float_maps():
+    env = make_rl_env("reach", "dije_maps", max_episode_steps=5)
+    space = env.observation_space
+    extractor = map_extractor_class()(space, features_dim=64)
+    batch = {
+        "vector": torch.zeros((2, *space["vector"].shape)),
+        "maps": torch.tensor(np.stack([space["maps"].low, space["maps"].high])),  # -5 and +5
+    }
+    out = extractor(batch)
+    assert out.shape == (2, 64) and torch.isfinite(out).all()
+    assert not torch.equal(out[0], out[1])  # the sign of J reaches the features
+    env.close()
+
+
+@pytest.mark.parametrize("obs_set", OBS_SETS)
+@pytest.mark.parametrize("algo", ALGOS)
+def test_each_algorithm_trains_saves_reloads_and_evaluates(tmp_path, algo, obs_set):
+    path = train(
+        "reach", algo, obs_set, steps=64, out_dir=tmp_path, checkpoint_every=32, overrides=TINY[algo]
+    )
+    assert path.is_file() and (path.parent / "tb").is_dir()
+    assert sorted(p.name for p in (path.parent / "checkpoints").iterdir()) == [
+        f"{algo}_32_steps.zip",
+        f"{algo}_64_steps.zip",
+    ]
+    result = evaluate(path, episodes=1, frames=10)
+    assert result["algo"] == algo and result["obs_set"] == obs_set and 0 <= result["success_rate"] <= 1
+
+
+def test_subproc_vec_env_trains_with_the_wrapped_env(tmp_path):
+    path = train("reach", "ppo", "dije", steps=64, out_dir=tmp_path, n_envs=2, overrides=TINY["ppo"])
+    assert path.is_file()
+
+
+def test_train_and_eval_commands(tmp_path, capsys):
+    main(
+        [
+            "train",
+            "--algo",
+            "td3",
+            "--obs",
+            "privileged",
+            "--steps",
+            "64",
+            "--out",
+            str(tmp_path),
+            "--hyperparams",
+            '{"learning_starts": 32, "batch_size": 16, "buffer_size": 200}',
+        ]
+    )
+    model = tmp_path / "reach_td3_privileged_s0" / "model.zip"
+    assert model.is_file()
+    main(["eval", str(model), "--episodes", "1", "--frames", "10"])
+    assert "| reach | td3 on privileged (seed 0) | 64 |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "algo, obs_set, match", [("a2c", "dije", "unknown algo 'a2c'"), ("sac", "rgb", "unknown obs")]
+)
+def test_bad_choices_raise(algo, obs_set, match):
+    with pytest.raises(ValueError, match=match):
+        hyperparams(algo, obs_set)
