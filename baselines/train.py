@@ -74,6 +74,7 @@ def train(
     distractor: str = "walk",
     checkpoint_every: int = 10_000,
     overrides: dict[str, Any] | None = None,
+    max_episode_steps: int = 200,
 ) -> Path:
     """Train one agent; returns the saved model's path (``<out>/<task>_<algo>_<obs>_s<seed>``)."""
     import stable_baselines3 as sb3
@@ -88,8 +89,14 @@ def train(
         make_rl_env,
         n_envs=n_envs,
         seed=seed,
-        env_kwargs={"task": task, "obs_set": obs_set, "distractor": distractor},
+        env_kwargs={
+            "task": task,
+            "obs_set": obs_set,
+            "distractor": distractor,
+            "max_episode_steps": max_episode_steps,
+        },
         vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
+        monitor_dir=str(run / "monitor"),
         monitor_kwargs={"info_keywords": ("is_success",)},
     )
     policy = "MultiInputPolicy" if obs_set == "dije_maps" else "MlpPolicy"
@@ -103,7 +110,8 @@ def train(
     path = run / "model.zip"
     model.save(path)
     config = {"task": task, "algo": algo, "obs_set": obs_set, "steps": steps, "seed": seed}
-    (run / "config.json").write_text(json.dumps({**config, "distractor": distractor, "n_envs": n_envs}))
+    extra = {"distractor": distractor, "n_envs": n_envs, "episode_frames": max_episode_steps}
+    (run / "config.json").write_text(json.dumps({**config, **extra, "hyperparams": overrides or {}}))
     env.close()
     return path
 
@@ -142,3 +150,49 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
         "median_first_success": float(np.median(reached)) if reached else float("nan"),
         "median_final_px": float(np.median(finals)),
     }
+
+
+def learning_curve(run: str | Path, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """(env steps, success rate over the last ``window`` training episodes) from a run's
+    Monitor logs (all its parallel envs, in the order the episodes ended)."""
+    import csv
+
+    rows = []
+    for log in sorted((Path(run) / "monitor").glob("*.monitor.csv")):
+        with open(log, newline="") as f:
+            next(f)  # Monitor's JSON header line
+            rows += [(float(r["t"]), int(r["l"]), r["is_success"] == "True") for r in csv.DictReader(f)]
+    if not rows:
+        return np.zeros(0), np.zeros(0)
+    rows.sort()
+    steps = np.cumsum([length for _, length, _ in rows])
+    done = np.array([ok for _, _, ok in rows], float)
+    success = np.array([done[max(0, i + 1 - window) : i + 1].mean() for i in range(len(done))])
+    return steps, success
+
+
+def plot_learning_curves(
+    runs: list[str | Path], path: str | Path, references: dict[str, float] | None = None
+):
+    """Success rate against env steps, one line per run; ``references`` (name -> success
+    rate, e.g. the scripted DIJE servo's and the oracle's from ``bench servo``) as dashed lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for run in runs:
+        steps, success = learning_curve(run)
+        ax.plot(steps, success, label=Path(run).name)
+    for name, rate in (references or {}).items():
+        ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
+        ax.text(0, rate, f" {name}", va="bottom", fontsize=8)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("success rate, last 20 training episodes")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -114,11 +114,20 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--distractor", default="walk")
     train.add_argument("--out", default="runs", help="run folder: model, checkpoints, TensorBoard logs")
     train.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides of the defaults")
+    train.add_argument("--episode-frames", type=_positive_int, default=200, help="training episode length")
     evaluate = sub.add_parser("eval", help="evaluate a saved agent: a row in the servo benchmark's columns")
     evaluate.add_argument("model", help="model.zip written by dije-gym train")
     evaluate.add_argument("--episodes", type=_positive_int, default=10)
     evaluate.add_argument("--distractor", default="walk")
     evaluate.add_argument("--frames", type=_positive_int, default=200)
+    curves = sub.add_parser(
+        "curves", help="learning curves (success rate vs env steps) of training runs as PNG"
+    )
+    curves.add_argument("runs", nargs="+", help="run folders written by dije-gym train")
+    curves.add_argument("--out", default="outputs/learning_curves.png")
+    curves.add_argument(
+        "--reference", action="append", default=[], help="NAME=RATE, a dashed line (e.g. 'DIJE servo=0.9')"
+    )
     return parser
 
 
@@ -247,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             args.n_envs,
             args.distractor,
             overrides=args.hyperparams,
+            max_episode_steps=args.episode_frames,
         )
         print(f"wrote {path}; TensorBoard: tensorboard --logdir {path.parent / 'tb'}")
     elif args.command == "eval":
@@ -264,6 +274,18 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['task']} | {r['algo']} on {r['obs_set']} (seed {r['seed']}) | {r['steps']} | "
             f"{r['success_rate']:.0%} | {first} | {r['median_final_px']:.1f} |"
         )
+    elif args.command == "curves":
+        from dije_gym.baselines.train import plot_learning_curves
+
+        references = {}
+        for item in args.reference:
+            name, _, rate = item.rpartition("=")
+            if not name:
+                raise SystemExit(f"--reference must be NAME=RATE, got {item!r}")
+            references[name] = float(rate)
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        plot_learning_curves(args.runs, args.out, references)
+        print(f"wrote {args.out}")
     return 0
 
 

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
-from dije_gym.baselines.train import ALGOS, evaluate, hyperparams, train
+from dije_gym.baselines.train import ALGOS, evaluate, hyperparams, learning_curve, train
 from dije_gym.cli import main
 
 TINY = {
@@ -68,8 +68,20 @@ def test_each_algorithm_trains_saves_reloads_and_evaluates(tmp_path, algo, obs_s
 
 
 def test_subproc_vec_env_trains_with_the_wrapped_env(tmp_path):
-    path = train("reach", "ppo", "dije", steps=64, out_dir=tmp_path, n_envs=2, overrides=TINY["ppo"])
+    path = train(
+        "reach",
+        "ppo",
+        "dije",
+        steps=64,
+        out_dir=tmp_path,
+        n_envs=2,
+        overrides=TINY["ppo"],
+        max_episode_steps=16,
+    )
     assert path.is_file()
+    steps, success = learning_curve(path.parent)
+    # 2 envs x 32 steps in 16-frame episodes: 4 episodes, steps counted across both envs
+    assert len(steps) == 4 and steps[-1] == 64 and np.all((0 <= success) & (success <= 1))
 
 
 def test_train_and_eval_commands(tmp_path, capsys):
@@ -92,6 +104,9 @@ def test_train_and_eval_commands(tmp_path, capsys):
     assert model.is_file()
     main(["eval", str(model), "--episodes", "1", "--frames", "10"])
     assert "| reach | td3 on privileged (seed 0) | 64 |" in capsys.readouterr().out
+    png = tmp_path / "curves.png"
+    main(["curves", str(model.parent), "--out", str(png), "--reference", "DIJE servo=0.9"])
+    assert png.stat().st_size > 1000
 
 
 @pytest.mark.parametrize(
