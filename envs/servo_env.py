@@ -66,13 +66,13 @@ class ServoEnv(gym.Env, EzPickle):
     default_self_site: str = ""
     default_redefine_site: str = ""
     default_tool: str | None = None
+    default_tool_hand: str = "left"
     default_max_dq: float = 0.05
     default_target_joint_spread: float = 0.5
     # How far (rad) a servo target may lead the measured angle (None: no limit). Where a
     # closed chain or a tool's load stalls a joint, increments would otherwise pile up in its
     # target (wind-up) and release later in a jerk.
     max_target_lead: float | None = None
-    default_tool_hand: str = "left"
     # Frames simulated at reset before the first observation, for passive joints (a tool's
     # swivel, a sliding grip) to come to rest; and whether targets are drawn by simulating
     # (closed chains and passive joints: where the physics takes the point) rather than by
