@@ -27,9 +27,7 @@ def measure_resistance(force: float = 5.0, seconds: float = 1.0) -> dict[str, fl
     grip = u.data.site("l_grip")
     pos, quat = grip.xpos.copy(), np.zeros(4)
     mujoco.mju_mat2Quat(quat, grip.xmat)
-    head = u.model.site("tool_tip").bodyid[0]
-    forward = u.data.xmat[head].reshape(3, 3)[:, 0] * [1, 1, 0]
-    forward /= np.linalg.norm(forward)
+    forward = u.rolling_direction()
     swivel = u.data.joint("tool_swivel").qpos.copy()
     env.close()
 

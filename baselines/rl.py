@@ -95,9 +95,9 @@ def make_rl_env(
     import dije_gym
     from dije_gym.baselines.bench_servo import task_id
 
-    env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps)
-    if obs_set not in OBS_SETS:
+    if obs_set not in OBS_SETS:  # before an env (and its GL context) exists
         raise ValueError(f"unknown obs set {obs_set!r}; valid: {', '.join(OBS_SETS)}")
+    env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps)
     if obs_set != "privileged":
         env = dije_gym.DIJEWrapper(env, flow=flow, stride=MAP_STRIDE)
     return RLObservation(env, obs_set)
@@ -109,13 +109,13 @@ def map_extractor_class():
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
     class DIJEMapExtractor(BaseFeaturesExtractor):
-        """A small CNN over the float J + self-label map, concatenated with an MLP of the
-        vector part (``dije_maps``). Unlike SB3's ``NatureCNN`` it takes signed floats as they
+        """A small CNN over the float J + self-label map; its features and the vector part
+        (``dije_maps``) go through one linear layer. Unlike SB3's ``NatureCNN`` it takes signed floats as they
         are (no /255) and is sized for the ~15 x 20 maps of a 16 px stride."""
 
         def __init__(self, observation_space: spaces.Dict, features_dim: int = 128) -> None:
             super().__init__(observation_space, features_dim)
-            channels, height, width = observation_space["maps"].shape
+            channels = observation_space["maps"].shape[0]
             self.cnn = torch.nn.Sequential(
                 torch.nn.Conv2d(channels, 32, 3, padding=1),
                 torch.nn.ReLU(),

@@ -45,6 +45,12 @@ def hyperparams(algo: str, obs_set: str, overrides: dict[str, Any] | None = None
     return params
 
 
+def _model_class(algo: str):
+    import stable_baselines3 as sb3
+
+    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+
+
 def _progress_callback(total: int):
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
@@ -77,7 +83,6 @@ def train(
     max_episode_steps: int = 200,
 ) -> Path:
     """Train one agent; returns the saved model's path (``<out>/<task>_<algo>_<obs>_s<seed>``)."""
-    import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -100,8 +105,7 @@ def train(
         monitor_kwargs={"info_keywords": ("is_success",)},
     )
     policy = "MultiInputPolicy" if obs_set == "dije_maps" else "MlpPolicy"
-    model_cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
-    model = model_cls(policy, env, seed=seed, tensorboard_log=str(run / "tb"), verbose=0, **params)
+    model = _model_class(algo)(policy, env, seed=seed, tensorboard_log=str(run / "tb"), verbose=0, **params)
     callbacks = [
         _progress_callback(steps),
         CheckpointCallback(max(checkpoint_every // n_envs, 1), str(run / "checkpoints"), name_prefix=algo),
@@ -120,12 +124,10 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     """Run a saved agent deterministically on ``episodes`` seeded episodes of its task; returns
     the servo benchmark's columns (first target reached, median frames to first success,
     median final error)."""
-    import stable_baselines3 as sb3
 
     model_path = Path(model_path)
     config = json.loads((model_path.parent / "config.json").read_text())
-    model_cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[config["algo"]]
-    model = model_cls.load(model_path, device="cpu")
+    model = _model_class(config["algo"]).load(model_path, device="cpu")
     env = make_rl_env(config["task"], config["obs_set"], distractor, max_episode_steps=frames)
     firsts, finals = [], []
     for episode in range(episodes):

@@ -19,16 +19,20 @@ tracker fuses the two as a one-step Kalman filter on the displacement s of the p
   (an innovation gate: the person's motion is not what the robot's joints predict);
 - fusion: s = s_pred + S / (S + obs_var) (s_obs - s_pred).
 
-While the robot stands still S = 0 and the point stays put, whatever moves in front of it.
+While the robot stands still S = 0 and the flow cannot move the point, whatever moves in
+front of it.
 
 Flow alone still drifts: DIS underestimates the motion of a thin limb by a few hundredths of
 a pixel a frame, which adds up to several pixels over an episode. Given the camera images,
 the tracker therefore also anchors the point to its appearance ("template update with drift
 correction", Matthews, Ishikawa & Baker 2004): a key patch around the point is matched
 (normalised cross-correlation, sub-pixel peak) in a small window around the flow's estimate,
-which it replaces when the match is good; when the match is poor while the flow was trusted,
-the appearance has changed (the limb turned) and the key is taken anew there. Between key
-updates the position does not drift.
+which it replaces when the match is good, also on frames whose flow the gate rejected (a
+wrong prediction must not strand the point on the background; a person in front of it does
+not match the key). When the match is poor while the flow was trusted, the appearance has
+changed (the limb turned) and the key is taken anew there, masked to the self label where
+at least half of it is self (the background around a thin tool would drag the match).
+Between key updates the position does not drift.
 """
 
 from __future__ import annotations

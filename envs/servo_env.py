@@ -349,19 +349,27 @@ class ServoEnv(gym.Env, EzPickle):
         """
         if not self.simulate_targets:
             return self.self_point_jacobian()
-        scratch, n = self._scratch, len(self.active_joints)
         runs = []
-        for i in range(-1, n):
-            mujoco.mj_copyData(scratch, self.model, self.data)
+        for i in range(-1, len(self.active_joints)):
+            ctrl = self.data.ctrl[self._act_idx].copy()
             if i >= 0:
-                scratch.ctrl[self._act_idx[i]] += delta
-            mujoco.mj_step(self.model, scratch, nstep=frames * N_SUBSTEPS)
-            mujoco.mj_forward(self.model, scratch)
+                ctrl[i] += delta
+            scratch = self._simulate(ctrl, frames)
             runs.append((scratch.qpos[self._qpos_idx].copy(), self.self_point_pixel(scratch)))
         (q0, p0), rest = runs[0], runs[1:]
         dq = np.stack([q - q0 for q, _ in rest], axis=1)  # (Nj, Nj): column i = run i
         dp = np.stack([p - p0 for _, p in rest], axis=1)  # (2, Nj)
         return dp @ np.linalg.pinv(dq)
+
+    def _simulate(self, ctrl: np.ndarray, frames: int) -> mujoco.MjData:
+        """The scratch data after ``frames`` frames simulated from the current state with the
+        active servo targets set to ``ctrl`` (the env's own state is untouched)."""
+        scratch = self._scratch
+        mujoco.mj_copyData(scratch, self.model, self.data)
+        scratch.ctrl[self._act_idx] = ctrl
+        mujoco.mj_step(self.model, scratch, nstep=frames * N_SUBSTEPS)
+        mujoco.mj_forward(self.model, scratch)
+        return scratch
 
     def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
         """Pixel (u, v) of a site in the head camera (float64)."""
@@ -385,10 +393,7 @@ class ServoEnv(gym.Env, EzPickle):
             for _ in range(100):
                 q = self.np_random.uniform(lo, hi)
                 if self.simulate_targets:
-                    mujoco.mj_copyData(scratch, self.model, self.data)
-                    scratch.ctrl[self._act_idx] = q
-                    mujoco.mj_step(self.model, scratch, nstep=TARGET_SETTLE_FRAMES * N_SUBSTEPS)
-                    mujoco.mj_forward(self.model, scratch)
+                    self._simulate(q, TARGET_SETTLE_FRAMES)
                 else:
                     scratch.qpos[:] = self.data.qpos
                     scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat

@@ -92,13 +92,16 @@ class VacuumEnv(ServoEnv):
     # The person walks about 2 m out, behind the cleaner's head as the camera sees it.
     stage = Stage(viewpoint=(0.05, 0.0), focus=(2.1, -0.2), wave_spot=(1.3, 0.1))
 
+    def rolling_direction(self) -> np.ndarray:
+        """Unit world vector (3,), horizontal, along which the head rolls (its forward axis)."""
+        head = self.model.site(self.default_self_site).bodyid[0]
+        forward = self.data.xmat[head].reshape(3, 3)[:, 0] * [1.0, 1.0, 0.0]
+        return forward / np.linalg.norm(forward)
+
     def _sample_target(self) -> np.ndarray:
         if self.self_site != self.default_self_site:
             return super()._sample_target()
-        head = self.model.site(self.default_self_site).bodyid[0]
-        forward = self.data.xmat[head].reshape(3, 3)[:, 0].copy()
-        forward[2] = 0.0
-        line = (self.self_point_world(), forward / np.linalg.norm(forward))
+        line = (self.self_point_world(), self.rolling_direction())
         if self._frame == 0:
             self._home_line = line
         # Around where the head is, or, where it has wandered too far, where it started.

@@ -1,4 +1,5 @@
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 
@@ -28,3 +29,22 @@ def rollout(env, seed: int, steps: int, action_seed: int = 0):
         obs, *_ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
         out.append(obs)
     return out
+
+
+def kinematic_derivative(env, measure, eps: float = 1e-6) -> np.ndarray:
+    """Central differences of ``measure(data)`` over each active joint, every other joint held
+    (kinematics only, no physics): an array (..., Nj)."""
+    u = env.unwrapped
+    scratch = mujoco.MjData(u.model)
+    columns = []
+    for adr in u._qpos_idx:
+        values = []
+        for sign in (1, -1):
+            scratch.qpos[:] = u.data.qpos
+            scratch.mocap_pos[:], scratch.mocap_quat[:] = u.data.mocap_pos, u.data.mocap_quat
+            scratch.qpos[adr] += sign * eps
+            mujoco.mj_kinematics(u.model, scratch)
+            mujoco.mj_camlight(u.model, scratch)
+            values.append(measure(scratch))
+        columns.append((values[0] - values[1]) / (2 * eps))
+    return np.stack(columns, axis=-1)

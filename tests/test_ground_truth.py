@@ -3,11 +3,10 @@ frame's own render, the projected motion of named sites, and the distractor's ov
 
 import cv2
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 
-from conftest import rollout
+from conftest import kinematic_derivative, rollout
 from dije_gym import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT, LABEL_TOOL
 
 
@@ -84,20 +83,11 @@ def test_dense_jacobian_matches_finite_differences(moved_any_env):
     xpos, xmat = u.data.xpos[bodies], u.data.xmat[bodies].reshape(-1, 3, 3)
     local = np.einsum("nji,nj->ni", xmat, points - xpos)
 
-    scratch = mujoco.MjData(u.model)
-    eps = 1e-5
-    fd = np.zeros((len(points), 2, len(u.active_joints)))
-    for j, adr in enumerate(u._qpos_idx):
-        uv = []
-        for sign in (1, -1):
-            scratch.qpos[:] = u.data.qpos
-            scratch.mocap_pos[:], scratch.mocap_quat[:] = u.data.mocap_pos, u.data.mocap_quat
-            scratch.qpos[adr] += sign * eps
-            mujoco.mj_kinematics(u.model, scratch)
-            mujoco.mj_camlight(u.model, scratch)
-            moved = np.einsum("nij,nj->ni", scratch.xmat[bodies].reshape(-1, 3, 3), local)
-            uv.append(project(u.model, scratch, cam, moved + scratch.xpos[bodies]))
-        fd[:, :, j] = (uv[0] - uv[1]) / (2 * eps)
+    def pixels(data):
+        moved = np.einsum("nij,nj->ni", data.xmat[bodies].reshape(-1, 3, 3), local)
+        return project(u.model, data, cam, moved + data.xpos[bodies])
+
+    fd = kinematic_derivative(moved_any_env, pixels, eps=1e-5)  # (n, 2, Nj)
     est = gt.jacobian[robot][keep]
     moving = np.linalg.norm(fd, axis=(1, 2)) > 1.0  # px/rad: pixels the active joints move
     rel = np.linalg.norm(est - fd, axis=(1, 2))[moving] / np.linalg.norm(fd, axis=(1, 2))[moving]
@@ -191,26 +181,24 @@ def test_the_self_point_moves_with_the_surface_the_camera_sees_there(make_reach)
     assert np.median(errors) < 0.03, np.median(errors)
 
 
-def test_self_point_jacobian_matches_finite_differences(make_reach):
-    env = make_reach(active_joints=["l_shoulder_p", "l_elbow_p", "neck_y"])
+@pytest.mark.parametrize(
+    "task, joints, largest",
+    [("Reach", ["l_shoulder_p", "l_elbow_p", "neck_y"], 50.0), ("Rake", None, 10.0)],
+)
+def test_self_point_jacobian_matches_finite_differences(task, joints, largest):
+    """The tree Jacobian of the tracked point: on the rake (a closed chain) the passive pivot
+    and slide are held, so only r_elbow_p has a column (the left arm's are 0)."""
+    kwargs = {} if joints is None else {"active_joints": joints}
+    env = gym.make(f"DIJE/{task}-v0", **kwargs)
     rollout(env, seed=2, steps=5)
     u = env.unwrapped
     J = u.self_point_jacobian()
-    qpos = u.data.qpos.copy()
-    idx = u.physics.qpos_index(u.active_joints)
-    eps = 1e-6
-    numeric = np.zeros((2, 3))
-    for j in range(3):
-        for sign in (1, -1):
-            u.data.qpos[:] = qpos
-            u.data.qpos[idx[j]] += sign * eps
-            mujoco.mj_kinematics(u.model, u.data)
-            mujoco.mj_camlight(u.model, u.data)
-            numeric[:, j] += sign * u.self_point_pixel() / (2 * eps)
-    u.data.qpos[:] = qpos
-    mujoco.mj_forward(u.model, u.data)
+    numeric = kinematic_derivative(env, u.self_point_pixel)
     np.testing.assert_allclose(J, numeric, rtol=1e-4, atol=1e-3)
-    assert np.abs(J).max() > 50.0
+    assert np.abs(J).max() > largest
+    if task == "Rake":
+        np.testing.assert_allclose(J[:, :2], 0.0, atol=1e-9)
+    env.close()
 
 
 def test_occlusion_and_static_world(make_reach):

@@ -3,7 +3,6 @@
 import warnings
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -243,41 +242,18 @@ def test_the_vacuum_head_rolls_forwards_and_resists_sideways():
 
 def test_the_rake_is_held_in_both_hands_and_the_left_hand_slides(rake):
     """The closed chain: the left grip stays on the shaft while the left arm alone moves the
-    rake's head (along the tree it moves nothing of the rake) and slides along the shaft."""
+    rake's head (along the tree it moves nothing of the rake: test_ground_truth) and slides
+    along the shaft."""
     u = rake.unwrapped
     rake.reset(seed=0)
     slide = u.model.joint("tool_slide").qposadr[0]
     s0, tip0 = u.data.qpos[slide], u.self_point_pixel()
-    J_tree = u.self_point_jacobian()
-    np.testing.assert_allclose(J_tree[:, :2], 0.0, atol=1e-9)  # l_shoulder_p, l_elbow_p
     for _ in range(25):
         rake.step(np.array([0.0, 1.0, 0.0], np.float32))  # l_elbow_p only
         gap = np.linalg.norm(u.data.site("tool_hold").xpos - u.data.site("l_grip").xpos)
         assert gap < 3e-3
     assert abs(u.data.qpos[slide] - s0) > 5e-3  # m along the shaft
     assert np.linalg.norm(u.self_point_pixel() - tip0) > 5  # px
-
-
-def test_the_rakes_ground_truth_jacobian_is_the_tree_jacobian(rake):
-    """Finite differences of the kinematics with every other joint held (no physics)."""
-    u = rake.unwrapped
-    rollout(rake, seed=2, steps=5)
-    J = u.self_point_jacobian()
-    scratch = mujoco.MjData(u.model)
-    eps = 1e-6
-    fd = np.zeros_like(J)
-    for j, adr in enumerate(u._qpos_idx):
-        uv = []
-        for sign in (1, -1):
-            scratch.qpos[:] = u.data.qpos
-            scratch.mocap_pos[:], scratch.mocap_quat[:] = u.data.mocap_pos, u.data.mocap_quat
-            scratch.qpos[adr] += sign * eps
-            mujoco.mj_kinematics(u.model, scratch)
-            mujoco.mj_camlight(u.model, scratch)
-            uv.append(u.self_point_pixel(scratch))
-        fd[:, j] = (uv[0] - uv[1]) / (2 * eps)
-    np.testing.assert_allclose(J, fd, atol=1e-3 * np.abs(fd).max())
-    assert np.abs(fd[:, 2]).max() > 10  # r_elbow_p moves the head along the tree
 
 
 def test_the_rake_task_needs_a_hold_site_on_the_tool(tmp_path):
