@@ -3,10 +3,16 @@ float J maps, and the environment factory the training and evaluation commands s
 
 Observation sets (``OBS_SETS``), all scaled to about [-1, 1]:
 
-- ``privileged``: the true p_self, the target, their difference and the joint angles: what
-  an RL agent with a perfect marker tracker would see (the sim's ground truth).
-- ``dije``: what the DIJE wrapper gives: J_self (/ 400 px/rad), log10 of its variance, the
-  tracked p_self_est, the target and their difference, and the joint angles.
+- ``privileged``: the true p_self, the target, their difference and the arm's own state:
+  what an RL agent with a perfect marker tracker would see (the sim's ground truth).
+- ``dije``: what the DIJE wrapper gives: the tracked p_self_est, the target and their
+  difference, the arm's own state, J_self (/ 400 px/rad) and log10 of its variance.
+
+The arm's own state is the joint angles, their last displacement (``joint_delta``) and the
+servo lead (servo target minus angle), both in units of ``max_dq``: a position servo lags its
+target by ~2 increments, so without the last two the observation is not Markov. They are the
+robot's proprioception and its own commands, not privileged. Measured on Reach (SAC, 20,000
+steps, README): without them the deterministic policy ends 16 px off, with them 1-2 px.
 - ``dije_maps``: ``dije`` plus the dense Jacobian and the self label downsampled
   (``MAP_STRIDE``) as a float image (2 Nj + 1 channels) for ``DIJEMapExtractor``: SB3's
   image extractor expects uint8 pixels in [0, 255], J is a signed float.
@@ -24,6 +30,11 @@ OBS_SETS = ("privileged", "dije", "dije_maps")
 # px/rad: |J| of the wrist is 100-1000 here; dividing by this brings it to about 1.
 J_SCALE = 400.0
 MAP_STRIDE = 16
+# The tasks' reward is -d / D per frame (d the pixel error, D the image diagonal) plus 1 within
+# success_px. At weight 1 the distance term is ~0.01 a frame near the target, lost in the
+# critics' noise; at 10 SAC on privileged Reach held the target on 75 % of its training
+# episodes after 20,000 steps, against none at weight 1 (README, "Reinforcement learning").
+TASK_KWARGS: dict[str, Any] = {"distance_reward_weight": 10.0}
 MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry huge noisy J
 
 
@@ -49,7 +60,8 @@ class RLObservation(gym.ObservationWrapper):
         self.obs_set = obs_set
         self.width, self.height = space["image"].shape[1], space["image"].shape[0]
         nj = space["joint_pos"].shape[0]
-        size = 6 + nj + (3 * nj if obs_set != "privileged" else 0)
+        self.max_dq = env.unwrapped.max_dq
+        size = 6 + 3 * nj + (3 * nj if obs_set != "privileged" else 0)
         vector = spaces.Box(-np.inf, np.inf, (size,), np.float32)
         if obs_set == "dije_maps":
             h, w = space["dense_jacobian"].shape[:2]
@@ -70,9 +82,12 @@ class RLObservation(gym.ObservationWrapper):
                 np.asarray(obs["J_self"], np.float32).ravel() / J_SCALE,
                 np.log10(np.asarray(obs["J_self_var"], np.float32) + 1.0) / 5.0,
             ]
-        vector = np.concatenate(
-            [point, target, target - point, np.asarray(obs["joint_pos"], np.float32), *extra]
-        ).astype(np.float32)
+        q = np.asarray(obs["joint_pos"], np.float32)
+        motion = [  # in units of the largest increment: the arm's velocity and its servo lead
+            np.asarray(obs["joint_delta"], np.float32) / self.max_dq,
+            (self.env.unwrapped.servo_targets() - q) / self.max_dq,
+        ]
+        vector = np.concatenate([point, target, target - point, q, *motion, *extra]).astype(np.float32)
         if self.obs_set != "dije_maps":
             return vector
         J = np.asarray(obs["dense_jacobian"], np.float32)  # (h, w, 2, Nj) at the wrapper's stride
@@ -88,6 +103,7 @@ def make_rl_env(
     distractor: str = "walk",
     flow: str = "dis",
     max_episode_steps: int = 200,
+    task_kwargs: dict[str, Any] | None = None,
 ) -> gym.Env:
     """A task (``reach``, ``rake``, ``vacuum``) as an SB3 env: episodes of
     ``max_episode_steps`` frames, ``DIJEWrapper`` for the ``dije`` sets, the observation set,
@@ -97,7 +113,8 @@ def make_rl_env(
 
     if obs_set not in OBS_SETS:  # before an env (and its GL context) exists
         raise ValueError(f"unknown obs set {obs_set!r}; valid: {', '.join(OBS_SETS)}")
-    env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps)
+    kwargs = {**TASK_KWARGS, **(task_kwargs or {})}
+    env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps, **kwargs)
     if obs_set != "privileged":
         env = dije_gym.DIJEWrapper(env, flow=flow, stride=MAP_STRIDE)
     return RLObservation(env, obs_set)

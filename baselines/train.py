@@ -14,6 +14,7 @@ starting points, not yet tuned on these tasks (README).
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,14 @@ ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 512, "batch_size": 64, "gae_lambda": 0.95, "gamma": 0.98, "learning_rate": 3e-4},
     "sac": {"buffer_size": 100_000, "learning_starts": 1000, "batch_size": 256, "gamma": 0.98},
-    "td3": {"buffer_size": 100_000, "learning_starts": 1000, "batch_size": 256, "gamma": 0.98},
+    # SB3's TD3 explores with no noise unless given some; RL Zoo's usual Gaussian 0.1.
+    "td3": {
+        "buffer_size": 100_000,
+        "learning_starts": 1000,
+        "batch_size": 256,
+        "gamma": 0.98,
+        "noise_std": 0.1,
+    },
 }
 # A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry.
 MAP_OVERRIDES: dict[str, dict[str, Any]] = {"sac": {"buffer_size": 30_000}, "td3": {"buffer_size": 30_000}}
@@ -81,42 +89,72 @@ def train(
     checkpoint_every: int = 10_000,
     overrides: dict[str, Any] | None = None,
     max_episode_steps: int = 200,
+    eval_every: int = 2000,
+    eval_episodes: int = 5,
+    task_kwargs: dict[str, Any] | None = None,
 ) -> Path:
-    """Train one agent; returns the saved model's path (``<out>/<task>_<algo>_<obs>_s<seed>``)."""
-    from stable_baselines3.common.callbacks import CheckpointCallback
+    """Train one agent; returns the saved model's path (``<out>/<task>_<algo>_<obs>_s<seed>``).
+
+    Every ``eval_every`` env steps the deterministic policy runs ``eval_episodes`` episodes
+    on a separate env (seeds from ``seed + 10_000``): the learning curve
+    (``<run>/eval/evaluations.npz``, SB3's ``EvalCallback`` format). ``task_kwargs`` go to
+    ``gym.make`` over ``rl.TASK_KWARGS``.
+    """
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     params = hyperparams(algo, obs_set, overrides)
+    noise_std = params.pop("noise_std", None)  # RL Zoo's key: JSON cannot hold the noise object
     run = Path(out_dir) / f"{task}_{algo}_{obs_set}_s{seed}"
     run.mkdir(parents=True, exist_ok=True)
+    env_kwargs = {
+        "task": task,
+        "obs_set": obs_set,
+        "distractor": distractor,
+        "max_episode_steps": max_episode_steps,
+        "task_kwargs": task_kwargs,
+    }
     env = make_vec_env(
         make_rl_env,
         n_envs=n_envs,
         seed=seed,
-        env_kwargs={
-            "task": task,
-            "obs_set": obs_set,
-            "distractor": distractor,
-            "max_episode_steps": max_episode_steps,
-        },
+        env_kwargs=env_kwargs,
         vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
         monitor_dir=str(run / "monitor"),
         monitor_kwargs={"info_keywords": ("is_success",)},
     )
+    eval_env = make_vec_env(make_rl_env, n_envs=1, seed=seed + 10_000, env_kwargs=env_kwargs)
+    if noise_std is not None:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        nj = env.action_space.shape[0]
+        params["action_noise"] = NormalActionNoise(np.zeros(nj), np.full(nj, float(noise_std)))
     policy = "MultiInputPolicy" if obs_set == "dije_maps" else "MlpPolicy"
     model = _model_class(algo)(policy, env, seed=seed, tensorboard_log=str(run / "tb"), verbose=0, **params)
     callbacks = [
         _progress_callback(steps),
         CheckpointCallback(max(checkpoint_every // n_envs, 1), str(run / "checkpoints"), name_prefix=algo),
+        EvalCallback(
+            eval_env,
+            n_eval_episodes=eval_episodes,
+            eval_freq=max(eval_every // n_envs, 1),
+            log_path=str(run / "eval"),
+            deterministic=True,
+            verbose=0,
+        ),
     ]
-    model.learn(total_timesteps=steps, callback=callbacks, tb_log_name=algo)
+    with warnings.catch_warnings():  # the evaluation env is deliberately a single DummyVecEnv
+        warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
+        model.learn(total_timesteps=steps, callback=callbacks, tb_log_name=algo)
     path = run / "model.zip"
     model.save(path)
     config = {"task": task, "algo": algo, "obs_set": obs_set, "steps": steps, "seed": seed}
     extra = {"distractor": distractor, "n_envs": n_envs, "episode_frames": max_episode_steps}
+    extra["task_kwargs"] = task_kwargs or {}
     (run / "config.json").write_text(json.dumps({**config, **extra, "hyperparams": overrides or {}}))
     env.close()
+    eval_env.close()
     return path
 
 
@@ -128,7 +166,8 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     model_path = Path(model_path)
     config = json.loads((model_path.parent / "config.json").read_text())
     model = _model_class(config["algo"]).load(model_path, device="cpu")
-    env = make_rl_env(config["task"], config["obs_set"], distractor, max_episode_steps=frames)
+    task_kwargs = config.get("task_kwargs")  # absent in runs from before task_kwargs existed
+    env = make_rl_env(config["task"], config["obs_set"], distractor, frames, task_kwargs=task_kwargs)
     firsts, finals = [], []
     for episode in range(episodes):
         obs, info = env.reset(seed=10_000 + episode)  # seeds the training never drew
@@ -154,9 +193,20 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     }
 
 
+def eval_curve(run: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(env steps, success rate of the deterministic policy's evaluation episodes) from a run's
+    ``eval/evaluations.npz``: success is ``is_success`` at an episode's last frame."""
+    log = Path(run) / "eval" / "evaluations.npz"
+    if not log.is_file():
+        return np.zeros(0), np.zeros(0)
+    data = np.load(log)
+    return data["timesteps"].astype(float), data["successes"].mean(axis=1)
+
+
 def learning_curve(run: str | Path, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """(env steps, success rate over the last ``window`` training episodes) from a run's
-    Monitor logs (all its parallel envs, in the order the episodes ended)."""
+    """(env steps, success rate over the last ``window`` training episodes, exploration
+    noise and all) from a run's Monitor logs (all its parallel envs, in the order the
+    episodes ended)."""
     import csv
 
     rows = []
@@ -176,8 +226,9 @@ def learning_curve(run: str | Path, window: int = 20) -> tuple[np.ndarray, np.nd
 def plot_learning_curves(
     runs: list[str | Path], path: str | Path, references: dict[str, float] | None = None
 ):
-    """Success rate against env steps, one line per run; ``references`` (name -> success
-    rate, e.g. the scripted DIJE servo's and the oracle's from ``bench servo``) as dashed lines."""
+    """Success rate against env steps, one colour per run: the deterministic evaluations
+    (solid, markers) and the training episodes (thin); ``references`` (name -> success rate,
+    e.g. the scripted DIJE servo's and the oracle's from ``bench servo``) as dashed lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,13 +236,15 @@ def plot_learning_curves(
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for run in runs:
+        steps, success = eval_curve(run)
+        line = ax.plot(steps, success, "o-", ms=3, label=f"{Path(run).name} (evaluation)")[0]
         steps, success = learning_curve(run)
-        ax.plot(steps, success, label=Path(run).name)
+        ax.plot(steps, success, lw=0.8, alpha=0.5, color=line.get_color())
     for name, rate in (references or {}).items():
         ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
         ax.text(0, rate, f" {name}", va="bottom", fontsize=8)
     ax.set_xlabel("env steps")
-    ax.set_ylabel("success rate, last 20 training episodes")
+    ax.set_ylabel("success rate (thin: last 20 training episodes)")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)

@@ -115,6 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", default="runs", help="run folder: model, checkpoints, TensorBoard logs")
     train.add_argument("--hyperparams", type=json.loads, default=None, help="JSON overrides of the defaults")
     train.add_argument("--episode-frames", type=_positive_int, default=200, help="training episode length")
+    train.add_argument(
+        "--task-kwargs", type=json.loads, default=None, help="JSON for gym.make, e.g. '{\"success_px\": 8}'"
+    )
+    train.add_argument("--eval-every", type=_positive_int, default=2000, help="env steps between evaluations")
+    train.add_argument("--eval-episodes", type=_positive_int, default=5, help="episodes an evaluation")
     evaluate = sub.add_parser("eval", help="evaluate a saved agent: a row in the servo benchmark's columns")
     evaluate.add_argument("model", help="model.zip written by dije-gym train")
     evaluate.add_argument("--episodes", type=_positive_int, default=10)
@@ -257,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
             args.distractor,
             overrides=args.hyperparams,
             max_episode_steps=args.episode_frames,
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            task_kwargs=args.task_kwargs,
         )
         print(f"wrote {path}; TensorBoard: tensorboard --logdir {path.parent / 'tb'}")
     elif args.command == "eval":

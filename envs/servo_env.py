@@ -371,6 +371,11 @@ class ServoEnv(gym.Env, EzPickle):
         mujoco.mj_forward(self.model, scratch)
         return scratch
 
+    def servo_targets(self) -> np.ndarray:
+        """Position targets (Nj,) rad of the active joints' servos: the sum of the agent's own
+        increments, which a robot knows (its commands), unlike the pixel positions."""
+        return self.data.ctrl[self._act_idx].copy()
+
     def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
         """Pixel (u, v) of a site in the head camera (float64)."""
         data = self.data if data is None else data

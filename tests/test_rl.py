@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
-from dije_gym.baselines.train import ALGOS, evaluate, hyperparams, learning_curve, train
+from dije_gym.baselines.train import ALGOS, eval_curve, evaluate, hyperparams, learning_curve, train
 from dije_gym.cli import main
 
 TINY = {
@@ -38,6 +38,22 @@ def test_observation_sets_fit_their_spaces(obs_set):
     env.close()
 
 
+def test_the_arm_state_is_its_velocity_and_servo_lead():
+    env = make_rl_env("reach", "privileged", distractor="none", max_episode_steps=20)
+    obs, _ = env.reset(seed=1)
+    base = env.unwrapped
+    nj, max_dq = len(base.active_joints), base.max_dq
+    start_target = base.servo_targets()
+    q_before = obs[6 : 6 + nj]
+    action = np.array([1.0, -0.5, 0.25, 0.0], np.float32)
+    obs, *_ = env.step(action)
+    q, delta, lead = obs[6 : 6 + nj], obs[6 + nj : 6 + 2 * nj], obs[6 + 2 * nj :]
+    np.testing.assert_allclose(delta, (q - q_before) / max_dq, atol=1e-4)
+    np.testing.assert_allclose(lead, (start_target + action * max_dq - q) / max_dq, atol=1e-4)
+    assert lead[0] > 0.1 and lead[1] < -0.05  # the servo lags the commanded increments
+    env.close()
+
+
 def test_the_map_extractor_takes_signed_float_maps():
     env = make_rl_env("reach", "dije_maps", max_episode_steps=5)
     space = env.observation_space
@@ -56,9 +72,20 @@ def test_the_map_extractor_takes_signed_float_maps():
 @pytest.mark.parametrize("algo", ALGOS)
 def test_each_algorithm_trains_saves_reloads_and_evaluates(tmp_path, algo, obs_set):
     path = train(
-        "reach", algo, obs_set, steps=64, out_dir=tmp_path, checkpoint_every=32, overrides=TINY[algo]
+        "reach",
+        algo,
+        obs_set,
+        steps=64,
+        out_dir=tmp_path,
+        checkpoint_every=32,
+        overrides=TINY[algo],
+        max_episode_steps=16,
+        eval_every=32,
+        eval_episodes=2,
     )
     assert path.is_file() and (path.parent / "tb").is_dir()
+    steps, success = eval_curve(path.parent)
+    assert steps.tolist() == [32, 64] and np.all((0 <= success) & (success <= 1))
     assert sorted(p.name for p in (path.parent / "checkpoints").iterdir()) == [
         f"{algo}_32_steps.zip",
         f"{algo}_64_steps.zip",
