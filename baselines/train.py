@@ -167,7 +167,9 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     config = json.loads((model_path.parent / "config.json").read_text())
     model = _model_class(config["algo"]).load(model_path, device="cpu")
     task_kwargs = config.get("task_kwargs")  # absent in runs from before task_kwargs existed
-    env = make_rl_env(config["task"], config["obs_set"], distractor, frames, task_kwargs=task_kwargs)
+    env = make_rl_env(
+        config["task"], config["obs_set"], distractor, max_episode_steps=frames, task_kwargs=task_kwargs
+    )
     firsts, finals = [], []
     for episode in range(episodes):
         obs, info = env.reset(seed=10_000 + episode)  # seeds the training never drew
