@@ -158,25 +158,22 @@ def train(
     return path
 
 
-def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk", frames: int = 200) -> dict:
-    """Run a saved agent deterministically on ``episodes`` seeded episodes of its task; returns
-    the servo benchmark's columns (first target reached, median frames to first success,
-    median final error)."""
+EVAL_SEED = 10_000  # evaluation episodes use seeds from here: the training never drew them
 
-    model_path = Path(model_path)
-    config = json.loads((model_path.parent / "config.json").read_text())
-    model = _model_class(config["algo"]).load(model_path, device="cpu")
-    task_kwargs = config.get("task_kwargs")  # absent in runs from before task_kwargs existed
-    env = make_rl_env(
-        config["task"], config["obs_set"], distractor, max_episode_steps=frames, task_kwargs=task_kwargs
-    )
+
+def _run_episodes(env, act, episodes: int, frames: int, reset=None) -> dict:
+    """The evaluation protocol: ``episodes`` episodes of ``frames`` frames on seeds from
+    ``EVAL_SEED``, ``act(obs)`` each frame (``reset()`` after each env reset); the servo
+    benchmark's columns (first target reached, median frames to first success, median final
+    error)."""
     firsts, finals = [], []
     for episode in range(episodes):
-        obs, info = env.reset(seed=10_000 + episode)  # seeds the training never drew
+        obs, info = env.reset(seed=EVAL_SEED + episode)
+        if reset is not None:
+            reset()
         first = None
         for k in range(1, frames + 1):
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, _, terminated, truncated, info = env.step(act(obs))
             if info["success"] and first is None:
                 first = k
             if terminated or truncated:
@@ -186,13 +183,42 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     env.close()
     reached = [f for f in firsts if f is not None]
     return {
-        **config,
-        "distractor": distractor,
         "episodes": episodes,
         "success_rate": float(np.mean([f is not None for f in firsts])),
         "median_first_success": float(np.median(reached)) if reached else float("nan"),
         "median_final_px": float(np.median(finals)),
     }
+
+
+def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk", frames: int = 200) -> dict:
+    """Run a saved agent deterministically under the evaluation protocol (``_run_episodes``)
+    on its task; returns its config and the servo benchmark's columns."""
+    model_path = Path(model_path)
+    config = json.loads((model_path.parent / "config.json").read_text())
+    model = _model_class(config["algo"]).load(model_path, device="cpu")
+    task_kwargs = config.get("task_kwargs")  # absent in runs from before task_kwargs existed
+    env = make_rl_env(
+        config["task"], config["obs_set"], distractor, max_episode_steps=frames, task_kwargs=task_kwargs
+    )
+    result = _run_episodes(env, lambda obs: model.predict(obs, deterministic=True)[0], episodes, frames)
+    return {**config, "distractor": distractor, **result}
+
+
+def evaluate_scripted(
+    controller: str, task: str = "reach", episodes: int = 10, distractor: str = "walk", frames: int = 200
+) -> dict:
+    """A scripted controller of ``bench servo`` (``dije``, ``oracle``, ...) under the same
+    protocol as ``evaluate``, on the wrapped task with DIS flow, from J = 0 each episode: its
+    row beside the agents'."""
+    import gymnasium as gym
+
+    import dije_gym
+    from dije_gym.baselines.bench_servo import make_controller, task_id
+
+    env = dije_gym.DIJEWrapper(gym.make(task_id(task), distractor=distractor, max_episode_steps=frames))
+    policy = make_controller(controller, env, seed=0)
+    result = _run_episodes(env, policy.act, episodes, frames, reset=policy.reset)
+    return {"task": task, "algo": controller, "obs_set": "scripted", "steps": 0, "seed": 0, **result}
 
 
 def eval_curve(run: str | Path) -> tuple[np.ndarray, np.ndarray]:

@@ -120,8 +120,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--eval-every", type=_positive_int, default=2000, help="env steps between evaluations")
     train.add_argument("--eval-episodes", type=_positive_int, default=5, help="episodes an evaluation")
-    evaluate = sub.add_parser("eval", help="evaluate a saved agent: a row in the servo benchmark's columns")
-    evaluate.add_argument("model", help="model.zip written by dije-gym train")
+    evaluate = sub.add_parser(
+        "eval", help="evaluate a saved agent (or a scripted servo): a row in the servo benchmark's columns"
+    )
+    evaluate.add_argument("model", nargs="?", help="model.zip written by dije-gym train")
+    evaluate.add_argument(
+        "--scripted",
+        help="instead of a model: a scripted controller (dije, oracle, broyden, sparse_kf, random)",
+    )
+    evaluate.add_argument("--task", default="reach", help="the scripted controller's task (default: reach)")
     evaluate.add_argument("--episodes", type=_positive_int, default=10)
     evaluate.add_argument("--distractor", default="walk")
     evaluate.add_argument("--frames", type=_positive_int, default=200)
@@ -268,10 +275,17 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"wrote {path}; TensorBoard: tensorboard --logdir {path.parent / 'tb'}")
     elif args.command == "eval":
-        from dije_gym.baselines.train import evaluate
+        from dije_gym.baselines.train import evaluate, evaluate_scripted
 
-        r = evaluate(args.model, args.episodes, args.distractor, args.frames)
-        print(f"machine: {_machine()}; {r['episodes']} episodes of {args.frames} frames, {r['distractor']}")
+        if (args.model is None) == (args.scripted is None):
+            raise SystemExit("dije-gym eval: give either MODEL or --scripted CONTROLLER")
+        if args.scripted is not None:
+            r = evaluate_scripted(args.scripted, args.task, args.episodes, args.distractor, args.frames)
+            agent = f"scripted {r['algo']} servo"
+        else:
+            r = evaluate(args.model, args.episodes, args.distractor, args.frames)
+            agent = f"{r['algo']} on {r['obs_set']} (seed {r['seed']})"
+        print(f"machine: {_machine()}; {r['episodes']} episodes of {args.frames} frames, {args.distractor}")
         print(
             "| task | agent | trained steps | first target reached | median frames to first success | "
             "median final error px |"
@@ -279,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---|---|---|---|---|")
         first = "-" if math.isnan(r["median_first_success"]) else f"{r['median_first_success']:.0f}"
         print(
-            f"| {r['task']} | {r['algo']} on {r['obs_set']} (seed {r['seed']}) | {r['steps']} | "
+            f"| {r['task']} | {agent} | {r['steps']} | "
             f"{r['success_rate']:.0%} | {first} | {r['median_final_px']:.1f} |"
         )
     elif args.command == "curves":

@@ -5,7 +5,15 @@ import pytest
 import torch
 
 from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
-from dije_gym.baselines.train import ALGOS, eval_curve, evaluate, hyperparams, learning_curve, train
+from dije_gym.baselines.train import (
+    ALGOS,
+    eval_curve,
+    evaluate,
+    evaluate_scripted,
+    hyperparams,
+    learning_curve,
+    train,
+)
 from dije_gym.cli import main
 
 TINY = {
@@ -131,9 +139,19 @@ def test_train_and_eval_commands(tmp_path, capsys):
     assert model.is_file()
     main(["eval", str(model), "--episodes", "1", "--frames", "10"])
     assert "| reach | td3 on privileged (seed 0) | 64 |" in capsys.readouterr().out
+    main(["eval", "--scripted", "oracle", "--task", "reach", "--episodes", "1", "--frames", "10"])
+    assert "| reach | scripted oracle servo | 0 |" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="either MODEL or --scripted"):
+        main(["eval"])
     png = tmp_path / "curves.png"
     main(["curves", str(model.parent), "--out", str(png), "--reference", "DIJE servo=0.9"])
     assert png.stat().st_size > 1000
+
+
+def test_the_scripted_oracle_reaches_its_target_under_the_evaluation_protocol():
+    result = evaluate_scripted("oracle", "reach", episodes=1, distractor="none", frames=150)
+    assert result["success_rate"] == 1.0 and result["median_final_px"] < 6
+    assert result["obs_set"] == "scripted" and result["steps"] == 0
 
 
 @pytest.mark.parametrize(
