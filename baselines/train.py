@@ -92,8 +92,10 @@ def train(
     eval_every: int = 2000,
     eval_episodes: int = 5,
     task_kwargs: dict[str, Any] | None = None,
+    progress: bool = True,
 ) -> Path:
-    """Train one agent; returns the saved model's path (``<out>/<task>_<algo>_<obs>_s<seed>``).
+    """Train one agent (with a progress bar unless ``progress`` is False); returns the saved
+    model's path (``<out>/<task>_<algo>_<obs>_s<seed>``).
 
     Every ``eval_every`` env steps the deterministic policy runs ``eval_episodes`` episodes
     on a separate env (seeds from ``seed + 10_000``): the learning curve
@@ -133,7 +135,7 @@ def train(
     policy = "MultiInputPolicy" if obs_set == "dije_maps" else "MlpPolicy"
     model = _model_class(algo)(policy, env, seed=seed, tensorboard_log=str(run / "tb"), verbose=0, **params)
     callbacks = [
-        _progress_callback(steps),
+        *([_progress_callback(steps)] if progress else []),
         CheckpointCallback(max(checkpoint_every // n_envs, 1), str(run / "checkpoints"), name_prefix=algo),
         EvalCallback(
             eval_env,
@@ -268,9 +270,9 @@ def plot_learning_curves(
         line = ax.plot(steps, success, "o-", ms=3, label=f"{Path(run).name} (evaluation)")[0]
         steps, success = learning_curve(run)
         ax.plot(steps, success, lw=0.8, alpha=0.5, color=line.get_color())
-    for name, rate in (references or {}).items():
+    for i, (name, rate) in enumerate((references or {}).items()):
         ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
-        ax.text(0, rate, f" {name}", va="bottom", fontsize=8)
+        ax.text(0, rate, f" {name}", va="top" if i % 2 else "bottom", fontsize=8)  # equal rates stay legible
     ax.set_xlabel("env steps")
     ax.set_ylabel("success rate (thin: last 20 training episodes)")
     ax.set_ylim(-0.02, 1.02)

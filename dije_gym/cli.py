@@ -102,6 +102,16 @@ def build_parser() -> argparse.ArgumentParser:
     servo.add_argument(
         "--servo-kwargs", type=json.loads, default=None, help="JSON for the servos, e.g. '{\"period\": 7}'"
     )
+    rl = bench_sub.add_parser("rl", help="SB3 agents (trained where missing) beside the scripted servos")
+    rl.add_argument(
+        "--runs", default=None, help="comma-separated task/algo/obs/steps (default: the README's grid)"
+    )
+    rl.add_argument("--seeds", type=_positive_int, default=1)
+    rl.add_argument("--out", default="runs", help="run folders; summary.md and learning_curves_<task>.png")
+    rl.add_argument("--workers", type=_positive_int, default=2)
+    rl.add_argument("--episodes", type=_positive_int, default=10, help="evaluation episodes per model")
+    rl.add_argument("--frames", type=_positive_int, default=200, help="frames per evaluation episode")
+    rl.add_argument("--distractor", default="walk")
     train = sub.add_parser("train", help="train an SB3 agent (PPO, SAC, TD3) on a task and observation set")
     train.add_argument("--task", default="reach", help="reach, rake or vacuum (default: reach)")
     train.add_argument("--algo", default="sac", help="ppo, sac or td3 (default: sac)")
@@ -255,6 +265,21 @@ def main(argv: list[str] | None = None) -> int:
             for task in args.tasks.split(","):
                 video = record_servo(args.out, flow=args.flow, task=task)
                 print(f"wrote {video}.mp4, {video}.png")
+    elif args.command == "bench" and args.bench == "rl":
+        from dije_gym.baselines.bench_rl import DEFAULT_RUNS, bench_rl, format_table, plot_task
+
+        runs = DEFAULT_RUNS if args.runs is None else tuple(args.runs.split(","))
+        results = bench_rl(
+            runs, args.seeds, args.out, args.workers, args.episodes, args.distractor, args.frames
+        )
+        lines = [f"machine: {_machine()}; evaluation: {args.episodes} episodes of {args.frames} frames, "]
+        lines[0] += f"{args.distractor}; training: {args.seeds} seed(s) per run, one core each"
+        for task in dict.fromkeys(r["task"] for r in results):
+            png = Path(args.out) / f"learning_curves_{task}.png"
+            plot_task(results, task, png)
+            lines += ["", f"### {task}", "", format_table(results, task), "", f"curves: {png}"]
+        (Path(args.out) / "summary.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
     elif args.command == "train":
         from dije_gym.baselines.train import train
 

@@ -160,3 +160,41 @@ def test_the_scripted_oracle_reaches_its_target_under_the_evaluation_protocol():
 def test_bad_choices_raise(algo, obs_set, match):
     with pytest.raises(ValueError, match=match):
         hyperparams(algo, obs_set)
+
+
+def test_bench_rl_trains_what_is_missing_and_tabulates_beside_the_scripted_servos(tmp_path):
+    from dije_gym.baselines.bench_rl import bench_rl, format_table, plot_task
+
+    kwargs = {"seeds": 1, "out_dir": tmp_path, "workers": 1, "episodes": 1, "frames": 10}
+    results = bench_rl(("reach/td3/privileged/64",), **kwargs)
+    assert sorted((r["algo"], r["obs_set"]) for r in results) == [
+        ("dije", "scripted"),
+        ("oracle", "scripted"),
+        ("td3", "privileged"),
+    ]
+    model = tmp_path / "reach_td3_privileged_s0" / "model.zip"
+    trained_at = model.stat().st_mtime_ns
+    table = format_table(results, "reach")
+    assert "| TD3 | privileged | 64 | 1 |" in table and "| scripted oracle servo | scripted | 0 | - |" in table
+    assert "not reached" in table  # no evaluation during a 64-step run
+    plot_task(results, "reach", tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").stat().st_size > 1000
+    bench_rl(("reach/td3/privileged/64",), **kwargs)  # the same budget again: nothing retrains
+    assert model.stat().st_mtime_ns == trained_at
+
+
+@pytest.mark.parametrize(
+    "run, match",
+    [
+        ("reach/sac/dije", "task/algo/obs/steps"),
+        ("reach/sac/dije/0", "task/algo/obs/steps"),
+        ("reacher/sac/dije/10", "unknown task 'reacher'"),
+        ("reach/a2c/dije/10", "unknown algo 'a2c'"),
+        ("reach/sac/pixels/10", "unknown obs set 'pixels'"),
+    ],
+)
+def test_bad_run_specs_raise(run, match):
+    from dije_gym.baselines.bench_rl import RunSpec
+
+    with pytest.raises(ValueError, match=match):
+        RunSpec.parse(run)

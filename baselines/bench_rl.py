@@ -1,0 +1,198 @@
+"""``dije-gym bench rl``: the SB3 agents beside the scripted servos, a table and a
+learning-curve figure per task.
+
+A run is ``task/algo/obs/steps`` (``DEFAULT_RUNS``: every algorithm x observation set on
+Reach, SAC on privileged Rake and Vacuum). Every run and seed without a saved model of the
+same budget is trained (``train.train``, one process per worker, one torch thread each);
+then every model, and the scripted DIJE servo and oracle (``SCRIPTED``), are evaluated under
+one protocol (``train._run_episodes``: deterministic, seeds the training never drew, the
+walking person). Per run the table also gives the env steps to the first evaluation during
+training with at least ``SOLVED`` success (the learning curve's own evaluations).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dije_gym.baselines.episodes import run_jobs
+from dije_gym.baselines.rl import OBS_SETS
+from dije_gym.baselines.train import ALGOS
+
+DEFAULT_RUNS = (
+    "reach/sac/privileged/20000",
+    "reach/td3/privileged/20000",
+    "reach/ppo/privileged/50000",
+    "reach/sac/dije/20000",
+    "reach/td3/dije/20000",
+    "reach/ppo/dije/30000",
+    "reach/sac/dije_maps/20000",
+    "reach/td3/dije_maps/20000",
+    "reach/ppo/dije_maps/30000",
+    "rake/sac/privileged/20000",
+    "vacuum/sac/privileged/20000",
+)
+SCRIPTED = ("dije", "oracle")
+SOLVED = 0.8  # 4 of the 5 evaluation episodes during training
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    task: str
+    algo: str
+    obs_set: str
+    steps: int
+
+    @classmethod
+    def parse(cls, text: str) -> RunSpec:
+        """``reach/sac/dije/20000`` -> RunSpec; a clear ValueError for anything else."""
+        from dije_gym.baselines.bench_servo import TASKS
+
+        parts = text.split("/")
+        if len(parts) != 4 or not parts[3].isdigit() or int(parts[3]) < 1:
+            raise ValueError(f"a run is task/algo/obs/steps (e.g. reach/sac/dije/20000), got {text!r}")
+        task, algo, obs_set, steps = parts
+        for name, value, valid in (
+            ("task", task, TASKS),
+            ("algo", algo, ALGOS),
+            ("obs set", obs_set, OBS_SETS),
+        ):
+            if value not in valid:
+                raise ValueError(f"unknown {name} {value!r} in run {text!r}; valid: {', '.join(valid)}")
+        return cls(task, algo, obs_set, int(steps))
+
+    def folder(self, out_dir: Path, seed: int) -> Path:
+        return out_dir / f"{self.task}_{self.algo}_{self.obs_set}_s{seed}"
+
+
+def _trained(run: Path, steps: int) -> bool:
+    config = run / "config.json"
+    return (
+        (run / "model.zip").is_file()
+        and config.is_file()
+        and json.loads(config.read_text())["steps"] == steps
+    )
+
+
+def _train_job(task: str, algo: str, obs_set: str, steps: int, seed: int, out_dir: str) -> str:
+    import torch
+
+    from dije_gym.baselines.train import train
+
+    torch.set_num_threads(1)  # one worker per core
+    return str(train(task, algo, obs_set, steps, seed, out_dir, progress=False))
+
+
+def _eval_job(
+    episodes: int, distractor: str, frames: int, model: str = "", task: str = "", scripted: str = ""
+) -> dict:
+    import torch
+
+    from dije_gym.baselines.train import evaluate, evaluate_scripted
+
+    torch.set_num_threads(1)
+    if scripted:
+        return evaluate_scripted(scripted, task, episodes, distractor, frames)
+    return {**evaluate(model, episodes, distractor, frames), "run": str(Path(model).parent)}
+
+
+def steps_to_solve(run: str | Path, level: float = SOLVED) -> float:
+    """Env steps at the first evaluation during training with success >= ``level`` (NaN if none)."""
+    from dije_gym.baselines.train import eval_curve
+
+    steps, success = eval_curve(run)
+    hit = np.flatnonzero(success >= level)
+    return float(steps[hit[0]]) if hit.size else math.nan
+
+
+def bench_rl(
+    runs: tuple[str, ...] = DEFAULT_RUNS,
+    seeds: int = 1,
+    out_dir: str | Path = "runs",
+    workers: int = 2,
+    episodes: int = 10,
+    distractor: str = "walk",
+    frames: int = 200,
+) -> list[dict]:
+    """Train what is missing, evaluate everything; returns one result per model and per
+    scripted controller and task (also ``out_dir/results.json``)."""
+    out = Path(out_dir)
+    specs = [RunSpec.parse(r) for r in runs]  # every spec checked before anything runs
+    jobs = [
+        {
+            "task": s.task,
+            "algo": s.algo,
+            "obs_set": s.obs_set,
+            "steps": s.steps,
+            "seed": seed,
+            "out_dir": str(out),
+        }
+        for s in specs
+        for seed in range(seeds)
+        if not _trained(s.folder(out, seed), s.steps)
+    ]
+    if jobs:
+        run_jobs(_train_job, jobs, workers, out / "training", "train")
+    protocol = {"episodes": episodes, "distractor": distractor, "frames": frames}
+    tasks = list(dict.fromkeys(s.task for s in specs))
+    evals = [{**protocol, "task": t, "scripted": c} for t in tasks for c in SCRIPTED]
+    evals += [
+        {**protocol, "model": str(s.folder(out, seed) / "model.zip")} for s in specs for seed in range(seeds)
+    ]
+    results = run_jobs(_eval_job, evals, workers, out, "evaluate")
+    for r in results:
+        if "run" in r:
+            r["steps_to_solve"] = steps_to_solve(r["run"])
+    (out / "results.json").write_text(json.dumps(results))
+    return results
+
+
+def format_table(results: list[dict], task: str) -> str:
+    """A Markdown table of one task: the agents (mean over seeds) and the scripted servos."""
+    header = (
+        "| agent | obs set | trained steps | seeds | first target reached | median frames to first "
+        f"success | median final error px | steps to {SOLVED:.0%} evaluation success |\n"
+        "|---|---|---|---|---|---|---|---|"
+    )
+    rows = [header]
+    groups: dict[tuple, list[dict]] = {}
+    for r in results:
+        if r["task"] == task:
+            groups.setdefault((r["algo"], r["obs_set"], r["steps"]), []).append(r)
+    for (algo, obs_set, steps), rs in groups.items():
+        firsts = [r["median_first_success"] for r in rs if not math.isnan(r["median_first_success"])]
+        solve = [r.get("steps_to_solve", math.nan) for r in rs]
+        solved = [s for s in solve if not math.isnan(s)]
+        agent = f"scripted {algo} servo" if obs_set == "scripted" else algo.upper()
+        rows.append(
+            f"| {agent} | {obs_set} | {steps} | {len(rs) if obs_set != 'scripted' else '-'} | "
+            f"{np.mean([r['success_rate'] for r in rs]):.0%} | "
+            f"{f'{np.median(firsts):.0f}' if firsts else '-'} | "
+            f"{np.median([r['median_final_px'] for r in rs]):.1f} | "
+            f"{'-' if obs_set == 'scripted' else _solve_text(solved, len(rs))} |"
+        )
+    return "\n".join(rows)
+
+
+def _solve_text(solved: list[float], n: int) -> str:
+    if not solved:
+        return "not reached"
+    text = f"{np.median(solved):.0f}"
+    return text if len(solved) == n else f"{text} ({len(solved)} of {n} seeds)"
+
+
+def plot_task(results: list[dict], task: str, path: str | Path) -> None:
+    """The task's learning curves with the scripted servos' success rates as dashed lines."""
+    from dije_gym.baselines.train import plot_learning_curves
+
+    runs = [r["run"] for r in results if r["task"] == task and "run" in r]
+    references = {
+        f"scripted {r['algo']} servo": r["success_rate"]
+        for r in results
+        if r["task"] == task and r["obs_set"] == "scripted"
+    }
+    plot_learning_curves(runs, path, references)
