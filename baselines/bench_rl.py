@@ -1,13 +1,15 @@
 """``dije-gym bench rl``: the SB3 agents beside the scripted servos, a table and a
 learning-curve figure per task.
 
-A run is ``task/algo/obs/steps`` (``DEFAULT_RUNS``: every algorithm x observation set on
-Reach, SAC on privileged Rake and Vacuum). Every run and seed without a saved model of the
-same budget is trained (``train.train``, one process per worker, one torch thread each);
-then every model, and the scripted DIJE servo and oracle (``SCRIPTED``), are evaluated under
-one protocol (``train._run_episodes``: deterministic, seeds the training never drew, the
-walking person). Per run the table also gives the env steps to the first evaluation during
-training with at least ``SOLVED`` success (the learning curve's own evaluations).
+A run is ``task/algo/obs/steps`` or ``task/algo/obs/steps/seeds`` (``DEFAULT_RUNS``: every
+algorithm x observation set on Reach, three seeds where a run is cheap or central, SAC on
+privileged Rake and Vacuum). Every run and seed
+without a saved model of the same budget is trained (``train.train``, one process per
+worker, one torch thread each); then every model, and the scripted DIJE servo and oracle
+(``SCRIPTED``), are evaluated under one protocol (``train._run_episodes``: deterministic,
+seeds the training never drew, the walking person). Per run the table also gives the env
+steps to the first evaluation during training with at least ``SOLVED`` success (the learning
+curve's own evaluations).
 """
 
 from __future__ import annotations
@@ -24,10 +26,10 @@ from dije_gym.baselines.rl import OBS_SETS
 from dije_gym.baselines.train import ALGOS
 
 DEFAULT_RUNS = (
-    "reach/sac/privileged/20000",
-    "reach/td3/privileged/20000",
+    "reach/sac/privileged/20000/3",
+    "reach/td3/privileged/20000/3",
     "reach/ppo/privileged/50000",
-    "reach/sac/dije/20000",
+    "reach/sac/dije/20000/3",
     "reach/td3/dije/20000",
     "reach/ppo/dije/30000",
     "reach/sac/dije_maps/20000",
@@ -46,16 +48,21 @@ class RunSpec:
     algo: str
     obs_set: str
     steps: int
+    seeds: int | None = None  # None: the bench's --seeds
 
     @classmethod
     def parse(cls, text: str) -> RunSpec:
-        """``reach/sac/dije/20000`` -> RunSpec; a clear ValueError for anything else."""
+        """``reach/sac/dije/20000`` or ``reach/sac/dije/20000/3`` (3 seeds) -> RunSpec; a clear
+        ValueError for anything else."""
         from dije_gym.baselines.bench_servo import TASKS
 
         parts = text.split("/")
-        if len(parts) != 4 or not parts[3].isdigit() or int(parts[3]) < 1:
-            raise ValueError(f"a run is task/algo/obs/steps (e.g. reach/sac/dije/20000), got {text!r}")
-        task, algo, obs_set, steps = parts
+        numbers = parts[3:]
+        if len(parts) not in (4, 5) or not all(n.isdigit() and int(n) >= 1 for n in numbers):
+            raise ValueError(
+                f"a run is task/algo/obs/steps[/seeds] (e.g. reach/sac/dije/20000/3), got {text!r}"
+            )
+        task, algo, obs_set = parts[:3]
         for name, value, valid in (
             ("task", task, TASKS),
             ("algo", algo, ALGOS),
@@ -63,7 +70,7 @@ class RunSpec:
         ):
             if value not in valid:
                 raise ValueError(f"unknown {name} {value!r} in run {text!r}; valid: {', '.join(valid)}")
-        return cls(task, algo, obs_set, int(steps))
+        return cls(task, algo, obs_set, *(int(n) for n in numbers))
 
     def folder(self, out_dir: Path, seed: int) -> Path:
         return out_dir / f"{self.task}_{self.algo}_{self.obs_set}_s{seed}"
@@ -122,27 +129,20 @@ def bench_rl(
     scripted controller and task (also ``out_dir/results.json``)."""
     out = Path(out_dir)
     specs = [RunSpec.parse(r) for r in runs]  # every spec checked before anything runs
+    runs_and_seeds = [(s, seed) for s in specs for seed in range(s.seeds or seeds)]
     jobs = [
-        {
-            "task": s.task,
-            "algo": s.algo,
-            "obs_set": s.obs_set,
-            "steps": s.steps,
-            "seed": seed,
-            "out_dir": str(out),
-        }
-        for s in specs
-        for seed in range(seeds)
+        {**vars(s), "seed": seed, "out_dir": str(out)}
+        for s, seed in runs_and_seeds
         if not _trained(s.folder(out, seed), s.steps)
     ]
+    for job in jobs:
+        del job["seeds"]
     if jobs:
         run_jobs(_train_job, jobs, workers, out / "training", "train")
     protocol = {"episodes": episodes, "distractor": distractor, "frames": frames}
     tasks = list(dict.fromkeys(s.task for s in specs))
     evals = [{**protocol, "task": t, "scripted": c} for t in tasks for c in SCRIPTED]
-    evals += [
-        {**protocol, "model": str(s.folder(out, seed) / "model.zip")} for s in specs for seed in range(seeds)
-    ]
+    evals += [{**protocol, "model": str(s.folder(out, seed) / "model.zip")} for s, seed in runs_and_seeds]
     results = run_jobs(_eval_job, evals, workers, out, "evaluate")
     for r in results:
         if "run" in r:

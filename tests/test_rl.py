@@ -175,7 +175,9 @@ def test_bench_rl_trains_what_is_missing_and_tabulates_beside_the_scripted_servo
     model = tmp_path / "reach_td3_privileged_s0" / "model.zip"
     trained_at = model.stat().st_mtime_ns
     table = format_table(results, "reach")
-    assert "| TD3 | privileged | 64 | 1 |" in table and "| scripted oracle servo | scripted | 0 | - |" in table
+    assert (
+        "| TD3 | privileged | 64 | 1 |" in table and "| scripted oracle servo | scripted | 0 | - |" in table
+    )
     assert "not reached" in table  # no evaluation during a 64-step run
     plot_task(results, "reach", tmp_path / "curves.png")
     assert (tmp_path / "curves.png").stat().st_size > 1000
@@ -187,6 +189,7 @@ def test_bench_rl_trains_what_is_missing_and_tabulates_beside_the_scripted_servo
     "run, match",
     [
         ("reach/sac/dije", "task/algo/obs/steps"),
+        ("reach/sac/dije/10/2/1", "task/algo/obs/steps"),
         ("reach/sac/dije/0", "task/algo/obs/steps"),
         ("reacher/sac/dije/10", "unknown task 'reacher'"),
         ("reach/a2c/dije/10", "unknown algo 'a2c'"),
