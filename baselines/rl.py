@@ -11,8 +11,9 @@ Observation sets (``OBS_SETS``), all scaled to about [-1, 1]:
 The arm's own state is the joint angles, their last displacement (``joint_delta``) and the
 servo lead (servo target minus angle), both in units of ``max_dq``: a position servo lags its
 target by ~2 increments, so without the last two the observation is not Markov. They are the
-robot's proprioception and its own commands, not privileged. Measured on Reach (SAC, 20,000
-steps, README): without them the deterministic policy ends 16 px off, with them 1-2 px.
+robot's proprioception and its own commands, not privileged. Measured on Reach (SAC,
+privileged, 20,000 steps, README): without them the deterministic policy held no target and
+ended 21 px off on 10 evaluation episodes; with them it held all ten, 1-2 px off.
 - ``dije_maps``: ``dije`` plus the dense Jacobian and the self label downsampled
   (``MAP_STRIDE``) as a float image (2 Nj + 1 channels) for ``DIJEMapExtractor``: SB3's
   image extractor expects uint8 pixels in [0, 255], J is a signed float.

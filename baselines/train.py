@@ -7,8 +7,10 @@ overrides per observation set), the environment (``rl.make_rl_env``, vectorised 
 evaluation that reports the servo benchmark's columns.
 
 The defaults are SB3's and RL Zoo's usual ones for small continuous-control tasks, with
-short episodes (200 frames) and a replay buffer sized for the map observations; they are
-starting points, not yet tuned on these tasks (README).
+short episodes (200 frames), a replay buffer sized for the map observations and Gaussian
+action noise 0.1 for TD3 (SB3's TD3 has none by default: it would not explore). Two choices
+around them were measured on Reach (README, "Reinforcement learning"): the observation's
+arm state (``rl.RLObservation``) and the distance-reward weight (``rl.TASK_KWARGS``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 512, "batch_size": 64, "gae_lambda": 0.95, "gamma": 0.98, "learning_rate": 3e-4},
     "sac": {"buffer_size": 100_000, "learning_starts": 1000, "batch_size": 256, "gamma": 0.98},
-    # SB3's TD3 explores with no noise unless given some; RL Zoo's usual Gaussian 0.1.
     "td3": {
         "buffer_size": 100_000,
         "learning_starts": 1000,
