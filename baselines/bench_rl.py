@@ -32,9 +32,9 @@ DEFAULT_RUNS = (
     "reach/sac/dije/20000/3",
     "reach/td3/dije/20000",
     "reach/ppo/dije/30000",
-    "reach/sac/dije_maps/20000",
-    "reach/td3/dije_maps/20000",
-    "reach/ppo/dije_maps/30000",
+    "reach/sac/dije_maps/10000",
+    "reach/td3/dije_maps/10000",
+    "reach/ppo/dije_maps/20000",
     "rake/sac/privileged/20000",
     "vacuum/sac/privileged/20000",
 )

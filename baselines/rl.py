@@ -134,10 +134,10 @@ def map_extractor_class():
         def __init__(self, observation_space: spaces.Dict, features_dim: int = 128) -> None:
             super().__init__(observation_space, features_dim)
             channels = observation_space["maps"].shape[0]
-            self.cnn = torch.nn.Sequential(
-                torch.nn.Conv2d(channels, 32, 3, padding=1),
+            self.cnn = torch.nn.Sequential(  # sized for one CPU core: ~0.8 M MACs a map
+                torch.nn.Conv2d(channels, 16, 3, padding=1),
                 torch.nn.ReLU(),
-                torch.nn.Conv2d(32, 32, 3, stride=2, padding=1),
+                torch.nn.Conv2d(16, 32, 3, stride=2, padding=1),
                 torch.nn.ReLU(),
                 torch.nn.AdaptiveAvgPool2d((4, 4)),
                 torch.nn.Flatten(),
