@@ -32,9 +32,10 @@ OBS_SETS = ("privileged", "dije", "dije_maps")
 J_SCALE = 400.0
 MAP_STRIDE = 16
 # The tasks' reward is -d / D per frame (d the pixel error, D the image diagonal) plus 1 within
-# success_px. At weight 1 the distance term is ~0.01 a frame near the target, lost in the
-# critics' noise; at 10 SAC on privileged Reach held the target on 75 % of its training
-# episodes after 20,000 steps, against none at weight 1 (README, "Reinforcement learning").
+# success_px. At weight 1 the distance term is ~0.01 a frame near the target, small beside the
+# critics' noise; at 10 SAC on privileged Reach first reached 80 % evaluation success after
+# 6,000 steps, against 12,000 at weight 1 (seed 0; both held every target at 20,000 steps,
+# README "Reinforcement learning").
 TASK_KWARGS: dict[str, Any] = {"distance_reward_weight": 10.0}
 MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry huge noisy J
 
