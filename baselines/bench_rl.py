@@ -186,13 +186,43 @@ def _solve_text(solved: list[float], n: int) -> str:
 
 
 def plot_task(results: list[dict], task: str, path: str | Path) -> None:
-    """The task's learning curves with the scripted servos' success rates as dashed lines."""
-    from dije_gym.baselines.train import plot_learning_curves
+    """The task's evaluation curves, a panel per observation set and a colour per algorithm
+    (mean over seeds, the band their range), the scripted servos' success rates dashed."""
+    import matplotlib
 
-    runs = [r["run"] for r in results if r["task"] == task and "run" in r]
-    references = {
-        f"scripted {r['algo']} servo": r["success_rate"]
-        for r in results
-        if r["task"] == task and r["obs_set"] == "scripted"
-    }
-    plot_learning_curves(runs, path, references)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dije_gym.baselines.train import eval_curve
+
+    panels: dict[str, dict[str, list[str]]] = {}
+    references = {}
+    for r in results:
+        if r["task"] != task:
+            continue
+        if r["obs_set"] == "scripted":
+            references[f"scripted {r['algo']} servo"] = r["success_rate"]
+        else:
+            panels.setdefault(r["obs_set"], {}).setdefault(r["algo"], []).append(r["run"])
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), sharey=True, squeeze=False)
+    for ax, (obs_set, algos) in zip(axes[0], panels.items(), strict=True):
+        for algo, runs in algos.items():
+            curves = [eval_curve(run) for run in runs]
+            n = min(len(steps) for steps, _ in curves)
+            steps, success = curves[0][0][:n], np.array([c[1][:n] for c in curves])
+            seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
+            line = ax.plot(steps, success.mean(0), "o-", ms=3, label=f"{algo.upper()} ({seeds})")[0]
+            if len(runs) > 1:
+                ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
+        for i, (name, rate) in enumerate(references.items()):
+            ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
+            ax.text(0, rate, f" {name}", va="top" if i % 2 else "bottom", fontsize=7)
+        ax.set_title(f"{task}, {obs_set}", fontsize=10)
+        ax.set_xlabel("env steps")
+        ax.set_ylim(-0.02, 1.08)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="center right")
+    axes[0][0].set_ylabel("evaluation success rate")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -273,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             runs, args.seeds, args.out, args.workers, args.episodes, args.distractor, args.frames
         )
         lines = [f"machine: {_machine()}; evaluation: {args.episodes} episodes of {args.frames} frames, "]
-        lines[0] += f"{args.distractor}; training: {args.seeds} seed(s) per run, one core each"
+        lines[0] += f"{args.distractor}; training: one core a run, seeds as in the table"
         for task in dict.fromkeys(r["task"] for r in results):
             png = Path(args.out) / f"learning_curves_{task}.png"
             plot_task(results, task, png)
