@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import multiprocessing
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -17,7 +18,9 @@ def run_jobs(
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # Spawned, not forked: a child forked from a parent whose torch (OpenMP) thread pool or
+    # GL context is live can deadlock, as bench rl's training workers did in the test suite.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(episode, **job) for job in jobs]
         results = [f.result() for f in tqdm(futures, desc=desc, unit="episode")]
     (out / "results.json").write_text(json.dumps(results))
