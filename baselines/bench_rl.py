@@ -131,12 +131,17 @@ def bench_rl(
     specs = [RunSpec.parse(r) for r in runs]  # every spec checked before anything runs
     runs_and_seeds = [(s, seed) for s in specs for seed in range(s.seeds or seeds)]
     jobs = [
-        {**vars(s), "seed": seed, "out_dir": str(out)}
+        {
+            "task": s.task,
+            "algo": s.algo,
+            "obs_set": s.obs_set,
+            "steps": s.steps,
+            "seed": seed,
+            "out_dir": str(out),
+        }
         for s, seed in runs_and_seeds
         if not _trained(s.folder(out, seed), s.steps)
     ]
-    for job in jobs:
-        del job["seeds"]
     if jobs:
         run_jobs(_train_job, jobs, workers, out / "training", "train")
     protocol = {"episodes": episodes, "distractor": distractor, "frames": frames}
@@ -193,7 +198,7 @@ def plot_task(results: list[dict], task: str, path: str | Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dije_gym.baselines.train import eval_curve
+    from dije_gym.baselines.train import draw_references, eval_curve
 
     panels: dict[str, dict[str, list[str]]] = {}
     references = {}
@@ -214,9 +219,7 @@ def plot_task(results: list[dict], task: str, path: str | Path) -> None:
             line = ax.plot(steps, success.mean(0), "o-", ms=3, label=f"{algo.upper()} ({seeds})")[0]
             if len(runs) > 1:
                 ax.fill_between(steps, success.min(0), success.max(0), color=line.get_color(), alpha=0.2)
-        for i, (name, rate) in enumerate(references.items()):
-            ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
-            ax.text(0, rate, f" {name}", va="top" if i % 2 else "bottom", fontsize=7)
+        draw_references(ax, references)
         ax.set_title(f"{task}, {obs_set}", fontsize=10)
         ax.set_xlabel("env steps")
         ax.set_ylim(-0.02, 1.08)

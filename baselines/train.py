@@ -45,6 +45,9 @@ MAP_OVERRIDES: dict[str, dict[str, Any]] = {
 }
 
 
+EVAL_SEED = 10_000  # evaluation episodes use seeds from here: the training never drew them
+
+
 def hyperparams(algo: str, obs_set: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The keyword arguments of the SB3 model for ``algo`` on ``obs_set``."""
     if algo not in ALGOS:
@@ -104,7 +107,7 @@ def train(
     model's path (``<out>/<task>_<algo>_<obs>_s<seed>``).
 
     Every ``eval_every`` env steps the deterministic policy runs ``eval_episodes`` episodes
-    on a separate env (seeds from ``seed + 10_000``): the learning curve
+    on a separate env (seeds from ``seed + EVAL_SEED``): the learning curve
     (``<run>/eval/evaluations.npz``, SB3's ``EvalCallback`` format). ``task_kwargs`` go to
     ``gym.make`` over ``rl.TASK_KWARGS``.
     """
@@ -132,7 +135,7 @@ def train(
         monitor_dir=str(run / "monitor"),
         monitor_kwargs={"info_keywords": ("is_success",)},
     )
-    eval_env = make_vec_env(make_rl_env, n_envs=1, seed=seed + 10_000, env_kwargs=env_kwargs)
+    eval_env = make_vec_env(make_rl_env, n_envs=1, seed=seed + EVAL_SEED, env_kwargs=env_kwargs)
     if noise_std is not None:
         from stable_baselines3.common.noise import NormalActionNoise
 
@@ -164,9 +167,6 @@ def train(
     env.close()
     eval_env.close()
     return path
-
-
-EVAL_SEED = 10_000  # evaluation episodes use seeds from here: the training never drew them
 
 
 def _run_episodes(env, act, episodes: int, frames: int, reset=None) -> dict:
@@ -259,6 +259,13 @@ def learning_curve(run: str | Path, window: int = 20) -> tuple[np.ndarray, np.nd
     return steps, success
 
 
+def draw_references(ax, references: dict[str, float]) -> None:
+    """Dashed lines at the success rates of reference controllers (name -> rate)."""
+    for i, (name, rate) in enumerate(references.items()):
+        ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
+        ax.text(0, rate, f" {name}", va="top" if i % 2 else "bottom", fontsize=7)  # equal rates stay legible
+
+
 def plot_learning_curves(
     runs: list[str | Path], path: str | Path, references: dict[str, float] | None = None
 ):
@@ -276,9 +283,7 @@ def plot_learning_curves(
         line = ax.plot(steps, success, "o-", ms=3, label=f"{Path(run).name} (evaluation)")[0]
         steps, success = learning_curve(run)
         ax.plot(steps, success, lw=0.8, alpha=0.5, color=line.get_color())
-    for i, (name, rate) in enumerate((references or {}).items()):
-        ax.axhline(rate, ls="--", lw=1, color="k", alpha=0.5)
-        ax.text(0, rate, f" {name}", va="top" if i % 2 else "bottom", fontsize=8)  # equal rates stay legible
+    draw_references(ax, references or {})
     ax.set_xlabel("env steps")
     ax.set_ylabel("success rate (thin: last 20 training episodes)")
     ax.set_ylim(-0.02, 1.02)
