@@ -7,6 +7,9 @@ Observation sets (``OBS_SETS``), all scaled to about [-1, 1]:
   what an RL agent with a perfect marker tracker would see (the sim's ground truth).
 - ``dije``: what the DIJE wrapper gives: the tracked p_self_est, the target and their
   difference, the arm's own state, J_self (/ 400 px/rad) and log10 of its variance.
+- ``dije_maps``: ``dije`` plus the dense Jacobian and the self label downsampled
+  (``MAP_STRIDE``) as a float image (2 Nj + 1 channels) for ``DIJEMapExtractor``: SB3's
+  image extractor expects uint8 pixels in [0, 255], J is a signed float.
 
 The arm's own state is the joint angles, their last displacement (``joint_delta``) and the
 servo lead (servo target minus angle), both in units of ``max_dq``: a position servo lags its
@@ -14,9 +17,6 @@ target by ~2 increments, so without the last two the observation is not Markov. 
 robot's proprioception and its own commands, not privileged. Measured on Reach (SAC,
 privileged, 20,000 steps, README): without them the deterministic policy held no target and
 ended 21 px off on 10 evaluation episodes; with them it held all ten, 1-2 px off.
-- ``dije_maps``: ``dije`` plus the dense Jacobian and the self label downsampled
-  (``MAP_STRIDE``) as a float image (2 Nj + 1 channels) for ``DIJEMapExtractor``: SB3's
-  image extractor expects uint8 pixels in [0, 255], J is a signed float.
 """
 
 from __future__ import annotations
@@ -129,8 +129,9 @@ def map_extractor_class():
 
     class DIJEMapExtractor(BaseFeaturesExtractor):
         """A small CNN over the float J + self-label map; its features and the vector part
-        (``dije_maps``) go through one linear layer. Unlike SB3's ``NatureCNN`` it takes signed floats as they
-        are (no /255) and is sized for the ~15 x 20 maps of a 16 px stride."""
+        (``dije_maps``) go through one linear layer. Unlike SB3's ``NatureCNN`` it takes
+        signed floats as they are (no /255) and is sized for the ~15 x 20 maps of a 16 px
+        stride."""
 
         def __init__(self, observation_space: spaces.Dict, features_dim: int = 128) -> None:
             super().__init__(observation_space, features_dim)
