@@ -36,9 +36,10 @@ HYPERPARAMS: dict[str, dict[str, Any]] = {
         "noise_std": 0.1,
     },
 }
-# A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry. A gradient
-# step through the CNNs (actor, critic, target) on a batch of 256 maps took ~0.2 s on one
-# core, 20,000 steps over 3 hours: batches of 64 here.
+# A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry. With batches
+# of 256 through the CNNs (actor, critic, target) SAC trained at 1.5 steps/s (four runs
+# sharing two cores), 20,000 steps in over 3 hours: batches of 64 here (38 ms a gradient step
+# with the smaller extractor, same load).
 MAP_OVERRIDES: dict[str, dict[str, Any]] = {
     "sac": {"buffer_size": 30_000, "batch_size": 64},
     "td3": {"buffer_size": 30_000, "batch_size": 64},
