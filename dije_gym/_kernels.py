@@ -1,11 +1,28 @@
 """Compiled (numba) kernels of the DIJE estimator step: transport + Kalman update in one pass.
 
-Plain loops over pixels on flat views (pixel, 2 * Nj) of the state, so that the 2 Nj values of
-a pixel are one contiguous run the compiler vectorises. State in float32; sample coordinates
-in float64 (a float32 coordinate near u = 300 is only good to 3e-5 px, which would cost the
-1e-5 agreement with ``estimator_reference``). Bilinear interpolation exactly as
-``estimator_reference.bilinear``: outside the image J reads 0 and p reads p0. Floating-point
-reassociation is allowed, NaN/inf assumptions are not (the non-finite-flow test needs them).
+Layout: flat views of the state, pixel-major (J: the 2 Nj values of a pixel, u row first, are
+one run; p: Nj values), so that index arithmetic is plain. The joint displacement ``dq`` comes
+as a tuple of Nj float32: numba compiles one specialisation per joint count, in which every
+per-joint loop has a constant trip count and unrolls.
+
+Speed (README, ``dije-gym bench estimator-speed``) comes from three things, each measured:
+
+- The values a pixel reads are loaded as tuples (``run2``, ``run4``) before anything is
+  stored. A store to an array the compiler cannot tell apart from J would otherwise order every
+  later load after it and keep each value in its own scalar register.
+- Superword (SLP) vectorisation turns those runs into vector loads and the per-joint arithmetic
+  into vector instructions. numba switches SLP off by default (since 0.57, after
+  miscompilations with older LLVMs); ``call`` switches it on for these kernels' compilation
+  only, and the tests hold the result to ``estimator_reference`` at 1e-5.
+- The fixed-point transport iterates a whole row at a time (the pixels are independent chains
+  the CPU overlaps) on a zero-padded predicted flow, so its samples need no bounds branch.
+
+Float32 throughout. Sample offsets are taken relative to the pixel (x0 = u + floor(-s)), which
+keeps float32 exact to ~1e-7 of the shift: a float32 absolute coordinate near u = 300 would
+only be good to 3e-5 px. Bilinear interpolation as ``estimator_reference.bilinear``: outside the
+image J reads 0 and p reads p0. Floating-point reassociation is allowed, NaN/inf assumptions are
+not (the non-finite-flow test needs them); ``error_model="numpy"`` drops the division's
+ZeroDivisionError branch (the denominators are >= r > 0), which would block vectorisation.
 ``nogil`` so that a caller may run them beside other work.
 """
 
@@ -13,104 +30,148 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba.extending import overload
 
 NONE, OBSERVED, PREDICTED, FIXED_POINT = 0, 1, 2, 3
-# Fixed-point transport stops iterating once s moved less than this (px): where the iteration
-# contracts, J then differs from the full iteration count's by |grad J| * 1e-6, far below the
-# 1e-5 agreement with the reference.
-CONVERGED_PX = 1e-6
+# Zero border of the fixed-point transport's predicted flow, px: clamping a sample into it reads
+# the 0 that the reference reads outside the image.
+PAD = 2
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
+_jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
+_inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
+_COMPILED: set[tuple[str, int]] = set()
 
 
-@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def call(kernel, n_joints: int, *args):
+    """Run ``kernel(*args)``; its first call per joint count compiles it (or loads it from
+    numba's cache) with SLP vectorisation on."""
+    key = (kernel.__name__, n_joints)
+    if key in _COMPILED:
+        return kernel(*args)
+    previous = numba.config.SLP_VECTORIZE
+    numba.config.SLP_VECTORIZE = 1
+    try:
+        out = kernel(*args)
+    finally:
+        numba.config.SLP_VECTORIZE = previous
+    _COMPILED.add(key)
+    return out
+
+
+def _run(times: int):
+    """``run(arr, start, dq)``: the ``times * len(dq)`` values from ``arr[start]``, a tuple."""
+
+    def run(arr, start, dq):
+        raise NotImplementedError("compiled only: call it from a numba kernel")
+
+    @overload(run, inline="always")
+    def _impl(arr, start, dq):
+        values = ", ".join(f"arr[start + {k}]" for k in range(times * dq.count))
+        scope: dict = {}
+        exec(f"def impl(arr, start, dq):\n    return ({values},)\n", scope)
+        return scope["impl"]
+
+    return run
+
+
+run1 = _run(1)  # p of one pixel
+run2 = _run(2)  # J of one pixel, or p of two
+run4 = _run(4)  # J of two neighbouring pixels
+
+
+@_jit
 def predicted_flow(J, dq, out):
-    """out[i] = J[i] @ dq on flat views: J (n, 2 Nj), out (n, 2), px, accumulated in float64
-    when ``out`` is (the fixed-point transport iterates on it: it amplifies rounding)."""
-    n, m = J.shape
-    nj = m // 2
-    for i in range(n):
-        a = out.dtype.type(0.0)
-        b = out.dtype.type(0.0)
+    """out = J @ dq per pixel, px: J flat (n 2 Nj), out flat (2 n)."""
+    nj = len(dq)
+    m = 2 * nj
+    for i in range(out.shape[0] // 2):
+        a = run2(J, m * i, dq)
+        sx = np.float32(0.0)
+        sy = np.float32(0.0)
         for j in range(nj):
-            a += J[i, j] * dq[j]
-            b += J[i, nj + j] * dq[j]
-        out[i, 0] = a
-        out[i, 1] = b
+            sx += a[j] * dq[j]
+            sy += a[nj + j] * dq[j]
+        out[2 * i] = sx
+        out[2 * i + 1] = sy
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _sample2(field, width, height, x, y):
-    """Bilinear sample of a flat (H W, 2) field at float64 (x, y), 0 outside."""
-    x0 = int(np.floor(x))
-    y0 = int(np.floor(y))
-    fx = x - x0
-    fy = y - y0
-    if 0 <= x0 and x0 + 1 < width and 0 <= y0 and y0 + 1 < height:  # inside: no per-corner tests
-        b00 = y0 * width + x0
-        b10 = b00 + width
-        w00 = (1.0 - fx) * (1.0 - fy)
-        w01 = fx * (1.0 - fy)
-        w10 = (1.0 - fx) * fy
-        w11 = fx * fy
-        a = w00 * field[b00, 0] + w01 * field[b00 + 1, 0] + w10 * field[b10, 0] + w11 * field[b10 + 1, 0]
-        b = w00 * field[b00, 1] + w01 * field[b00 + 1, 1] + w10 * field[b10, 1] + w11 * field[b10 + 1, 1]
-        return a, b
-    a = 0.0
-    b = 0.0
-    for dy in range(2):
-        yi = y0 + dy
-        if yi < 0 or yi >= height:
-            continue
-        wy = fy if dy else 1.0 - fy
-        for dx in range(2):
-            xi = x0 + dx
-            if xi < 0 or xi >= width:
-                continue
-            w = wy * (fx if dx else 1.0 - fx)
-            a += w * field[yi * width + xi, 0]
-            b += w * field[yi * width + xi, 1]
-    return a, b
+@_jit
+def padded_predicted_flow(J, dq, width, out):
+    """The same into the interior of a flat (H + 2 PAD, W + 2 PAD, 2) array; its border stays 0."""
+    nj = len(dq)
+    m = 2 * nj
+    height = J.shape[0] // (m * width)
+    wp = width + 2 * PAD
+    for v in range(height):
+        for u in range(width):
+            a = run2(J, m * (v * width + u), dq)
+            sx = np.float32(0.0)
+            sy = np.float32(0.0)
+            for j in range(nj):
+                sx += a[j] * dq[j]
+                sy += a[nj + j] * dq[j]
+            o = 2 * ((v + PAD) * wp + u + PAD)
+            out[o] = sx
+            out[o + 1] = sy
 
 
-@numba.njit(cache=True, nogil=True, fastmath=_FAST)
-def _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0, y0, w):
-    """Where the content of row ``v`` was a frame ago: integer corners and bilinear weights.
-
-    A separate loop without gathers (but in fixed-point mode) so that it vectorises; float
-    to int conversions per pixel were half the cost of a fused loop.
-    """
+@_inline
+def _fixed_point_row(pred, width, height, v, iterations, sx, sy):
+    """s <- pred(x - s) for every pixel of row v, started from s = pred(x), all pixels per
+    iteration. The clamps reach into pred's zero padding (and map NaN to a corner of it)."""
+    wp = width + 2 * PAD
+    row = 2 * ((v + PAD) * wp + PAD)
     for u in range(width):
-        i = row0 + u
-        if mode == OBSERVED:
-            sx, sy = np.float64(flow[i, 0]), np.float64(flow[i, 1])
-        else:
-            sx, sy = np.float64(pred[i, 0]), np.float64(pred[i, 1])
-        if mode == FIXED_POINT:
-            for _ in range(iterations):
-                nx, ny = _sample2(pred, width, height, u - sx, v - sy)
-                done = abs(nx - sx) < CONVERGED_PX and abs(ny - sy) < CONVERGED_PX
-                sx, sy = nx, ny
-                if done:  # a further iteration would move s by less than this: skip it
-                    break
-        x = u - sx
-        y = v - sy
+        sx[u] = pred[row + 2 * u]
+        sy[u] = pred[row + 2 * u + 1]
+    lo_y = np.float32(-(v + PAD))
+    hi_y = np.float32(height - v)
+    for _ in range(iterations):
+        for u in range(width):
+            ax = -sx[u]
+            ay = -sy[u]
+            ax = ax if ax > np.float32(-(u + PAD)) else np.float32(-(u + PAD))
+            ax = ax if ax < np.float32(width - u) else np.float32(width - u)
+            ay = ay if ay > lo_y else lo_y
+            ay = ay if ay < hi_y else hi_y
+            fx = np.floor(ax)
+            fy = np.floor(ay)
+            tx = ax - fx
+            ty = ay - fy
+            b = 2 * ((v + PAD + int(fy)) * wp + u + PAD + int(fx))
+            c = b + 2 * wp
+            x0 = pred[b] + tx * (pred[b + 2] - pred[b])
+            x1 = pred[c] + tx * (pred[c + 2] - pred[c])
+            y0 = pred[b + 1] + tx * (pred[b + 3] - pred[b + 1])
+            y1 = pred[c + 1] + tx * (pred[c + 3] - pred[c + 1])
+            sx[u] = x0 + ty * (x1 - x0)
+            sy[u] = y0 + ty * (y1 - y0)
+
+
+@_inline
+def _corners_row(shift_x, shift_y, v, width, corner_x, corner_y, weights):
+    """The top-left source pixel and the bilinear weights of x - s for every pixel of row v.
+    Offsets relative to the pixel keep float32 exact to ~1e-7 of the shift."""
+    big = np.float32(1e6)
+    one = np.float32(1.0)
+    for u in range(width):
         # NaN or huge shifts would make the int conversion undefined: park them outside the
         # image, where J reads 0 and p reads p0, as the reference's sampling there does.
-        x = x if abs(x) < 1e9 else -2.0
-        y = y if abs(y) < 1e9 else -2.0
-        fx = np.floor(x)
-        fy = np.floor(y)
-        ax = x - fx
-        ay = y - fy
-        x0[u] = int(fx)
-        y0[u] = int(fy)
-        w[u, 0] = np.float32((1.0 - ax) * (1.0 - ay))
-        w[u, 1] = np.float32(ax * (1.0 - ay))
-        w[u, 2] = np.float32((1.0 - ax) * ay)
-        w[u, 3] = np.float32(ax * ay)
+        ax = -shift_x[u] if abs(shift_x[u]) < big else np.float32(-2.0 - u)
+        ay = -shift_y[u] if abs(shift_y[u]) < big else np.float32(-2.0 - v)
+        floor_x = np.floor(ax)
+        floor_y = np.floor(ay)
+        tx = ax - floor_x
+        ty = ay - floor_y
+        corner_x[u] = u + np.int32(floor_x)
+        corner_y[u] = v + np.int32(floor_y)
+        weights[4 * u] = (one - tx) * (one - ty)
+        weights[4 * u + 1] = tx * (one - ty)
+        weights[4 * u + 2] = (one - tx) * ty
+        weights[4 * u + 3] = tx * ty
 
 
-@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+@_jit
 def step(
     J,
     p,
@@ -130,95 +191,121 @@ def step(
     p_out,
     innovation,
 ):
-    """One estimator step on flat views: J, J_out (H W, 2 Nj) with the u row first, p, p_out
-    (H W, Nj), flow and ``pred`` = J @ dq (H W, 2). Flow that is not finite or longer than
-    ``max_flow`` px leaves the pixel's state as it was (and its ``innovation`` 0); elsewhere
-    ``innovation`` (H W, 2) is the flow the transported J did not predict, u - J_{k|k-1} dq."""
-    n, m = J.shape
-    nj = m // 2
-    height = n // width
+    """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
+    innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
+    that is not finite or longer than ``max_flow`` px leaves the pixel's state as it was (and
+    its ``innovation`` 0); elsewhere ``innovation`` is u - J_{k|k-1} dq."""
+    nj = len(dq)
+    m = 2 * nj
+    height = p.shape[0] // (nj * width)
+    one = np.float32(1.0)
     jt = np.empty(m, np.float32)
-    pp = np.empty(nj, np.float32)
-    x0s = np.zeros(width, np.int64)
-    y0s = np.zeros(width, np.int64)
-    ws = np.zeros((width, 4), np.float32)
-    dq2 = dq * dq
+    pt = np.empty(nj, np.float32)
+    shift_x = np.zeros(width, np.float32)
+    shift_y = np.zeros(width, np.float32)
+    corner_x = np.zeros(width, np.int32)
+    corner_y = np.zeros(width, np.int32)
+    weights = np.zeros(4 * width, np.float32)
     for v in range(height):
         row0 = v * width
+        if mode == FIXED_POINT:
+            _fixed_point_row(pred, width, height, v, iterations, shift_x, shift_y)
+        elif mode == PREDICTED:
+            for u in range(width):
+                own = run2(J, m * (row0 + u), dq)
+                sx = np.float32(0.0)
+                sy = np.float32(0.0)
+                for j in range(nj):
+                    sx += own[j] * dq[j]
+                    sy += own[nj + j] * dq[j]
+                shift_x[u] = sx
+                shift_y[u] = sy
+        elif mode == OBSERVED:
+            for u in range(width):
+                shift_x[u] = flow[2 * (row0 + u)]
+                shift_y[u] = flow[2 * (row0 + u) + 1]
         if mode != NONE:
-            _row_sources(flow, pred, row0, width, height, v, mode, iterations, x0s, y0s, ws)
+            _corners_row(shift_x, shift_y, v, width, corner_x, corner_y, weights)
         for u in range(width):
             i = row0 + u
-            fx = flow[i, 0]
-            fy = flow[i, 1]
+            fx = flow[2 * i]
+            fy = flow[2 * i + 1]
             if not (abs(fx) <= max_flow and abs(fy) <= max_flow):  # NaN fails too: keep the state
                 for k in range(m):
-                    J_out[i, k] = J[i, k]
+                    J_out[m * i + k] = J[m * i + k]
                 for j in range(nj):
-                    p_out[i, j] = p[i, j]
-                innovation[i, 0] = 0.0
-                innovation[i, 1] = 0.0
+                    p_out[nj * i + j] = p[nj * i + j]
+                innovation[2 * i] = 0.0
+                innovation[2 * i + 1] = 0.0
                 continue
-            # -- transport: J_{k|k-1} = interp(J_{k-1}, x - s)
+            own = run2(J, m * i, dq)
             if mode == NONE:
                 for k in range(m):
-                    jt[k] = J[i, k]
+                    jt[k] = own[k]
                 for j in range(nj):
-                    pp[j] = p[i, j]
+                    pt[j] = p[nj * i + j]
             else:
-                x0 = x0s[u]
-                y0 = y0s[u]
-                w00, w01, w10, w11 = ws[u, 0], ws[u, 1], ws[u, 2], ws[u, 3]
+                # -- transport: J_{k|k-1} = interp(J_{k-1}, x - s)
+                x0 = corner_x[u]
+                y0 = corner_y[u]
+                w00 = weights[4 * u]
+                w01 = weights[4 * u + 1]
+                w10 = weights[4 * u + 2]
+                w11 = weights[4 * u + 3]
                 if 0 <= x0 and x0 + 1 < width and 0 <= y0 and y0 + 1 < height:
                     b00 = y0 * width + x0
                     b10 = b00 + width
+                    c0 = run4(J, m * b00, dq)
+                    c1 = run4(J, m * b10, dq)
                     for k in range(m):
-                        jt[k] = w00 * J[b00, k] + w01 * J[b00 + 1, k] + w10 * J[b10, k] + w11 * J[b10 + 1, k]
+                        jt[k] = w00 * c0[k] + w01 * c0[m + k] + w10 * c1[k] + w11 * c1[m + k]
                     if transport_p:
+                        d0 = run2(p, nj * b00, dq)
+                        d1 = run2(p, nj * b10, dq)
                         for j in range(nj):
-                            pp[j] = (
-                                w00 * p[b00, j] + w01 * p[b00 + 1, j] + w10 * p[b10, j] + w11 * p[b10 + 1, j]
-                            )
+                            pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
                 else:  # at or beyond the border: J reads 0 and p reads p0 outside
                     for k in range(m):
                         jt[k] = 0.0
                     for j in range(nj):
-                        pp[j] = 0.0
+                        pt[j] = 0.0
                     for dy in range(2):
                         yi = y0 + dy
                         for dx in range(2):
                             xi = x0 + dx
-                            wt = ws[u, 2 * dy + dx]
+                            wt = weights[4 * u + 2 * dy + dx]
                             if 0 <= yi < height and 0 <= xi < width:
                                 b = yi * width + xi
                                 for k in range(m):
-                                    jt[k] += wt * J[b, k]
+                                    jt[k] += wt * J[m * b + k]
                                 for j in range(nj):
-                                    pp[j] += wt * p[b, j]
+                                    pt[j] += wt * p[nj * b + j]
                             else:
                                 for j in range(nj):
-                                    pp[j] += wt * p0
+                                    pt[j] += wt * p0
                 if not transport_p:
                     for j in range(nj):
-                        pp[j] = p[i, j]
+                        pt[j] = p[nj * i + j]
             # -- Kalman prediction and update
+            jv = run2(jt, 0, dq)
+            pv = run1(pt, 0, dq)
             e0 = fx
             e1 = fy
             denom = r
             for j in range(nj):
-                pp[j] += q
-                e0 -= jt[j] * dq[j]
-                e1 -= jt[nj + j] * dq[j]
-                denom += pp[j] * dq2[j]
-            inv = np.float32(1.0) / denom
-            innovation[i, 0] = e0
-            innovation[i, 1] = e1
+                e0 -= jv[j] * dq[j]
+                e1 -= jv[nj + j] * dq[j]
+                denom += (pv[j] + q) * (dq[j] * dq[j])
+            inv = one / denom
+            innovation[2 * i] = e0
+            innovation[2 * i + 1] = e1
             for j in range(nj):
-                gain = pp[j] * dq[j] * inv
-                J_out[i, j] = jt[j] + e0 * gain
-                J_out[i, nj + j] = jt[nj + j] + e1 * gain
-                pn = pp[j] - pp[j] * gain * dq[j]
-                p_out[i, j] = pn if pn < p_max else p_max
+                pj = pv[j] + q
+                gain = pj * dq[j] * inv
+                J_out[m * i + j] = jv[j] + e0 * gain
+                J_out[m * i + nj + j] = jv[nj + j] + e1 * gain
+                pn = pj - pj * gain * dq[j]
+                p_out[nj * i + j] = pn if pn < p_max else p_max
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)

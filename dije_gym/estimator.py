@@ -43,12 +43,12 @@ class DenseJacobianEstimator:
         height, width: image size in pixels.
         n_joints: Nj, the number of joints whose displacement ``dq`` is given each step.
         transport: how J follows the image content between frames:
-            ``"fixed_point"`` (default) samples J at x - s with s <- (J dq)(x - s) iterated up to
+            ``"fixed_point"`` (default) samples J at x - s with s <- (J dq)(x - s) iterated
             ``fixed_point_iterations`` times from the predicted flow: the backward warp of the
             predicted flow, which moves a limb's J with the limb even when it moves much of its
             width in a frame. It converges where the predicted flow varies by less than a pixel
-            per pixel (inside a rigidly moving limb); elsewhere (limb edges, noise) the
-            iterations stop after the given count and the result is sensitive to rounding;
+            per pixel (inside a rigidly moving limb); elsewhere (limb edges, noise) it stops at
+            the iteration count and the result is sensitive to rounding;
             ``"predicted"`` the paper's eq. (10), x - J(x) dq, with the destination
             pixel's own J; ``"observed"`` the paper's naive eq. (9) with the measured flow
             (it lets J leak onto moving background: kept to reproduce that); ``"none"``.
@@ -106,7 +106,9 @@ class DenseJacobianEstimator:
         self.p = np.full(shape + (self.n_joints,), self.p0, np.float32)
         self._J_next = np.empty_like(self.J)
         self._p_next = np.empty_like(self.p)
-        self._pred = np.zeros(shape + (2,), np.float64)
+        # Zero-padded predicted flow of the fixed-point transport (the kernel writes the interior).
+        pad = 2 * _kernels.PAD
+        self._pred = np.zeros((self.height + pad) * (self.width + pad) * 2, np.float32)
         self.innovation = np.zeros(shape + (2,), np.float32)
         self.reset()
 
@@ -141,17 +143,18 @@ class DenseJacobianEstimator:
         longer than the image diagonal, keep their J and p."""
         flow, dq = self._check(flow, dq)
         mode = _MODES[self.transport]
-        n = self.height * self.width
-        J, J_next = self.J.reshape(n, -1), self._J_next.reshape(n, -1)
-        pred = self._pred.reshape(n, 2)
-        if mode in (_kernels.PREDICTED, _kernels.FIXED_POINT):
-            _kernels.predicted_flow(J, dq, pred)
-        _kernels.step(
+        dq_joints = tuple(np.float32(x) for x in dq)
+        J = self.J.reshape(-1)
+        if mode == _kernels.FIXED_POINT:
+            _kernels.call(_kernels.padded_predicted_flow, self.n_joints, J, dq_joints, self.width, self._pred)
+        _kernels.call(
+            _kernels.step,
+            self.n_joints,
             J,
-            self.p.reshape(n, -1),
-            flow.reshape(n, 2),
-            dq,
-            pred,
+            self.p.reshape(-1),
+            flow.reshape(-1),
+            dq_joints,
+            self._pred,
             self.width,
             mode,
             self.fixed_point_iterations,
@@ -161,9 +164,9 @@ class DenseJacobianEstimator:
             np.float32(self.p_max),
             np.float32(self.max_flow),
             self.transport_p,
-            J_next,
-            self._p_next.reshape(n, -1),
-            self.innovation.reshape(n, 2),
+            self._J_next.reshape(-1),
+            self._p_next.reshape(-1),
+            self.innovation.reshape(-1),
         )
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
@@ -177,8 +180,8 @@ class DenseJacobianEstimator:
         if dq.shape != (self.n_joints,):
             raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
         out = np.empty((self.height, self.width, 2), np.float32)
-        n = self.height * self.width
-        _kernels.predicted_flow(self.J.reshape(n, -1), dq, out.reshape(n, 2))
+        dq_joints = tuple(np.float32(x) for x in dq)
+        _kernels.call(_kernels.predicted_flow, self.n_joints, self.J.reshape(-1), dq_joints, out.reshape(-1))
         return out
 
     # -- state -----------------------------------------------------------------------------
