@@ -116,9 +116,11 @@ def padded_predicted_flow(J, dq, width, out):
 
 
 @_inline
-def _fixed_point_row(pred, width, height, v, iterations, sx, sy):
-    """s <- pred(x - s) for every pixel of row v, started from s = pred(x), all pixels per
-    iteration. The clamps reach into pred's zero padding (and map NaN to a corner of it)."""
+def _fixed_point_row(pred, width, height, v, iterations, sx, sy, index, tx, ty):
+    """s <- pred(x - s) for every pixel of row v, started from s = pred(x). Each iteration is
+    two passes over the row: the sample positions (a loop the compiler vectorises), then the
+    bilinear gathers (independent per pixel, so the CPU overlaps them). The clamps reach into
+    pred's zero padding, which reads 0 outside the image without a branch, and map NaN to it."""
     wp = width + 2 * PAD
     row = 2 * ((v + PAD) * wp + PAD)
     for u in range(width):
@@ -126,6 +128,9 @@ def _fixed_point_row(pred, width, height, v, iterations, sx, sy):
         sy[u] = pred[row + 2 * u + 1]
     lo_y = np.float32(-(v + PAD))
     hi_y = np.float32(height - v)
+    # 32-bit index arithmetic (a 4096^2 padded image stays below 2^31): it vectorises
+    row32 = np.int32(row)
+    wp2 = np.int32(2 * wp)
     for _ in range(iterations):
         for u in range(width):
             ax = -sx[u]
@@ -136,16 +141,18 @@ def _fixed_point_row(pred, width, height, v, iterations, sx, sy):
             ay = ay if ay < hi_y else hi_y
             fx = np.floor(ax)
             fy = np.floor(ay)
-            tx = ax - fx
-            ty = ay - fy
-            b = 2 * ((v + PAD + int(fy)) * wp + u + PAD + int(fx))
-            c = b + 2 * wp
-            x0 = pred[b] + tx * (pred[b + 2] - pred[b])
-            x1 = pred[c] + tx * (pred[c + 2] - pred[c])
-            y0 = pred[b + 1] + tx * (pred[b + 3] - pred[b + 1])
-            y1 = pred[c + 1] + tx * (pred[c + 3] - pred[c + 1])
-            sx[u] = x0 + ty * (x1 - x0)
-            sy[u] = y0 + ty * (y1 - y0)
+            tx[u] = ax - fx
+            ty[u] = ay - fy
+            index[u] = row32 + np.int32(2 * u) + np.int32(fy) * wp2 + np.int32(2) * np.int32(fx)
+        for u in range(width):
+            b = np.uint32(index[u])
+            c = b + np.uint32(wp2)
+            x0 = pred[b] + tx[u] * (pred[b + 2] - pred[b])
+            x1 = pred[c] + tx[u] * (pred[c + 2] - pred[c])
+            y0 = pred[b + 1] + tx[u] * (pred[b + 3] - pred[b + 1])
+            y1 = pred[c + 1] + tx[u] * (pred[c + 3] - pred[c + 1])
+            sx[u] = x0 + ty[u] * (x1 - x0)
+            sy[u] = y0 + ty[u] * (y1 - y0)
 
 
 @_inline
@@ -206,10 +213,15 @@ def step(
     corner_x = np.zeros(width, np.int32)
     corner_y = np.zeros(width, np.int32)
     weights = np.zeros(4 * width, np.float32)
+    sample_index = np.zeros(width, np.int32)
+    sample_tx = np.zeros(width, np.float32)
+    sample_ty = np.zeros(width, np.float32)
     for v in range(height):
         row0 = v * width
         if mode == FIXED_POINT:
-            _fixed_point_row(pred, width, height, v, iterations, shift_x, shift_y)
+            _fixed_point_row(
+                pred, width, height, v, iterations, shift_x, shift_y, sample_index, sample_tx, sample_ty
+            )
         elif mode == PREDICTED:
             for u in range(width):
                 own = run2(J, m * (row0 + u), dq)
