@@ -5,17 +5,22 @@ one run; p: Nj values), so that index arithmetic is plain. The joint displacemen
 as a tuple of Nj float32: numba compiles one specialisation per joint count, in which every
 per-joint loop has a constant trip count and unrolls.
 
-Speed (README, ``dije-gym bench estimator-speed``) comes from three things, each measured:
+Speed (README, ``dije-gym bench estimator-speed``; each of these was measured against the
+version without it):
 
-- The values a pixel reads are loaded as tuples (``run2``, ``run4``) before anything is
-  stored. A store to an array the compiler cannot tell apart from J would otherwise order every
-  later load after it and keep each value in its own scalar register.
-- Superword (SLP) vectorisation turns those runs into vector loads and the per-joint arithmetic
-  into vector instructions. numba switches SLP off by default (since 0.57, after
-  miscompilations with older LLVMs); ``call`` switches it on for these kernels' compilation
-  only, and the tests hold the result to ``estimator_reference`` at 1e-5.
-- The fixed-point transport iterates a whole row at a time (the pixels are independent chains
-  the CPU overlaps) on a zero-padded predicted flow, so its samples need no bounds branch.
+- Per row, the shifts s and then the sample corners and bilinear weights of every pixel are
+  computed first, in loops the compiler vectorises across pixels; the per-pixel pass that
+  gathers J and p and updates them comes after.
+- The gathers load runs of four values as tuples (``run``) before storing anything: a store to
+  an array the compiler cannot tell apart from J would order every later load after it. Then
+  superword (SLP) vectorisation makes each run one vector load and its bilinear mix vector
+  arithmetic. numba switches SLP off by default (since 0.57, after miscompilations with older
+  LLVMs); ``call`` switches it on for these kernels' compilation only, and the tests hold the
+  result to ``estimator_reference`` at 1e-5.
+- The fixed-point transport iterates a whole row at a time, in two passes per iteration (the
+  sample positions, vectorised with 32-bit index arithmetic, then the gathers, independent per
+  pixel so that the CPU overlaps them), on a zero-padded predicted flow that needs no bounds
+  branch.
 
 Float32 throughout. Sample offsets are taken relative to the pixel (x0 = u + floor(-s)), which
 keeps float32 exact to ~1e-7 of the shift: a float32 absolute coordinate near u = 300 would
@@ -30,6 +35,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba.core import types
 from numba.extending import overload
 
 NONE, OBSERVED, PREDICTED, FIXED_POINT = 0, 1, 2, 3
@@ -58,6 +64,53 @@ def call(kernel, n_joints: int, *args):
     return out
 
 
+def run(arr, start, n):
+    """The ``n`` (a literal) values from ``arr[start]`` as a tuple."""
+    raise NotImplementedError("compiled only: call it from a numba kernel")
+
+
+@overload(run, inline="always")
+def _run_literal(arr, start, n):
+    if not isinstance(n, types.IntegerLiteral):
+        return None  # numba retries with the literal
+    values = ", ".join(f"arr[start + {k}]" for k in range(n.literal_value))
+    scope: dict = {}
+    exec(f"def impl(arr, start, n):\n    return ({values},)\n", scope)
+    return scope["impl"]
+
+
+@_inline
+def _mix(src, b00, b10, count, c, w00, w01, w10, w11, dst, n):
+    """dst[c:c + n] from the runs of n (a literal) values at offset c of the four corners."""
+    a0 = run(src, count * b00 + c, n)
+    a1 = run(src, count * (b00 + 1) + c, n)
+    a2 = run(src, count * b10 + c, n)
+    a3 = run(src, count * (b10 + 1) + c, n)
+    for k in range(n):
+        dst[c + k] = w00 * a0[k] + w01 * a1[k] + w10 * a2[k] + w11 * a3[k]
+
+
+@_inline
+def _bilinear(src, b00, b10, count, w00, w01, w10, w11, dst):
+    """dst[:count] = the bilinear mix of the ``count`` values a pixel of pixels b00, b00 + 1,
+    b10 and b10 + 1 in ``src``: runs of eight values (one 256-bit vector), then four, then one
+    by one (a whole pixel's run of many joints would not fit the registers)."""
+    c = 0
+    while c + 8 <= count:
+        _mix(src, b00, b10, count, c, w00, w01, w10, w11, dst, 8)
+        c += 8
+    if c + 4 <= count:
+        _mix(src, b00, b10, count, c, w00, w01, w10, w11, dst, 4)
+        c += 4
+    for k in range(c, count):
+        dst[k] = (
+            w00 * src[count * b00 + k]
+            + w01 * src[count * (b00 + 1) + k]
+            + w10 * src[count * b10 + k]
+            + w11 * src[count * (b10 + 1) + k]
+        )
+
+
 def _run(times: int):
     """``run(arr, start, dq)``: the ``times * len(dq)`` values from ``arr[start]``, a tuple."""
 
@@ -75,7 +128,7 @@ def _run(times: int):
 
 
 run1 = _run(1)  # p of one pixel
-run2 = _run(2)  # J of one pixel, or p of two
+run2 = _run(2)  # J of one pixel, p of two
 run4 = _run(4)  # J of two neighbouring pixels
 
 
@@ -250,8 +303,8 @@ def step(
                 innovation[2 * i] = 0.0
                 innovation[2 * i + 1] = 0.0
                 continue
-            own = run2(J, m * i, dq)
             if mode == NONE:
+                own = run2(J, m * i, dq)
                 for k in range(m):
                     jt[k] = own[k]
                 for j in range(nj):
@@ -267,15 +320,20 @@ def step(
                 if 0 <= x0 and x0 + 1 < width and 0 <= y0 and y0 + 1 < height:
                     b00 = y0 * width + x0
                     b10 = b00 + width
-                    c0 = run4(J, m * b00, dq)
-                    c1 = run4(J, m * b10, dq)
-                    for k in range(m):
-                        jt[k] = w00 * c0[k] + w01 * c0[m + k] + w10 * c1[k] + w11 * c1[m + k]
-                    if transport_p:
+                    if nj <= 4:  # (a compile-time constant) two pixels' runs fit the registers
+                        c0 = run4(J, m * b00, dq)
+                        c1 = run4(J, m * b10, dq)
+                        for k in range(m):
+                            jt[k] = w00 * c0[k] + w01 * c0[m + k] + w10 * c1[k] + w11 * c1[m + k]
+                    else:
+                        _bilinear(J, b00, b10, m, w00, w01, w10, w11, jt)
+                    if transport_p and nj <= 4:
                         d0 = run2(p, nj * b00, dq)
                         d1 = run2(p, nj * b10, dq)
                         for j in range(nj):
                             pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
+                    elif transport_p:
+                        _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
                 else:  # at or beyond the border: J reads 0 and p reads p0 outside
                     for k in range(m):
                         jt[k] = 0.0
@@ -298,7 +356,7 @@ def step(
                 if not transport_p:
                     for j in range(nj):
                         pt[j] = p[nj * i + j]
-            # -- Kalman prediction and update
+            # -- Kalman prediction and update (from tuples: see run)
             jv = run2(jt, 0, dq)
             pv = run1(pt, 0, dq)
             e0 = fx

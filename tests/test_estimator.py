@@ -61,6 +61,21 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
     np.testing.assert_array_equal(est.p[10, 10], p0[10, 10])
 
 
+@pytest.mark.parametrize("nj", [1, 7, 14])
+@pytest.mark.parametrize("transport", ["predicted", "fixed_point"])
+def test_fast_step_matches_the_reference_for_any_joint_count(transport, nj):
+    """The kernel is compiled per joint count and gathers runs of four values: whole runs, a
+    remainder, and both (J has 2 Nj values a pixel, p Nj)."""
+    rng = np.random.default_rng(nj)
+    height, width = 24, 40
+    est = DenseJacobianEstimator(height, width, nj, transport=transport)
+    J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
+    p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
+    dq = rng.normal(0, 0.004 / np.sqrt(nj), nj).astype(np.float32)
+    flow = (J0 @ dq + rng.normal(0, 0.5, (height, width, 2))).astype(np.float32)
+    assert_matches_reference(est, J0, p0, flow, dq)
+
+
 @pytest.mark.parametrize("transport", TRANSPORTS)
 def test_fast_step_matches_the_reference_on_recorded_env_frames(make_reach, transport):
     env = make_reach(distractor="walk")
