@@ -75,6 +75,12 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--r", type=_positive_float, default=None, help="estimator r, px^2")
     est.add_argument("--p0", type=_positive_float, default=None, help="estimator p0, (px/rad)^2")
     est.add_argument("--p-max", type=_positive_float, default=None, help="estimator p_max, (px/rad)^2")
+    est.add_argument(
+        "--fixed-point-iterations",
+        type=_positive_int,
+        default=None,
+        help="iterations of the fixed-point transport",
+    )
     est.add_argument("--gate-ratio", type=_positive_float, default=None, help="MotionGate ratio")
     est.add_argument("--gate-alpha", type=_positive_float, default=None, help="MotionGate alpha, in (0, 1]")
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
@@ -192,7 +198,11 @@ def main(argv: list[str] | None = None) -> int:
             summarize,
         )
 
-        kwargs = {k: getattr(args, k) for k in ("q", "r", "p0", "p_max") if getattr(args, k) is not None}
+        kwargs = {
+            k: getattr(args, k)
+            for k in ("q", "r", "p0", "p_max", "fixed_point_iterations")
+            if getattr(args, k) is not None
+        }
         if args.no_transport_p:
             kwargs["transport_p"] = False
         gate = {
