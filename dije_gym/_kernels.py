@@ -64,6 +64,14 @@ def call(kernel, n_joints: int, *args):
     return out
 
 
+def _values(count: int, size: str):
+    """The compiled body of ``run``: the ``count`` values from ``arr[start]`` as a tuple."""
+    values = ", ".join(f"arr[start + {k}]" for k in range(count))
+    scope: dict = {}
+    exec(f"def impl(arr, start, {size}):\n    return ({values},)\n", scope)
+    return scope["impl"]
+
+
 def run(arr, start, n):
     """The ``n`` (a literal) values from ``arr[start]`` as a tuple."""
     raise NotImplementedError("compiled only: call it from a numba kernel")
@@ -73,10 +81,7 @@ def run(arr, start, n):
 def _run_literal(arr, start, n):
     if not isinstance(n, types.IntegerLiteral):
         return None  # numba retries with the literal
-    values = ", ".join(f"arr[start + {k}]" for k in range(n.literal_value))
-    scope: dict = {}
-    exec(f"def impl(arr, start, n):\n    return ({values},)\n", scope)
-    return scope["impl"]
+    return _values(n.literal_value, "n")
 
 
 @_inline
@@ -119,10 +124,7 @@ def _run(times: int):
 
     @overload(run, inline="always")
     def _impl(arr, start, dq):
-        values = ", ".join(f"arr[start + {k}]" for k in range(times * dq.count))
-        scope: dict = {}
-        exec(f"def impl(arr, start, dq):\n    return ({values},)\n", scope)
-        return scope["impl"]
+        return _values(times * dq.count, "dq")
 
     return run
 
