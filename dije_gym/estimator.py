@@ -58,7 +58,10 @@ class DenseJacobianEstimator:
         p_max: upper bound of p, (px/rad)^2: p grows by q every still frame.
         transport_p: move p with J (True) or leave it in place; measured on Reach (README), the
             J error is the same either way and labels differ within the seed spread.
-        fixed_point_iterations: iterations of the fixed-point transport.
+        fixed_point_iterations: iterations of the fixed-point transport. One (the default)
+            measured as accurate as three on Reach and two worse (README): at limb edges, where
+            the iteration does not contract, s alternates and even counts fall back towards the
+            paper's predicted transport. Each costs about 0.2 ms at 320x240.
 
     Attributes ``J`` (H, W, 2, Nj) and ``p`` (H, W, Nj) are the live float32 state, assignable
     in place (warm starts, tests). ``innovation`` (H, W, 2) px is the last step's flow that the
@@ -79,7 +82,7 @@ class DenseJacobianEstimator:
         p0: float = 1e4,
         p_max: float = 1e5,
         transport_p: bool = True,
-        fixed_point_iterations: int = 3,
+        fixed_point_iterations: int = 1,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")

@@ -75,7 +75,7 @@ def reference_step(
     p0: float,
     p_max: float,
     transport_p: bool,
-    iterations: int = 3,
+    iterations: int = 1,
     max_flow: float = np.inf,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p) and the innovation u - J_{k|k-1} dq (0 where

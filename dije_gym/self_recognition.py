@@ -185,11 +185,14 @@ class MotionGate:
     Algorithm 2 sees only J. A person's pixels whose flow happened to correlate with dq for a
     while carry a J like the arm's and take the arm's cluster: the leak-out that remains with
     the predicted transport. The estimator's innovation u - J_{k|k-1} dq tells them apart:
-    on the robot it is a small part of the flow, on anything else moving about as large as the
-    flow. Per pixel, exponential averages (weight ``alpha``, about 1 / alpha frames) of
-    |innovation|^2 and |u|^2; where the motion average is above ``min_motion`` px^2 and the
-    innovation average above ``ratio`` times it, the pixel is not self. Still pixels keep the
-    clustering's label. Defaults measured on Reach (README).
+    on the robot it is a small part of the motion, on anything else about as large as it,
+    whether the pixel moves without the arm (the flow u is unexplained) or its J predicts a
+    motion J dq that does not happen (a still person with an arm-like J while the arm moves).
+    Per pixel, exponential averages (weight ``alpha``, about 1 / alpha frames) of
+    |innovation|^2, |u|^2 and |J dq|^2 (= |u - innovation|^2); the motion energy is the larger
+    of the last two. Where it is above ``min_motion`` px^2 and the innovation average is above
+    ``ratio`` times it, the pixel is not self. Pixels that neither move nor are expected to keep
+    the clustering's label. Defaults measured on Reach (README).
 
     Args:
         ratio: largest share of the motion energy the prediction may miss on a self pixel.
@@ -208,6 +211,7 @@ class MotionGate:
     def reset(self) -> None:
         """Forget the averages."""
         self.motion: np.ndarray | None = None
+        self.predicted: np.ndarray | None = None
         self.unexplained: np.ndarray | None = None
 
     def update(self, label: np.ndarray, flow: np.ndarray, innovation: np.ndarray) -> np.ndarray:
@@ -220,14 +224,18 @@ class MotionGate:
                 f"flow {flow.shape} and innovation {innovation.shape} must be (H, W, 2) "
                 f"for a label {label.shape}"
             )
+        expected = flow - innovation  # J_{k|k-1} dq
         motion = np.einsum("hwc,hwc->hw", flow, flow)
+        predicted = np.einsum("hwc,hwc->hw", expected, expected)
         unexplained = np.einsum("hwc,hwc->hw", innovation, innovation)
         if self.motion is None or self.motion.shape != motion.shape:
-            self.motion, self.unexplained = motion, unexplained
+            self.motion, self.predicted, self.unexplained = motion, predicted, unexplained
         else:
             self.motion += self.alpha * (motion - self.motion)
+            self.predicted += self.alpha * (predicted - self.predicted)
             self.unexplained += self.alpha * (unexplained - self.unexplained)
-        rejected = (self.motion > self.min_motion) & (self.unexplained > self.ratio * self.motion)
+        energy = np.maximum(self.motion, self.predicted)
+        rejected = (energy > self.min_motion) & (self.unexplained > self.ratio * energy)
         return np.where(rejected, 0, label).astype(label.dtype)
 
 

@@ -61,6 +61,18 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
     np.testing.assert_array_equal(est.p[10, 10], p0[10, 10])
 
 
+@pytest.mark.parametrize("iterations", [2, 3])
+def test_fixed_point_iterations_match_the_reference(iterations):
+    rng = np.random.default_rng(iterations)
+    height, width, nj = 32, 48, 4
+    est = DenseJacobianEstimator(height, width, nj, fixed_point_iterations=iterations)
+    J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
+    p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
+    dq = rng.normal(0, 0.004, nj).astype(np.float32)
+    flow = (J0 @ dq + rng.normal(0, 0.5, (height, width, 2))).astype(np.float32)
+    assert_matches_reference(est, J0, p0, flow, dq)
+
+
 @pytest.mark.parametrize("nj", [1, 7, 14])
 @pytest.mark.parametrize("transport", ["predicted", "fixed_point"])
 def test_fast_step_matches_the_reference_for_any_joint_count(transport, nj):

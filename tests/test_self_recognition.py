@@ -122,6 +122,33 @@ def test_motion_gate_rejects_motion_the_joints_do_not_explain():
     assert gated[~robot & ~person].all()  # still pixels are the clustering's to judge
 
 
+def test_motion_gate_rejects_a_still_patch_whose_J_predicts_motion():
+    """A person standing still with an arm-like J (learnt while they happened to move with the
+    arm): the flow there is 0 while J dq is not, so the innovation is all of the expected
+    motion."""
+    rng = np.random.default_rng(1)
+    height, width, nj = 20, 30, 3
+    J_true = np.array([[150.0, -40.0, 60.0], [20.0, 120.0, -90.0]], np.float32)
+    robot = np.zeros((height, width), bool)
+    robot[2:10, 2:12] = True
+    statue = np.zeros((height, width), bool)
+    statue[12:18, 15:25] = True
+    est = DenseJacobianEstimator(height, width, nj, transport="none")
+    est.J[robot | statue] = J_true
+    est.p[...] = 10.0  # confident: J changes little over the few frames
+    gate = MotionGate()
+    label = np.ones((height, width), np.uint8)
+    for _ in range(3):
+        dq = rng.normal(0, 0.01, nj).astype(np.float32)
+        flow = np.zeros((height, width, 2), np.float32)
+        flow[robot] = J_true @ dq
+        est.step(flow, dq)
+        gated = gate.update(label, flow, est.innovation)
+    assert gated[robot].all()
+    assert not gated[statue].any()
+    assert gated[~robot & ~statue].all()
+
+
 def test_motion_gate_averages_by_hand():
     gate = MotionGate(ratio=0.5, alpha=0.5, min_motion=0.1)
     label = np.ones((1, 2), np.uint8)
