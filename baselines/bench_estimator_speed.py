@@ -39,9 +39,20 @@ def _median_ms(fn, repeats: int) -> float:
     return 1000 * float(np.median(times))
 
 
-def _time_config(rng, width: int, height: int, nj: int, transport: str, repeats: int, reference_repeats: int):
+def _time_config(
+    rng,
+    width: int,
+    height: int,
+    nj: int,
+    transport: str,
+    repeats: int,
+    reference_repeats: int,
+    label: str | None = None,
+    **options,
+):
+    """Time one configuration; ``options`` are estimator arguments (``label`` names them)."""
     J, p, flow, dq = _inputs(rng, height, width, nj)
-    est = DenseJacobianEstimator(height, width, nj, transport=transport)
+    est = DenseJacobianEstimator(height, width, nj, transport=transport, **options)
 
     def restore():
         est.J[...] = J
@@ -52,13 +63,25 @@ def _time_config(rng, width: int, height: int, nj: int, transport: str, repeats:
         est.step(flow, dq)
 
     def reference():
-        reference_step(J, p, flow, dq, transport, est.q, est.r, est.p0, est.p_max, True)
+        reference_step(
+            J,
+            p,
+            flow,
+            dq,
+            transport,
+            est.q,
+            est.r,
+            est.p0,
+            est.p_max,
+            est.transport_p,
+            est.fixed_point_iterations,
+        )
 
     fast()  # compile
     fast_ms = _median_ms(fast, repeats) - _median_ms(restore, repeats)
     ref_ms = _median_ms(reference, reference_repeats)
     return {
-        "transport": transport,
+        "transport": transport + (f", {label}" if label else ""),
         "size": f"{width}x{height}",
         "nj": nj,
         "fast_ms": fast_ms,
@@ -69,7 +92,7 @@ def _time_config(rng, width: int, height: int, nj: int, transport: str, repeats:
 
 
 def bench_estimator_speed(
-    transport: str = "predicted", repeats: int = 30, reference_repeats: int = 3
+    transport: str = "fixed_point", repeats: int = 30, reference_repeats: int = 3
 ) -> list[dict]:
     """Rows over ``SIZES`` x ``JOINTS``: compiled step ms (state restore excluded), reference ms."""
     cv2.setNumThreads(1)
@@ -81,13 +104,22 @@ def bench_estimator_speed(
     ]
 
 
+# Non-default estimator options worth their cost: (transport, label, options).
+VARIANTS = (
+    ("fixed_point", "3 iterations", {"fixed_point_iterations": 3}),
+    ("fixed_point", "p left in place", {"transport_p": False}),
+)
+
+
 def bench_transports(repeats: int = 30, reference_repeats: int = 3) -> list[dict]:
-    """One row per transport mode at 320x240, Nj = 4 (the issue's reference configuration)."""
+    """One row per transport mode at 320x240, Nj = 4 (the issue's reference configuration),
+    then the ``VARIANTS``."""
     cv2.setNumThreads(1)
     rng = np.random.default_rng(0)
+    modes = [(t, None, {}) for t in TRANSPORTS] + list(VARIANTS)
     return [
-        _time_config(rng, 320, 240, 4, t, repeats, reference_repeats)
-        for t in tqdm(TRANSPORTS, desc="transports at 320x240", unit="mode")
+        _time_config(rng, 320, 240, 4, t, repeats, reference_repeats, label, **options)
+        for t, label, options in tqdm(modes, desc="transports at 320x240", unit="mode")
     ]
 
 

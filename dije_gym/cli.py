@@ -61,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     speed = bench_sub.add_parser(
         "estimator-speed", help="estimator step vs the numpy reference over sizes and joint counts"
     )
-    speed.add_argument("--transport", default="predicted", help="transport mode to time (default: predicted)")
+    speed.add_argument(
+        "--transport",
+        default="fixed_point",
+        help="transport mode of the size x Nj grid (default: fixed_point)",
+    )
     speed.add_argument("--repeats", type=_positive_int, default=30)
     est = bench_sub.add_parser("estimator", help="DIJE vs ground truth on Reach: J error, self IoU, leak-out")
     est.add_argument("--seeds", type=_positive_int, default=5)

@@ -37,6 +37,11 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
 def test_estimator_speed_row():
     row = _time_config(np.random.default_rng(0), 32, 24, 2, "predicted", repeats=3, reference_repeats=1)
     assert row["fast_ms"] > 0 and row["speedup"] > 1
+    assert row["transport"] == "predicted" and row["size"] == "32x24"
+    variant = _time_config(
+        np.random.default_rng(0), 32, 24, 2, "fixed_point", 3, 1, "3 iterations", fixed_point_iterations=3
+    )
+    assert variant["transport"] == "fixed_point, 3 iterations"
 
 
 def test_cli_rejects_a_non_positive_count(capsys):
