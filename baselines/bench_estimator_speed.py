@@ -1,12 +1,7 @@
 """``dije-gym bench estimator-speed``: one estimator step (transport + update), the compiled
 kernel beside the numpy reference in the same run, over image sizes and joint counts; and
 the label assignment (Algorithm 2). One thread (numba kernels are single-threaded; OpenCV
-pinned to one thread; the process to one core by the CLI).
-
-The configurations of a table are timed in interleaved rounds (each once a round, after an
-untimed step that brings its arrays back into the caches), so that a burst of load on a shared
-machine falls on all of them alike; a step's time is the median over rounds of
-(restore + step) minus the restore just before it."""
+pinned to one thread; the process to one core by the CLI)."""
 
 from __future__ import annotations
 
@@ -35,26 +30,37 @@ def _inputs(rng, height, width, nj):
     return J, p, flow, dq
 
 
-def _seconds(fn) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
-
-
 def _median_ms(fn, repeats: int) -> float:
-    return 1000 * float(np.median([_seconds(fn) for _ in range(repeats)]))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1000 * float(np.median(times))
 
 
-def _setup(
-    rng, width: int, height: int, nj: int, transport: str, label: str | None = None, **options
-) -> dict:
-    """One configuration to time; ``options`` are estimator arguments (``label`` names them)."""
+def _time_config(
+    rng,
+    width: int,
+    height: int,
+    nj: int,
+    transport: str,
+    repeats: int,
+    reference_repeats: int,
+    label: str | None = None,
+    **options,
+):
+    """Time one configuration; ``options`` are estimator arguments (``label`` names them)."""
     J, p, flow, dq = _inputs(rng, height, width, nj)
     est = DenseJacobianEstimator(height, width, nj, transport=transport, **options)
 
     def restore():
         est.J[...] = J
         est.p[...] = p
+
+    def fast():
+        restore()
+        est.step(flow, dq)
 
     def reference():
         reference_step(
@@ -71,45 +77,18 @@ def _setup(
             est.fixed_point_iterations,
         )
 
-    restore()
-    est.step(flow, dq)  # compile
+    fast()  # compile
+    fast_ms = _median_ms(fast, repeats) - _median_ms(restore, repeats)
+    ref_ms = _median_ms(reference, reference_repeats)
     return {
-        "row": {
-            "transport": transport + (f", {label}" if label else ""),
-            "size": f"{width}x{height}",
-            "nj": nj,
-        },
-        "restore": restore,
-        "step": lambda: est.step(flow, dq),
-        "reference": reference,
-        "pixel_joints": width * height * nj,
+        "transport": transport + (f", {label}" if label else ""),
+        "size": f"{width}x{height}",
+        "nj": nj,
+        "fast_ms": fast_ms,
+        "reference_ms": ref_ms,
+        "speedup": ref_ms / fast_ms,
+        "ns_per_pixel_joint": 1e6 * fast_ms / (width * height * nj),
     }
-
-
-def _time_setups(setups: list[dict], repeats: int, reference_repeats: int, desc: str) -> list[dict]:
-    """Rows of ``setups`` timed in interleaved rounds (module docstring)."""
-    steps: list[list[float]] = [[] for _ in setups]
-    for _ in tqdm(range(repeats), desc=desc, unit="round"):
-        for times, s in zip(steps, setups, strict=True):
-            s["restore"]()
-            s["step"]()  # untimed: brings this configuration's arrays back into the caches
-            restore = _seconds(s["restore"])
-            both = _seconds(lambda s=s: (s["restore"](), s["step"]()))
-            times.append(both - restore)
-    rows = []
-    for times, s in zip(steps, setups, strict=True):
-        fast_ms = 1000 * float(np.median(times))
-        ref_ms = _median_ms(s["reference"], reference_repeats)
-        rows.append(
-            s["row"]
-            | {
-                "fast_ms": fast_ms,
-                "reference_ms": ref_ms,
-                "speedup": ref_ms / fast_ms,
-                "ns_per_pixel_joint": 1e6 * fast_ms / s["pixel_joints"],
-            }
-        )
-    return rows
 
 
 def bench_estimator_speed(
@@ -118,8 +97,11 @@ def bench_estimator_speed(
     """Rows over ``SIZES`` x ``JOINTS``: compiled step ms (state restore excluded), reference ms."""
     cv2.setNumThreads(1)
     rng = np.random.default_rng(0)
-    setups = [_setup(rng, w, h, nj, transport) for w, h in SIZES for nj in JOINTS]
-    return _time_setups(setups, repeats, reference_repeats, f"estimator step ({transport})")
+    grid = [(w, h, nj) for w, h in SIZES for nj in JOINTS]
+    return [
+        _time_config(rng, w, h, nj, transport, repeats, reference_repeats)
+        for w, h, nj in tqdm(grid, desc=f"estimator step ({transport})", unit="config")
+    ]
 
 
 # Non-default estimator options worth their cost: (transport, label, options).
@@ -135,8 +117,10 @@ def bench_transports(repeats: int = 30, reference_repeats: int = 3) -> list[dict
     cv2.setNumThreads(1)
     rng = np.random.default_rng(0)
     modes = [(t, None, {}) for t in TRANSPORTS] + list(VARIANTS)
-    setups = [_setup(rng, 320, 240, 4, t, label, **options) for t, label, options in modes]
-    return _time_setups(setups, repeats, reference_repeats, "transports at 320x240")
+    return [
+        _time_config(rng, 320, 240, 4, t, repeats, reference_repeats, label, **options)
+        for t, label, options in tqdm(modes, desc="transports at 320x240", unit="mode")
+    ]
 
 
 def bench_assignment(repeats: int = 30) -> dict:
