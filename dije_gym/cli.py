@@ -66,7 +66,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="fixed_point",
         help="transport mode of the size x Nj grid (default: fixed_point)",
     )
-    speed.add_argument("--repeats", type=_positive_int, default=30)
+    speed.add_argument("--repeats", type=_positive_int, default=30, help="steps a median is taken over (30)")
+    speed.add_argument(
+        "--runs",
+        type=_positive_int,
+        default=3,
+        help="passes over the table; each row keeps its best median (3)",
+    )
     est = bench_sub.add_parser("estimator", help="DIJE vs ground truth on Reach: J error, self IoU, leak-out")
     est.add_argument("--seeds", type=_positive_int, default=5)
     est.add_argument("--seconds", type=_positive_float, default=20.0)
@@ -188,11 +194,14 @@ def main(argv: list[str] | None = None) -> int:
 
         if hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-        rows = bench_estimator_speed(args.transport, args.repeats)
-        print(f"machine: {_machine()}; pinned to one core; transport={args.transport}")
+        rows = bench_estimator_speed(args.transport, args.repeats, runs=args.runs)
+        print(
+            f"machine: {_machine()}; pinned to one core; transport={args.transport}; each row the best of "
+            f"{args.runs} passes of {args.repeats}-step medians"
+        )
         print(format_rows(rows, bench_assignment(args.repeats)))
         print()
-        print(format_transports(bench_transports(args.repeats)))
+        print(format_transports(bench_transports(args.repeats, runs=args.runs)))
     elif args.command == "bench" and args.bench == "estimator":
         from dije_gym.baselines.bench_estimator import (
             bench_estimator,

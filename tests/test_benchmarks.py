@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dije_gym.baselines.bench_estimator import format_summary, run_episode, summarize
-from dije_gym.baselines.bench_estimator_speed import _time_config
+from dije_gym.baselines.bench_estimator_speed import _setup, _time_setups
 from dije_gym.cli import main
 
 
@@ -34,13 +34,15 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
     json.dumps(result)  # what bench_estimator writes
 
 
-def test_estimator_speed_row():
-    row = _time_config(np.random.default_rng(0), 32, 24, 2, "predicted", repeats=3, reference_repeats=1)
-    assert row["fast_ms"] > 0 and row["speedup"] > 1
-    assert row["transport"] == "predicted" and row["size"] == "32x24"
-    variant = _time_config(
-        np.random.default_rng(0), 32, 24, 2, "fixed_point", 3, 1, "3 iterations", fixed_point_iterations=3
-    )
+def test_estimator_speed_rows():
+    rng = np.random.default_rng(0)
+    setups = [
+        _setup(rng, 32, 24, 2, "predicted"),
+        _setup(rng, 32, 24, 2, "fixed_point", "3 iterations", fixed_point_iterations=3),
+    ]
+    plain, variant = _time_setups(setups, repeats=3, reference_repeats=1, runs=2, desc="test")
+    assert plain["fast_ms"] > 0 and plain["speedup"] > 1
+    assert plain["transport"] == "predicted" and plain["size"] == "32x24" and plain["nj"] == 2
     assert variant["transport"] == "fixed_point, 3 iterations"
 
 
