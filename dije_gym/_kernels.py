@@ -11,10 +11,11 @@ version without it):
 - Per row, the shifts s and then the sample corners and bilinear weights of every pixel are
   computed first, in loops the compiler vectorises across pixels; the per-pixel pass that
   gathers J and p and updates them comes after.
-- The gathers load runs of four values as tuples (``run``) before storing anything: a store to
-  an array the compiler cannot tell apart from J would order every later load after it. Then
-  superword (SLP) vectorisation makes each run one vector load and its bilinear mix vector
-  arithmetic. numba switches SLP off by default (since 0.57, after miscompilations with older
+- The gathers load runs of values as tuples (``run2``, ``run4``: a pixel pair's whole run for
+  Nj <= 4; ``run`` in runs of 8, 4 and 1 values beyond, for the registers) before storing
+  anything: a store to an array the compiler cannot tell apart from J would order every later
+  load after it. Then superword (SLP) vectorisation makes each run vector loads and its
+  bilinear mix vector arithmetic. numba switches SLP off by default (since 0.57, after miscompilations with older
   LLVMs); ``call`` switches it on for these kernels' compilation only, and the tests hold the
   result to ``estimator_reference`` at 1e-5.
 - The fixed-point transport iterates a whole row at a time, in two passes per iteration (the
