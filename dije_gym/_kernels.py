@@ -15,9 +15,9 @@ version without it):
   Nj <= 4; ``run`` in runs of 8, 4 and 1 values beyond, for the registers) before storing
   anything: a store to an array the compiler cannot tell apart from J would order every later
   load after it. Then superword (SLP) vectorisation makes each run vector loads and its
-  bilinear mix vector arithmetic. numba switches SLP off by default (since 0.57, after miscompilations with older
-  LLVMs); ``call`` switches it on for these kernels' compilation only, and the tests hold the
-  result to ``estimator_reference`` at 1e-5.
+  bilinear mix vector arithmetic. numba switches SLP off by default (since 0.57, after
+  miscompilations with older LLVMs); ``call`` switches it on for these kernels' compilation
+  only, and the tests hold the result to ``estimator_reference`` at 1e-5.
 - The fixed-point transport iterates a whole row at a time, in two passes per iteration (the
   sample positions, vectorised with 32-bit index arithmetic, then the gathers, independent per
   pixel so that the CPU overlaps them), on a zero-padded predicted flow that needs no bounds

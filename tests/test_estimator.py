@@ -151,6 +151,20 @@ def test_p_stays_bounded_while_the_robot_stands_still():
     np.testing.assert_array_equal(est.J, 0)
 
 
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_non_finite_state_written_by_hand_keeps_the_gathers_in_bounds(transport):
+    """J is assignable in place: NaN and inf there make NaN shifts, which the kernel must park
+    (outside the image, or in the fixed-point padding) rather than turn into wild indices."""
+    est = DenseJacobianEstimator(12, 16, 3, transport=transport)
+    est.J[2:5, 3:9] = np.nan
+    est.J[7, 10] = np.inf
+    est.J[8, 1] = 1e38
+    flow = np.full((12, 16, 2), 0.5, np.float32)
+    for _ in range(3):
+        est.step(flow, np.array([0.02, -0.01, 0.03], np.float32))
+    assert np.isfinite(est.J[-1, -1]).all()  # far from the bad pixels
+
+
 def test_100000_steps_of_zero_tiny_huge_and_non_finite_inputs():
     rng = np.random.default_rng(0)
     est = DenseJacobianEstimator(6, 8, 4, transport="fixed_point", p_max=1e6)
