@@ -12,7 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dije_gym.estimator import TRANSPORTS, DenseJacobianEstimator
-from dije_gym.estimator_reference import reference_step
+from dije_gym.estimator_reference import reference_step_for
 from dije_gym.self_recognition import SelfRecognizer
 
 SIZES = ((160, 120), (320, 240), (640, 480))
@@ -55,19 +55,7 @@ def _setup(
         est.step(flow, dq)
 
     def reference():
-        reference_step(
-            J,
-            p,
-            flow,
-            dq,
-            transport,
-            est.q,
-            est.r,
-            est.p0,
-            est.p_max,
-            est.transport_p,
-            est.fixed_point_iterations,
-        )
+        reference_step_for(est, J, p, flow, dq)
 
     fast()  # compile
     return {

@@ -135,20 +135,24 @@ run2 = _run(2)  # J of one pixel, p of two
 run4 = _run(4)  # J of two neighbouring pixels
 
 
+@_inline
+def _motion(J, i, dq):
+    """(u, v) of J[i] @ dq, px: the motion pixel i's J predicts for dq."""
+    nj = len(dq)
+    a = run2(J, 2 * nj * i, dq)
+    sx = np.float32(0.0)
+    sy = np.float32(0.0)
+    for j in range(nj):
+        sx += a[j] * dq[j]
+        sy += a[nj + j] * dq[j]
+    return sx, sy
+
+
 @_jit
 def predicted_flow(J, dq, out):
     """out = J @ dq per pixel, px: J flat (n 2 Nj), out flat (2 n)."""
-    nj = len(dq)
-    m = 2 * nj
     for i in range(out.shape[0] // 2):
-        a = run2(J, m * i, dq)
-        sx = np.float32(0.0)
-        sy = np.float32(0.0)
-        for j in range(nj):
-            sx += a[j] * dq[j]
-            sy += a[nj + j] * dq[j]
-        out[2 * i] = sx
-        out[2 * i + 1] = sy
+        out[2 * i], out[2 * i + 1] = _motion(J, i, dq)
 
 
 @_jit
@@ -160,15 +164,8 @@ def padded_predicted_flow(J, dq, width, out):
     wp = width + 2 * PAD
     for v in range(height):
         for u in range(width):
-            a = run2(J, m * (v * width + u), dq)
-            sx = np.float32(0.0)
-            sy = np.float32(0.0)
-            for j in range(nj):
-                sx += a[j] * dq[j]
-                sy += a[nj + j] * dq[j]
             o = 2 * ((v + PAD) * wp + u + PAD)
-            out[o] = sx
-            out[o + 1] = sy
+            out[o], out[o + 1] = _motion(J, v * width + u, dq)
 
 
 @_inline
@@ -280,14 +277,7 @@ def step(
             )
         elif mode == PREDICTED:
             for u in range(width):
-                own = run2(J, m * (row0 + u), dq)
-                sx = np.float32(0.0)
-                sy = np.float32(0.0)
-                for j in range(nj):
-                    sx += own[j] * dq[j]
-                    sy += own[nj + j] * dq[j]
-                shift_x[u] = sx
-                shift_y[u] = sy
+                shift_x[u], shift_y[u] = _motion(J, row0 + u, dq)
         elif mode == OBSERVED:
             for u in range(width):
                 shift_x[u] = flow[2 * (row0 + u)]
@@ -330,13 +320,14 @@ def step(
                             jt[k] = w00 * c0[k] + w01 * c0[m + k] + w10 * c1[k] + w11 * c1[m + k]
                     else:
                         _bilinear(J, b00, b10, m, w00, w01, w10, w11, jt)
-                    if transport_p and nj <= 4:
-                        d0 = run2(p, nj * b00, dq)
-                        d1 = run2(p, nj * b10, dq)
-                        for j in range(nj):
-                            pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
-                    elif transport_p:
-                        _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
+                    if transport_p:
+                        if nj <= 4:
+                            d0 = run2(p, nj * b00, dq)
+                            d1 = run2(p, nj * b10, dq)
+                            for j in range(nj):
+                                pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
+                        else:
+                            _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
                 else:  # at or beyond the border: J reads 0 and p reads p0 outside
                     for k in range(m):
                         jt[k] = 0.0

@@ -101,3 +101,21 @@ def reference_step(
     J_new = np.where(finite[..., None, None], J_new, J)
     p_new = np.where(finite[..., None], p_new, p)
     return J_new, p_new, np.where(finite[..., None], innovation, 0.0)
+
+
+def reference_step_for(est, J: np.ndarray, p: np.ndarray, flow: np.ndarray, dq: np.ndarray):
+    """``reference_step`` from (J, p) with the parameters of ``est``, a DenseJacobianEstimator."""
+    return reference_step(
+        J,
+        p,
+        flow,
+        dq,
+        est.transport,
+        est.q,
+        est.r,
+        est.p0,
+        est.p_max,
+        est.transport_p,
+        est.fixed_point_iterations,
+        est.max_flow,
+    )

@@ -6,7 +6,7 @@ import pytest
 
 from conftest import rollout
 from dije_gym.estimator import TRANSPORTS, DenseJacobianEstimator
-from dije_gym.estimator_reference import bilinear, reference_step
+from dije_gym.estimator_reference import bilinear, reference_step_for
 from dije_gym.flow import make_flow
 
 
@@ -21,20 +21,7 @@ def assert_matches_reference(est, J0, p0, flow, dq):
     est.J[...] = J0
     est.p[...] = p0
     est.step(flow, dq)
-    J_ref, p_ref, innovation_ref = reference_step(
-        J0,
-        p0,
-        flow,
-        dq,
-        est.transport,
-        est.q,
-        est.r,
-        est.p0,
-        est.p_max,
-        est.transport_p,
-        est.fixed_point_iterations,
-        est.max_flow,
-    )
+    J_ref, p_ref, innovation_ref = reference_step_for(est, J0, p0, flow, dq)
     np.testing.assert_allclose(est.J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())
     np.testing.assert_allclose(est.p, p_ref, rtol=0, atol=1e-5 * np.abs(p_ref).max())
     scale = max(np.abs(innovation_ref).max(), np.abs(np.nan_to_num(flow, posinf=0, neginf=0)).max(), 1e-6)
