@@ -61,7 +61,7 @@ class DenseJacobianEstimator:
         fixed_point_iterations: iterations of the fixed-point transport. One (the default)
             measured as accurate as three on Reach and two worse (README): at limb edges, where
             the iteration does not contract, s alternates and even counts fall back towards the
-            paper's predicted transport. Each costs about 0.2 ms at 320x240.
+            paper's predicted transport. Each further one costs ~0.13 ms at 320x240 (README).
 
     Attributes ``J`` (H, W, 2, Nj) and ``p`` (H, W, Nj) are the live float32 state, assignable
     in place (warm starts, tests). ``innovation`` (H, W, 2) px is the last step's flow that the
