@@ -39,7 +39,7 @@ import numpy as np
 from numba.core import types
 from numba.extending import overload
 
-NONE, OBSERVED, PREDICTED, FIXED_POINT = 0, 1, 2, 3
+NONE, OBSERVED, PREDICTED, FIXED_POINT, HYBRID = 0, 1, 2, 3, 4
 # Zero border of the fixed-point transport's predicted flow, px: clamping a sample into it reads
 # the 0 that the reference reads outside the image.
 PAD = 2
@@ -169,43 +169,121 @@ def padded_predicted_flow(J, dq, width, out):
 
 
 @_inline
-def _fixed_point_row(pred, width, height, v, iterations, sx, sy, index, tx, ty):
-    """s <- pred(x - s) for every pixel of row v, started from s = pred(x). Each iteration is
-    two passes over the row: the sample positions (a loop the compiler vectorises), then the
-    bilinear gathers (independent per pixel, so the CPU overlaps them). The clamps reach into
-    pred's zero padding, which reads 0 outside the image without a branch, and map NaN to it."""
-    wp = width + 2 * PAD
-    row = 2 * ((v + PAD) * wp + PAD)
+def _predicted_row(pred, width, v, sx, sy):
+    """s = pred(x) for every pixel of row v (the padded predicted flow's interior)."""
+    row = 2 * ((v + PAD) * (width + 2 * PAD) + PAD)
     for u in range(width):
         sx[u] = pred[row + 2 * u]
         sy[u] = pred[row + 2 * u + 1]
+
+
+@_inline
+def _gather_row(pred, width, height, v, sx, sy, ox, oy, index, tx, ty):
+    """o = pred(x - s) for every pixel of row v (o may be s: in place). Two passes: the sample
+    positions (a loop the compiler vectorises), then the bilinear gathers (independent per
+    pixel, so the CPU overlaps them). The clamps reach into pred's zero padding, which reads 0
+    outside the image without a branch, and map NaN to it."""
+    wp = width + 2 * PAD
+    row = 2 * ((v + PAD) * wp + PAD)
     lo_y = np.float32(-(v + PAD))
     hi_y = np.float32(height - v)
     # 32-bit index arithmetic (a 4096^2 padded image stays below 2^31): it vectorises
     row32 = np.int32(row)
     wp2 = np.int32(2 * wp)
+    for u in range(width):
+        ax = -sx[u]
+        ay = -sy[u]
+        ax = ax if ax > np.float32(-(u + PAD)) else np.float32(-(u + PAD))
+        ax = ax if ax < np.float32(width - u) else np.float32(width - u)
+        ay = ay if ay > lo_y else lo_y
+        ay = ay if ay < hi_y else hi_y
+        fx = np.floor(ax)
+        fy = np.floor(ay)
+        tx[u] = ax - fx
+        ty[u] = ay - fy
+        index[u] = row32 + np.int32(2 * u) + np.int32(fy) * wp2 + np.int32(2) * np.int32(fx)
+    for u in range(width):
+        b = np.uint32(index[u])
+        c = b + np.uint32(wp2)
+        x0 = pred[b] + tx[u] * (pred[b + 2] - pred[b])
+        x1 = pred[c] + tx[u] * (pred[c + 2] - pred[c])
+        y0 = pred[b + 1] + tx[u] * (pred[b + 3] - pred[b + 1])
+        y1 = pred[c + 1] + tx[u] * (pred[c + 3] - pred[c + 1])
+        ox[u] = x0 + ty[u] * (x1 - x0)
+        oy[u] = y0 + ty[u] * (y1 - y0)
+
+
+@_inline
+def _fixed_point_row(pred, width, height, v, iterations, sx, sy, index, tx, ty):
+    """s <- pred(x - s) for every pixel of row v, started from s = pred(x)."""
+    _predicted_row(pred, width, v, sx, sy)
     for _ in range(iterations):
-        for u in range(width):
-            ax = -sx[u]
-            ay = -sy[u]
-            ax = ax if ax > np.float32(-(u + PAD)) else np.float32(-(u + PAD))
-            ax = ax if ax < np.float32(width - u) else np.float32(width - u)
-            ay = ay if ay > lo_y else lo_y
-            ay = ay if ay < hi_y else hi_y
-            fx = np.floor(ax)
-            fy = np.floor(ay)
-            tx[u] = ax - fx
-            ty[u] = ay - fy
-            index[u] = row32 + np.int32(2 * u) + np.int32(fy) * wp2 + np.int32(2) * np.int32(fx)
-        for u in range(width):
-            b = np.uint32(index[u])
-            c = b + np.uint32(wp2)
-            x0 = pred[b] + tx[u] * (pred[b + 2] - pred[b])
-            x1 = pred[c] + tx[u] * (pred[c + 2] - pred[c])
-            y0 = pred[b + 1] + tx[u] * (pred[b + 3] - pred[b + 1])
-            y1 = pred[c + 1] + tx[u] * (pred[c + 3] - pred[c + 1])
-            sx[u] = x0 + ty[u] * (x1 - x0)
-            sy[u] = y0 + ty[u] * (y1 - y0)
+        _gather_row(pred, width, height, v, sx, sy, sx, sy, index, tx, ty)
+
+
+@_inline
+def _score(px, py, sx, sy, fx, fy, valid):
+    """|pred(x - s) - s|^2 (is s a solution of the backward warp?) + |pred(x - s) - u|^2 (does
+    the J found at x - s predict the observed flow u?; left out where u is not valid)."""
+    ax = px - sx
+    ay = py - sy
+    score = ax * ax + ay * ay
+    if valid:
+        bx = px - fx
+        by = py - fy
+        score += bx * bx + by * by
+    return score
+
+
+@_inline
+def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, work, index, tx, ty):
+    """The hybrid transport's source shift s for every pixel of row v: of three candidates,
+    the fixed-point shift (A), the observed flow u (B) and the predicted flow pred(x) (C, the
+    paper's eq. 10), the one of least ``_score``. Inside a limb A wins; where a limb's leading
+    edge covers background A converges on the background's 0 and B finds the limb; where its
+    trailing edge uncovers background A lands back on the limb (a ghost of its J) and C finds
+    the background; B is taken for a person's motion only where J predicts that motion.
+    Ties go to A, or to C where u is not valid (content uncovered behind a moving limb, where
+    the exact flow is invalid, is what lay behind it). ``work``: 10 rows of scratch."""
+    cx, cy, ax, ay, bx, by, gx, gy, best, valid = (
+        work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7], work[8], work[9]
+    )
+    row0 = v * width
+    for u in range(width):
+        fx = flow[2 * (row0 + u)]
+        fy = flow[2 * (row0 + u) + 1]
+        ok = abs(fx) <= max_flow and abs(fy) <= max_flow  # NaN fails too
+        valid[u] = np.float32(1.0) if ok else np.float32(0.0)
+        bx[u] = fx if ok else np.float32(0.0)
+        by[u] = fy if ok else np.float32(0.0)
+    _predicted_row(pred, width, v, cx, cy)  # C = pred(x)
+    _gather_row(pred, width, height, v, cx, cy, ax, ay, index, tx, ty)  # pred(x - C): A's first iterate
+    for u in range(width):
+        gx[u] = ax[u]
+        gy[u] = ay[u]
+    for _ in range(iterations - 1):
+        _gather_row(pred, width, height, v, ax, ay, ax, ay, index, tx, ty)
+    for u in range(width):
+        ok = valid[u] > np.float32(0.5)
+        score_c = _score(gx[u], gy[u], cx[u], cy[u], bx[u], by[u], ok)
+        best[u] = score_c
+    _gather_row(pred, width, height, v, ax, ay, gx, gy, index, tx, ty)  # pred(x - A)
+    for u in range(width):
+        ok = valid[u] > np.float32(0.5)
+        score_a = _score(gx[u], gy[u], ax[u], ay[u], bx[u], by[u], ok)
+        if score_a < best[u] or (ok and score_a <= best[u]):
+            best[u] = score_a
+            cx[u] = ax[u]
+            cy[u] = ay[u]
+    _gather_row(pred, width, height, v, bx, by, gx, gy, index, tx, ty)  # pred(x - B)
+    for u in range(width):
+        sx[u] = cx[u]
+        sy[u] = cy[u]
+        if valid[u] > np.float32(0.5):
+            score_b = _score(gx[u], gy[u], bx[u], by[u], bx[u], by[u], True)
+            if score_b < best[u]:
+                sx[u] = bx[u]
+                sy[u] = by[u]
 
 
 @_inline
@@ -250,6 +328,10 @@ def step(
     J_out,
     p_out,
     innovation,
+    evidence,
+    evidence_out,
+    evidence_ratio,
+    evidence_max,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
@@ -269,11 +351,17 @@ def step(
     sample_index = np.zeros(width, np.int32)
     sample_tx = np.zeros(width, np.float32)
     sample_ty = np.zeros(width, np.float32)
+    work = np.zeros((10, width), np.float32)
     for v in range(height):
         row0 = v * width
         if mode == FIXED_POINT:
             _fixed_point_row(
                 pred, width, height, v, iterations, shift_x, shift_y, sample_index, sample_tx, sample_ty
+            )
+        elif mode == HYBRID:
+            _hybrid_row(
+                pred, flow, width, height, v, iterations, max_flow, shift_x, shift_y, work,
+                sample_index, sample_tx, sample_ty,
             )
         elif mode == PREDICTED:
             for u in range(width):
@@ -293,6 +381,7 @@ def step(
                     J_out[m * i + k] = J[m * i + k]
                 for j in range(nj):
                     p_out[nj * i + j] = p[nj * i + j]
+                evidence_out[i] = evidence[i]
                 innovation[2 * i] = 0.0
                 innovation[2 * i + 1] = 0.0
                 continue
@@ -302,6 +391,7 @@ def step(
                     jt[k] = own[k]
                 for j in range(nj):
                     pt[j] = p[nj * i + j]
+                et = evidence[i]
             else:
                 # -- transport: J_{k|k-1} = interp(J_{k-1}, x - s)
                 x0 = corner_x[u]
@@ -328,11 +418,18 @@ def step(
                                 pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
                         else:
                             _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
-                else:  # at or beyond the border: J reads 0 and p reads p0 outside
+                    et = (
+                        w00 * evidence[b00]
+                        + w01 * evidence[b00 + 1]
+                        + w10 * evidence[b10]
+                        + w11 * evidence[b10 + 1]
+                    )
+                else:  # at or beyond the border: J reads 0, p reads p0, evidence 0 outside
                     for k in range(m):
                         jt[k] = 0.0
                     for j in range(nj):
                         pt[j] = 0.0
+                    et = np.float32(0.0)
                     for dy in range(2):
                         yi = y0 + dy
                         for dx in range(2):
@@ -344,6 +441,7 @@ def step(
                                     jt[k] += wt * J[m * b + k]
                                 for j in range(nj):
                                     pt[j] += wt * p[nj * b + j]
+                                et += wt * evidence[b]
                             else:
                                 for j in range(nj):
                                     pt[j] += wt * p0
@@ -363,6 +461,12 @@ def step(
             inv = one / denom
             innovation[2 * i] = e0
             innovation[2 * i + 1] = e1
+            # evidence: the motion J predicted, less 1 / ratio times the part it missed
+            mx = fx - e0
+            my = fy - e1
+            en = et + (mx * mx + my * my) - (e0 * e0 + e1 * e1) / evidence_ratio
+            en = en if en < evidence_max else evidence_max
+            evidence_out[i] = en if en > -evidence_max else -evidence_max
             for j in range(nj):
                 pj = pv[j] + q
                 gain = pj * dq[j] * inv

@@ -24,12 +24,13 @@ import numpy as np
 from dije_gym import _kernels
 from dije_gym.validation import check_count, check_number
 
-TRANSPORTS = ("fixed_point", "predicted", "observed", "none")
+TRANSPORTS = ("hybrid", "fixed_point", "predicted", "observed", "none")
 _MODES = {
     "none": _kernels.NONE,
     "observed": _kernels.OBSERVED,
     "predicted": _kernels.PREDICTED,
     "fixed_point": _kernels.FIXED_POINT,
+    "hybrid": _kernels.HYBRID,
 }
 MAX_PIXELS = 4096 * 4096
 # No joint turns 10 rad in a frame (300 rad/s at 30 fps): such a dq is a unit or sensor error.
@@ -76,13 +77,15 @@ class DenseJacobianEstimator:
         height: int,
         width: int,
         n_joints: int,
-        transport: str = "fixed_point",
+        transport: str = "hybrid",
         q: float = 100.0,
         r: float = 0.25,
         p0: float = 1e4,
         p_max: float = 1e5,
         transport_p: bool = True,
         fixed_point_iterations: int = 1,
+        evidence_ratio: float = 0.25,
+        evidence_max: float = 100.0,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -102,6 +105,8 @@ class DenseJacobianEstimator:
             raise ValueError(f"p_max ({p_max}) must be >= p0 ({p0})")
         self.transport_p = bool(transport_p)
         self.fixed_point_iterations = int(fixed_point_iterations)
+        self.evidence_ratio = check_number("evidence_ratio", evidence_ratio, "share of the motion energy")
+        self.evidence_max = check_number("evidence_max", evidence_max, "px^2")
         # A point cannot move further than the image diagonal in a frame and stay in view.
         self.max_flow = float(np.hypot(height, width))
         shape = (self.height, self.width)
@@ -113,6 +118,8 @@ class DenseJacobianEstimator:
         pad = 2 * _kernels.PAD
         self._pred = np.zeros((self.height + pad) * (self.width + pad) * 2, np.float32)
         self.innovation = np.zeros(shape + (2,), np.float32)
+        self.evidence = np.zeros(shape, np.float32)
+        self._evidence_next = np.empty_like(self.evidence)
         self.reset()
 
     def reset(self) -> None:
@@ -120,6 +127,7 @@ class DenseJacobianEstimator:
         self.J[...] = 0.0
         self.p[...] = self.p0
         self.innovation[...] = 0.0
+        self.evidence[...] = 0.0
         self.frames = 0
 
     def _check(self, flow: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +156,7 @@ class DenseJacobianEstimator:
         mode = _MODES[self.transport]
         dq_joints = tuple(np.float32(x) for x in dq)
         J = self.J.reshape(-1)
-        if mode == _kernels.FIXED_POINT:
+        if mode in (_kernels.FIXED_POINT, _kernels.HYBRID):
             _kernels.call(_kernels.padded_predicted_flow, self.n_joints, J, dq_joints, self.width, self._pred)
         _kernels.call(
             _kernels.step,
@@ -170,10 +178,15 @@ class DenseJacobianEstimator:
             self._J_next.reshape(-1),
             self._p_next.reshape(-1),
             self.innovation.reshape(-1),
+            self.evidence.reshape(-1),
+            self._evidence_next.reshape(-1),
+            np.float32(self.evidence_ratio),
+            np.float32(self.evidence_max),
         )
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
         self.p, self._p_next = self._p_next, self.p
+        self.evidence, self._evidence_next = self._evidence_next, self.evidence
         self.frames += 1
         return self.J
 

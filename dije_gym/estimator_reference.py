@@ -41,24 +41,46 @@ def bilinear(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) ->
     return out
 
 
-def sources(J: np.ndarray, flow: np.ndarray, dq: np.ndarray, transport: str, iterations: int):
+def _hybrid_choice(predicted, fixed, flow, valid, x, y):
+    def score(shift, use_flow):
+        at = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
+        value = np.sum((at - shift) ** 2, axis=-1)
+        return value + np.where(use_flow, np.sum((at - flow) ** 2, axis=-1), 0.0)
+
+    score_a, score_c = score(fixed, valid), score(predicted, valid)
+    take_c = (score_c < score_a) | (~valid & (score_c <= score_a))
+    shift = np.where(take_c[..., None], predicted, fixed)
+    best = np.where(take_c, score_c, score_a)
+    take_b = valid & (score(flow, True) < best)
+    return np.where(take_b[..., None], flow, shift)
+
+
+def sources(
+    J: np.ndarray, flow: np.ndarray, dq: np.ndarray, transport: str, iterations: int, valid: np.ndarray | None = None
+):
     """Where each pixel's content was a frame ago, (x, y) arrays, for each transport mode:
 
     - ``observed``: x - u (the paper's naive update, eq. 9)
     - ``predicted``: x - J_{k-1}(x) dq (the paper's update, eq. 10)
     - ``fixed_point``: s <- interp(J_{k-1} dq, x - s), started from the predicted flow
+    - ``hybrid``: of the fixed-point shift A, the observed flow B and the predicted flow C, the
+      one of least |P(x - s) - s|^2 + |P(x - s) - u|^2 (P = J_{k-1} dq; the second term only
+      where u is valid); ties go to A, or to C where u is not valid
     """
     height, width = J.shape[:2]
     y, x = np.mgrid[0:height, 0:width].astype(np.float64)
+    valid = np.ones((height, width), bool) if valid is None else valid
     predicted = J @ dq  # (H, W, 2) px
     if transport == "observed":
         shift = flow
     elif transport == "predicted":
         shift = predicted
-    elif transport == "fixed_point":
+    elif transport in ("fixed_point", "hybrid"):
         shift = predicted
         for _ in range(iterations):
             shift = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
+        if transport == "hybrid":
+            shift = _hybrid_choice(predicted, shift, flow, valid, x, y)
     else:
         raise ValueError(f"no source for transport {transport!r}")
     return x - shift[..., 0], y - shift[..., 1]
@@ -77,34 +99,48 @@ def reference_step(
     transport_p: bool,
     iterations: int = 1,
     max_flow: float = np.inf,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One estimator step; returns the new (J, p) and the innovation u - J_{k|k-1} dq (0 where
-    the flow is invalid), in float64."""
+    evidence: np.ndarray | None = None,
+    evidence_ratio: float = 0.25,
+    evidence_max: float = 100.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
+    the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
+    transported as p is (0 outside the image) and gains |J_{k|k-1} dq|^2 - |innovation|^2 /
+    evidence_ratio, clipped to +-evidence_max."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
     dq = np.asarray(dq, np.float64)
     finite = np.all(np.abs(flow) <= max_flow, axis=-1)  # False for NaN too
     flow_safe = np.where(finite[..., None], flow, 0.0)
+    evidence = np.zeros(J.shape[:2]) if evidence is None else evidence.astype(np.float64)
     if transport == "none":
-        J_pred, p_pred = J, p
+        J_pred, p_pred, e_pred = J, p, evidence
     else:
-        sx, sy = sources(J, flow_safe, dq, transport, iterations)
+        sx, sy = sources(J, flow_safe, dq, transport, iterations, finite)
         J_pred = bilinear(J, sx, sy, 0.0)
         p_pred = bilinear(p, sx, sy, p0) if transport_p else p
+        e_pred = bilinear(evidence, sx, sy, 0.0)
     p_pred = p_pred + q
     innovation = flow_safe - J_pred @ dq  # (H, W, 2)
     denom = p_pred @ (dq * dq) + r  # (H, W)
     gain = p_pred * dq / denom[..., None]  # (H, W, Nj)
     J_new = J_pred + innovation[..., :, None] * gain[..., None, :]
     p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
+    explained = np.sum((flow_safe - innovation) ** 2, axis=-1)
+    e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio
+    e_new = np.clip(e_new, -evidence_max, evidence_max)
     J_new = np.where(finite[..., None, None], J_new, J)
     p_new = np.where(finite[..., None], p_new, p)
-    return J_new, p_new, np.where(finite[..., None], innovation, 0.0)
+    e_new = np.where(finite, e_new, evidence)
+    return J_new, p_new, np.where(finite[..., None], innovation, 0.0), e_new
 
 
-def reference_step_for(est, J: np.ndarray, p: np.ndarray, flow: np.ndarray, dq: np.ndarray):
-    """``reference_step`` from (J, p) with the parameters of ``est``, a DenseJacobianEstimator."""
+def reference_step_for(
+    est, J: np.ndarray, p: np.ndarray, flow: np.ndarray, dq: np.ndarray, evidence: np.ndarray | None = None
+):
+    """``reference_step`` from (J, p, evidence) with the parameters of ``est``, a
+    DenseJacobianEstimator."""
     return reference_step(
         J,
         p,
@@ -118,4 +154,7 @@ def reference_step_for(est, J: np.ndarray, p: np.ndarray, flow: np.ndarray, dq: 
         est.transport_p,
         est.fixed_point_iterations,
         est.max_flow,
+        evidence,
+        est.evidence_ratio,
+        est.evidence_max,
     )

@@ -26,6 +26,8 @@ import numpy as np
 from dije_gym import _kernels
 from dije_gym.validation import check_count, check_number
 
+EVALUATIONS = ("evidence", "consistency")
+
 
 def kmeans(
     data: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 10, init: np.ndarray | None = None
@@ -88,6 +90,11 @@ class SelfRecognizer:
         sample: pixels sampled for k-means each run (all pixels when larger than the image).
         seed: seed of the k-means generator (the wrapper passes one drawn from the env's).
         background: run Algorithm 1 in a background thread, as the paper did.
+        evaluation: how a cluster is judged self: ``"evidence"`` (default) where more than
+            ``evidence_share`` of its pixels have positive ``DenseJacobianEstimator.evidence``
+            (their J predicted motion that the flow confirmed); ``"consistency"`` the paper's
+            Consistency / Eval rule with ``e_thresh``.
+        evidence_share: share of a cluster's pixels with positive evidence that makes it self.
     """
 
     def __init__(
@@ -98,6 +105,8 @@ class SelfRecognizer:
         sample: int = 20000,
         seed: int | None = None,
         background: bool = False,
+        evaluation: str = "evidence",
+        evidence_share: float = 0.5,
     ) -> None:
         if check_count("n_clusters", n_clusters, "clusters") < 2:
             raise ValueError(f"n_clusters must be >= 2, got {n_clusters!r}")
@@ -109,6 +118,12 @@ class SelfRecognizer:
         self.n_clusters, self.e_thresh = int(n_clusters), float(e_thresh)
         self.kmeans_every, self.sample = int(kmeans_every), int(sample)
         self.background = bool(background)
+        if evaluation not in EVALUATIONS:
+            raise ValueError(f"unknown evaluation {evaluation!r}; valid: {', '.join(EVALUATIONS)}")
+        self.evaluation = evaluation
+        if not 0 <= check_number("evidence_share", evidence_share, "share", allow_low=True) < 1:
+            raise ValueError(f"evidence_share must be in [0, 1), got {evidence_share!r}")
+        self.evidence_share = float(evidence_share)
         self._seed = seed
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -126,22 +141,38 @@ class SelfRecognizer:
         self.frames = 0
 
     # -- Algorithm 1 -----------------------------------------------------------------------
-    def cluster(self, J: np.ndarray) -> None:
-        """Algorithm 1 on a dense Jacobian (H, W, 2, Nj): new centres and self clusters."""
+    def cluster(self, J: np.ndarray, evidence: np.ndarray | None = None) -> None:
+        """Algorithm 1 on a dense Jacobian (H, W, 2, Nj): new centres and self clusters;
+        ``evidence`` (H, W) is needed by ``evaluation="evidence"``."""
         data = J.reshape(-1, J.shape[-2] * J.shape[-1]).astype(np.float32, copy=False)
+        if self.evaluation == "evidence":
+            if evidence is None or evidence.shape != J.shape[:2]:
+                raise ValueError(f"evaluation='evidence' needs the estimator's evidence of shape {J.shape[:2]}")
+            confirmed = evidence.reshape(-1) > 0
+        picked = None
         if len(data) > self.sample:
-            data = data[self.rng.choice(len(data), self.sample, replace=False)]
+            picked = self.rng.choice(len(data), self.sample, replace=False)
+            data = data[picked]
         centres = kmeans(data, self.n_clusters, self.rng)
         with self._lock:
             previous, evaluations = self.centres, self.evaluations
-        if previous is None:
-            new_evals = np.full(self.n_clusters, 1.0 / self.n_clusters)
+        if self.evaluation == "evidence":
+            members = nearest(data, centres)
+            confirmed = confirmed if picked is None else confirmed[picked]
+            counts = np.bincount(members, minlength=self.n_clusters)
+            hits = np.bincount(members, weights=confirmed, minlength=self.n_clusters)
+            new_evals = np.where(counts > 0, hits / np.maximum(counts, 1), 0.0)
+            self_clusters = new_evals > self.evidence_share
         else:
-            new_evals = update_evaluations(centres, previous, evaluations)
+            if previous is None:
+                new_evals = np.full(self.n_clusters, 1.0 / self.n_clusters)
+            else:
+                new_evals = update_evaluations(centres, previous, evaluations)
+            self_clusters = new_evals > self.e_thresh
         with self._lock:
             self.centres = centres
             self.evaluations = new_evals
-            self.self_clusters = new_evals > self.e_thresh
+            self.self_clusters = self_clusters
 
     def snapshot(self) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
         """(centres, evaluations, self_clusters) of one clustering, even while a background
@@ -159,15 +190,16 @@ class SelfRecognizer:
         data = J.reshape(height * width, -1)
         return self_clusters[nearest(data, centres)].reshape(height, width).astype(np.uint8)
 
-    def update(self, J: np.ndarray) -> np.ndarray:
+    def update(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray:
         """Run Algorithm 1 when due (every ``kmeans_every`` frames), then Algorithm 2."""
         if self.frames % self.kmeans_every == 0:
             if self.background:
                 if self._thread is None or not self._thread.is_alive():
-                    self._thread = threading.Thread(target=self.cluster, args=(J.copy(),), daemon=True)
+                    args = (J.copy(), None if evidence is None else evidence.copy())
+                    self._thread = threading.Thread(target=self.cluster, args=args, daemon=True)
                     self._thread.start()
             else:
-                self.cluster(J)
+                self.cluster(J, evidence)
         self.frames += 1
         return self.assign(J)
 

@@ -76,7 +76,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self,
         env: gym.Env,
         flow: str = "dis",
-        transport: str = "fixed_point",
+        transport: str = "hybrid",
         estimator_kwargs: dict[str, Any] | None = None,
         recognizer_kwargs: dict[str, Any] | None = None,
         tracker_kwargs: dict[str, Any] | None = None,
@@ -192,7 +192,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         redefined = not np.array_equal(obs["self_point"], self._self_point)
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
         self.estimator.step(flow, dq)
-        self._labels = self.recognizer.update(self.estimator.J)
+        self._labels = self.recognizer.update(self.estimator.J, self.estimator.evidence)
         if self.gate is not None:
             self._labels = self.gate.update(self._labels, flow, self.estimator.innovation)
         if redefined:  # the user clicked a new self point: start there

@@ -17,15 +17,28 @@ def smooth_field(rng, shape, scale):
     return scale * cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC).reshape(shape)
 
 
-def assert_matches_reference(est, J0, p0, flow, dq):
+def _close(actual, desired, atol, ties):
+    if not ties:
+        np.testing.assert_allclose(actual, desired, rtol=0, atol=atol)
+        return
+    # The hybrid transport picks one of three sources by a score: where two score alike,
+    # float32 and float64 may pick differently (an honest tie); all but those must agree.
+    off = np.abs(actual - desired) > atol
+    assert off.reshape(off.shape[0], off.shape[1], -1).any(axis=-1).mean() < 1e-3
+
+
+def assert_matches_reference(est, J0, p0, flow, dq, ties=False):
+    e0 = np.random.default_rng(1).uniform(-est.evidence_max, est.evidence_max, J0.shape[:2]).astype(np.float32)
     est.J[...] = J0
     est.p[...] = p0
+    est.evidence[...] = e0
     est.step(flow, dq)
-    J_ref, p_ref, innovation_ref = reference_step_for(est, J0, p0, flow, dq)
-    np.testing.assert_allclose(est.J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())
-    np.testing.assert_allclose(est.p, p_ref, rtol=0, atol=1e-5 * np.abs(p_ref).max())
+    J_ref, p_ref, innovation_ref, evidence_ref = reference_step_for(est, J0, p0, flow, dq, e0)
+    _close(est.evidence, evidence_ref, 1e-4 * est.evidence_max, ties)
+    _close(est.J, J_ref, 1e-5 * np.abs(J_ref).max(), ties)
+    _close(est.p, p_ref, 1e-5 * np.abs(p_ref).max(), ties)
     scale = max(np.abs(innovation_ref).max(), np.abs(np.nan_to_num(flow, posinf=0, neginf=0)).max(), 1e-6)
-    np.testing.assert_allclose(est.innovation, innovation_ref, rtol=0, atol=1e-5 * scale)
+    _close(est.innovation, innovation_ref, 1e-5 * scale, ties)
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -39,7 +52,7 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
     # Flow of a few px that varies by < 1 px/px: where the fixed-point iteration contracts (in
     # a non-contracting one rounding differences grow, and neither result is the warp).
-    dq = rng.normal(0, 0.004 if transport == "fixed_point" else 0.02, nj).astype(np.float32)
+    dq = rng.normal(0, 0.004 if transport in ("fixed_point", "hybrid") else 0.02, nj).astype(np.float32)
     flow = (J0 @ dq + rng.normal(0, 0.5, (height, width, 2))).astype(np.float32)
     flow[3, 4] = np.nan  # skipped
     flow[10, 10, 1] = 1e6  # longer than the diagonal: skipped
@@ -61,7 +74,7 @@ def test_fixed_point_iterations_match_the_reference(iterations):
 
 
 @pytest.mark.parametrize("nj", [1, 7, 14])
-@pytest.mark.parametrize("transport", ["predicted", "fixed_point"])
+@pytest.mark.parametrize("transport", ["predicted", "fixed_point", "hybrid"])
 def test_fast_step_matches_the_reference_for_any_joint_count(transport, nj):
     """The kernel is compiled per joint count and gathers runs of four values: whole runs, a
     remainder, and both (J has 2 Nj values a pixel, p Nj)."""
@@ -86,7 +99,7 @@ def test_fast_step_matches_the_reference_on_recorded_env_frames(make_reach, tran
         J0, p0 = est.J.copy(), est.p.copy()
         est.step(flow, obs["joint_delta"])
     assert np.abs(J0).max() > 10  # it learned something: a meaningful comparison
-    assert_matches_reference(est, J0, p0, flow, frames[-1]["joint_delta"])
+    assert_matches_reference(est, J0, p0, flow, frames[-1]["joint_delta"], ties=transport == "hybrid")
 
 
 def test_update_is_the_papers_kalman_filter_at_one_pixel():

@@ -1,0 +1,197 @@
+"""Motion families of the arm: the motions the estimator is measured under (``bench estimator
+--motion``).
+
+Every family is a policy with ``reset()`` / ``act(obs)``, seeded by its own generator and built
+by ``make_motion(name, env, seed, **params)``:
+
+| family | motion | parameters |
+|---|---|---|
+| `babble` | random joint targets re-drawn every `period` frames in a `spread` rad box around the start, approached at `speed` of `max_dq` (the servo's exploration) | period 15, spread 0.15, speed 0.3 |
+| `fast` | the same at full speed in a 0.4 rad box | period 15, spread 0.4, speed 1.0 |
+| `sines` | each active joint the start angle plus a sum of `n_sines` sines of random frequency (periods in `period` s) and phase, total amplitude `amplitude` rad, speed-capped at `speed` | amplitude 0.15, period (1, 4) s, n_sines 3, speed 1.0 |
+| `ou` | an Ornstein-Uhlenbeck random walk in joint velocity (correlation time `tau` s, stationary speed `sigma` rad/s), reflected at `spread` rad from the start | tau 0.5, sigma 0.15, spread 0.2 |
+| `servo` | the DIJE servo itself on a ``DIJEWrapper`` of the env, a new target every `retarget_every` frames (set on the env) | the servo's own arguments |
+
+A user's own motion is any callable ``factory(env, seed) -> policy`` passed where a family name
+goes (``bench estimator --motion package.module:factory`` on the command line).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dije_gym.baselines.babble import MotorBabbling
+from dije_gym.validation import check_count, check_number
+
+
+def _start_and_limits(env: gym.Env, obs: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    u = env.unwrapped
+    q = np.asarray(obs["joint_pos"], np.float64)
+    low, high = u.physics.joint_range(u.active_joints).T
+    return q.copy(), low, high
+
+
+def _action(env: gym.Env, target: np.ndarray, q: np.ndarray, speed: float) -> np.ndarray:
+    """The action that moves the joints from ``q`` towards ``target`` at most ``speed`` max_dq."""
+    max_dq = float(env.unwrapped.max_dq)
+    return np.clip((target - q) / max_dq, -speed, speed).astype(env.action_space.dtype)
+
+
+class SineMotion:
+    """Each active joint the start angle plus a sum of sines of random frequency and phase.
+
+    Args:
+        env: the (possibly wrapped) task.
+        seed: seed of the motion's generator.
+        amplitude: the sum of a joint's sine amplitudes, rad (each is a random share of it).
+        period: (shortest, longest) period of a sine, s.
+        n_sines: sines per joint.
+        speed: the largest action, as a fraction of ``max_dq`` per frame.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        seed: int | None = None,
+        amplitude: float = 0.15,
+        period: tuple[float, float] = (1.0, 4.0),
+        n_sines: int = 3,
+        speed: float = 1.0,
+    ) -> None:
+        self.env, self._seed = env, seed
+        self.amplitude = check_number("amplitude", amplitude, "rad")
+        self.period = (check_number("period[0]", period[0], "s"), check_number("period[1]", period[1], "s"))
+        if self.period[0] > self.period[1]:
+            raise ValueError(f"period must be (shortest, longest), got {period!r}")
+        self.n_sines = check_count("n_sines", n_sines, "sines")
+        self.speed = check_number("speed", speed, "fraction of max_dq")
+        self.dt = 1.0 / float(env.unwrapped.metadata["render_fps"])
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self._seed)
+        self._start: np.ndarray | None = None
+        self._frame = 0
+
+    def act(self, obs: dict) -> np.ndarray:
+        q = np.asarray(obs["joint_pos"], np.float64)
+        if self._start is None:
+            self._start, low, high = _start_and_limits(self.env, obs)
+            shape = (len(q), self.n_sines)
+            share = self.rng.dirichlet(np.ones(self.n_sines), size=len(q))
+            self._amp = self.amplitude * share
+            self._freq = 1.0 / self.rng.uniform(self.period[0], self.period[1], shape)
+            self._phase = self.rng.uniform(0, 2 * np.pi, shape)
+            # Start where the sines are: an offset so that the motion begins at the start angle.
+            self._offset = -np.sum(self._amp * np.sin(self._phase), axis=1)
+            self._low, self._high = low, high
+        self._frame += 1
+        t = self._frame * self.dt
+        wave = np.sum(self._amp * np.sin(2 * np.pi * self._freq * t + self._phase), axis=1)
+        target = np.clip(self._start + self._offset + wave, self._low, self._high)
+        return _action(self.env, target, q, self.speed)
+
+
+class OUMotion:
+    """An Ornstein-Uhlenbeck random walk in joint velocity, reflected at a box around the start.
+
+    dv = -v / tau dt + sigma sqrt(2 / tau) dW per joint (stationary speed std ``sigma``).
+
+    Args:
+        env: the (possibly wrapped) task.
+        seed: seed of the motion's generator.
+        tau: velocity correlation time, s.
+        sigma: stationary standard deviation of the joint speed, rad/s.
+        spread: half-width of the box around the start angles, rad.
+    """
+
+    def __init__(
+        self, env: gym.Env, seed: int | None = None, tau: float = 0.5, sigma: float = 0.15, spread: float = 0.2
+    ) -> None:
+        self.env, self._seed = env, seed
+        self.tau = check_number("tau", tau, "s")
+        self.sigma = check_number("sigma", sigma, "rad/s")
+        self.spread = check_number("spread", spread, "rad")
+        self.dt = 1.0 / float(env.unwrapped.metadata["render_fps"])
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self._seed)
+        self._start: np.ndarray | None = None
+
+    def act(self, obs: dict) -> np.ndarray:
+        q = np.asarray(obs["joint_pos"], np.float64)
+        if self._start is None:
+            self._start, low, high = _start_and_limits(self.env, obs)
+            self._low = np.maximum(self._start - self.spread, low)
+            self._high = np.minimum(self._start + self.spread, high)
+            self._target = self._start.copy()
+            self._velocity = np.zeros_like(q)
+        decay = np.exp(-self.dt / self.tau)
+        noise = self.rng.standard_normal(q.shape)
+        self._velocity = decay * self._velocity + self.sigma * np.sqrt(1 - decay**2) * noise
+        target = self._target + self._velocity * self.dt
+        # Reflect at the box: the velocity turns back, the target mirrors into the box.
+        over, under = target > self._high, target < self._low
+        target = np.where(over, 2 * self._high - target, np.where(under, 2 * self._low - target, target))
+        self._velocity = np.where(over | under, -self._velocity, self._velocity)
+        self._target = target
+        return _action(self.env, target, q, 1.0)
+
+
+def _servo(env: gym.Env, seed: int | None = None, **kwargs: Any):
+    from dije_gym.baselines.servo import DIJEServo
+
+    return DIJEServo(env, seed=seed, **kwargs)
+
+
+def _babble(env: gym.Env, seed: int | None = None, **kwargs: Any) -> MotorBabbling:
+    return MotorBabbling(env, seed=seed, **{"period": 15, "spread": 0.15, "speed": 0.3, **kwargs})
+
+
+def _fast(env: gym.Env, seed: int | None = None, **kwargs: Any) -> MotorBabbling:
+    return MotorBabbling(env, seed=seed, **{"period": 15, "spread": 0.4, "speed": 1.0, **kwargs})
+
+
+MOTIONS: dict[str, Callable[..., Any]] = {
+    "babble": _babble,
+    "sines": SineMotion,
+    "ou": OUMotion,
+    "servo": _servo,
+    "fast": _fast,
+}
+# Families that act through ``DIJEWrapper``'s observations (the env must be wrapped).
+WRAPPED_MOTIONS = ("servo",)
+
+
+def resolve_motion(name: str | Callable[..., Any]) -> Callable[..., Any]:
+    """A family name, ``"package.module:factory"``, or a callable ``factory(env, seed, **params)``."""
+    if callable(name):
+        return name
+    if name in MOTIONS:
+        return MOTIONS[name]
+    if isinstance(name, str) and ":" in name:
+        module, _, attr = name.partition(":")
+        try:
+            factory = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"cannot load the motion {name!r}: {err}") from None
+        if not callable(factory):
+            raise ValueError(f"the motion {name!r} is not callable")
+        return factory
+    raise ValueError(f"unknown motion {name!r}; valid: {', '.join(MOTIONS)} or 'package.module:factory'")
+
+
+def make_motion(name: str | Callable[..., Any], env: gym.Env, seed: int | None = None, **params: Any):
+    """The motion policy ``name`` (see ``resolve_motion``) on ``env``, seeded; bad parameter
+    names raise ValueError."""
+    factory = resolve_motion(name)
+    try:
+        return factory(env, seed=seed, **params)
+    except TypeError as err:
+        raise ValueError(f"bad parameters {params} for the motion {name!r}: {err}") from None
