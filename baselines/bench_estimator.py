@@ -1,125 +1,158 @@
-"""``dije-gym bench estimator``: DIJE measured against the exact ground truth on Reach.
+"""``dije-gym bench estimator``: DIJE measured against the exact ground truth on Reach, under
+many motions of the arm.
 
-The robot babbles (``MotorBabbling``, seeded; by default as gently as the servo explores) for
-``seconds``; every frame each flow backend
-computes the flow once and feeds one estimator per transport mode (all see the same motion),
-and each estimator feeds its own ``SelfRecognizer``. Every ``every`` frames, against the
-ground truth:
+Each job is one episode of one motion family (``dije_gym.baselines.motions``: babbling, sines,
+an Ornstein-Uhlenbeck walk, the DIJE servo's own reaching, full-speed babbling, or a user's
+policy), one distractor and one seed: ``seconds`` of motion, then ``still_seconds`` with the
+arm holding still. Every frame each flow backend computes the flow once and feeds one
+estimator + self-recognizer per configuration (``CONFIGS``: all see the same frames). Every
+``every`` frames, against the ground truth:
 
-- J error: median over moving robot pixels (robot pixels the active joints move) of
+- J error: median over the moving-robot mask (robot pixels with |J_gt|_F > 1 px/rad) of
   |J_est - J_gt|_F / |J_gt|_F;
-- self IoU: the self label against the moving-robot mask;
-- leak-out: the fraction of the person's pixels labelled self;
-- the same two for the label after ``MotionGate`` (the wrapper's default ``self_label``);
-- the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend;
-- whether the person's image touches the moving arm (the overlap frames).
+- self IoU: the configuration's self label against the moving-robot mask;
+- person labelled self: the share of the person's pixels labelled self;
+- the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend.
 
-Jobs (seed x distractor) run in parallel processes. Writes a Markdown table (mean +- std over
-seeds of each metric averaged over the last 5 s), a J-error-vs-time plot and, for one run, the paper's process
-figure as PNG + MP4 (flow and each J column in HSV, the cluster map, the self label).
+The summary averages each metric over the frames from ``measure_from`` s to the end of the
+motion, per seed, then gives the mean and the worst seed; the stillness columns compare the
+IoU over the last second of motion with the IoU over the last second of stillness.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from dije_gym.baselines.episodes import run_jobs
 
-TRANSPORT_ORDER = ("observed", "predicted", "fixed_point", "none")
-# The babbling of the servo's exploration (``ImageJacobianServo``): at full speed in a 0.4 rad
-# box a limb moves ~15 px a frame, which outruns both the flow and the transport (README).
-BABBLE_SPEED, BABBLE_SPREAD = 0.3, 0.15
-FLOW_ORDER = ("farneback", "dis_medium", "gt")
-METRICS = ("j_error", "iou", "leak", "iou_gated", "leak_gated")
+# Named configurations: transport, estimator and recognizer arguments, and the motion gate.
+CONFIGS: dict[str, dict[str, Any]] = {
+    # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
+    "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
+    # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
+    "fixed_point": {
+        "transport": "fixed_point",
+        "estimator": {},
+        "recognizer": {"evaluation": "consistency"},
+        "gate": True,
+    },
+    # ablations: each of the two changes alone
+    "hybrid_consistency": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {"evaluation": "consistency"},
+        "gate": True,
+    },
+    "fixed_point_evidence": {"transport": "fixed_point", "estimator": {}, "recognizer": {}, "gate": True},
+    # the paper: eq. (10), the feasibility prototype's slow filter, Algorithms 1 and 2 alone
+    "paper": {
+        "transport": "predicted",
+        "estimator": {"q": 10.0, "r": 1.0},
+        "recognizer": {"evaluation": "consistency"},
+        "gate": False,
+    },
+    # the paper's naive eq. (9), which it shows leaking onto moving background
+    "paper_observed": {
+        "transport": "observed",
+        "estimator": {"q": 10.0, "r": 1.0},
+        "recognizer": {"evaluation": "consistency"},
+        "gate": False,
+    },
+}
+DEFAULT_CONFIGS = ("dije", "fixed_point", "paper")
+FLOW_ORDER = ("dis_medium", "gt")
+METRICS = ("j_error", "iou", "leak")
+# The servo family reaches for a new target every 3 s.
+SERVO_RETARGET = 90
 
 
 def run_episode(
     seed: int,
     distractor: str,
+    motion: str | Callable[..., Any] = "babble",
     seconds: float = 20.0,
+    still_seconds: float = 2.0,
     flows: tuple[str, ...] = FLOW_ORDER,
-    transports: tuple[str, ...] = TRANSPORT_ORDER,
-    every: int = 30,
+    configs: tuple[str, ...] = DEFAULT_CONFIGS,
+    every: int = 15,
     estimator_kwargs: dict | None = None,
-    record: Path | None = None,
-    babble_speed: float = BABBLE_SPEED,
-    babble_spread: float = BABBLE_SPREAD,
+    motion_kwargs: dict | None = None,
     gate_kwargs: dict | None = None,
+    record: Path | None = None,
 ) -> dict:
-    """One babbling episode; returns time series per (flow, transport) and per flow."""
+    """One episode; returns time series per ``flow/config`` and the baseline's per flow.
+    ``estimator_kwargs`` and ``gate_kwargs`` override every configuration's."""
     import cv2
     import gymnasium as gym
 
-    import dije_gym  # noqa: F401
+    import dije_gym
     from dije_gym import LABEL_DISTRACTOR, LABEL_ROBOT
-    from dije_gym.baselines import MotorBabbling
+    from dije_gym.baselines.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
     from dije_gym.flow import make_flow
     from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
 
+    unknown = [c for c in configs if c not in CONFIGS]
+    if unknown:
+        raise ValueError(f"unknown configurations {unknown}; valid: {', '.join(CONFIGS)}")
     cv2.setNumThreads(1)
-    env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None)
+    env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None, retarget_every=SERVO_RETARGET)
+    if motion in WRAPPED_MOTIONS:
+        env = dije_gym.DIJEWrapper(env)
     u = env.unwrapped
     obs, _ = env.reset(seed=seed)
-    policy = MotorBabbling(env, seed=seed, speed=babble_speed, spread=babble_spread)
+    policy = make_motion(motion, env, seed, **(motion_kwargs or {}))
+    policy.reset()
     backends = {name: make_flow(name, u.ground_truth) for name in flows}
     nj = len(u.active_joints)
-    kwargs = estimator_kwargs or {}
-    configs = [(f, t) for f in flows for t in transports]
-    estimators = {c: DenseJacobianEstimator(u.height, u.width, nj, transport=c[1], **kwargs) for c in configs}
-    recognizers = {c: SelfRecognizer(seed=seed) for c in configs}
-    gates = {c: MotionGate(**(gate_kwargs or {})) for c in configs}
-    series: dict = {f"{f}/{t}": {m: [] for m in ("frame", *METRICS)} for f, t in configs}
+    keys = [(f, c) for f in flows for c in configs]
+    estimators, recognizers, gates = {}, {}, {}
+    for key in keys:
+        config = CONFIGS[key[1]]
+        kwargs = {**config["estimator"], **(estimator_kwargs or {})}
+        estimators[key] = DenseJacobianEstimator(u.height, u.width, nj, transport=config["transport"], **kwargs)
+        recognizers[key] = SelfRecognizer(seed=seed, **config["recognizer"])
+        gates[key] = MotionGate(**(gate_kwargs or {})) if config["gate"] else None
+    series: dict = {f"{f}/{c}": {m: [] for m in ("frame", *METRICS)} for f, c in keys}
     baseline: dict = {f: {"frame": [], "iou": []} for f in flows}
-    overlap_frames: list[int] = []
-    frames = int(round(seconds * u.metadata["render_fps"]))
-    kernel = np.ones((7, 7), np.uint8)
+    fps = u.metadata["render_fps"]
+    moving_frames = int(round(seconds * fps))
+    frames = moving_frames + int(round(still_seconds * fps))
+    still = np.zeros(env.action_space.shape, env.action_space.dtype)
     writer = None
     previous = obs["image"]
     for k in range(1, frames + 1):
-        obs, *_ = env.step(policy.act(obs))
-        gt = u.ground_truth()
-        moving = (gt.labels == LABEL_ROBOT) & (np.linalg.norm(gt.jacobian, axis=(-2, -1)) > 1.0)
-        person = gt.labels == LABEL_DISTRACTOR
-        measure = k % every == 0 or k == frames
+        obs, *_ = env.step(policy.act(obs) if k <= moving_frames else still)
+        measure = k % every == 0 or k in (moving_frames, frames)
         if measure:
-            near_arm = cv2.dilate(moving.astype(np.uint8), kernel).astype(bool)
-            if (near_arm & person).any():
-                overlap_frames.append(k)
+            gt = u.ground_truth()
+            moving = (gt.labels == LABEL_ROBOT) & (np.linalg.norm(gt.jacobian, axis=(-2, -1)) > 1.0)
+            person = gt.labels == LABEL_DISTRACTOR
         for name, backend in backends.items():
             flow = backend(previous, obs["image"])
             if measure:
-                mm = motion_magnitude_label(flow).astype(bool)
                 baseline[name]["frame"].append(k)
-                baseline[name]["iou"].append(_iou(mm, moving))
-            for transport in transports:
-                c = (name, transport)
-                J = estimators[c].step(flow, obs["joint_delta"])
-                raw = recognizers[c].update(J)
-                gated = gates[c].update(raw, flow, estimators[c].innovation).astype(bool)
-                label = raw.astype(bool)
+                baseline[name]["iou"].append(_iou(motion_magnitude_label(flow).astype(bool), moving))
+            for config in configs:
+                key = (name, config)
+                est = estimators[key]
+                J = est.step(flow, obs["joint_delta"])
+                label = recognizers[key].update(J, est.evidence)
+                if gates[key] is not None:
+                    label = gates[key].update(label, flow, est.innovation)
+                label = label.astype(bool)
                 if measure:
-                    s = series[f"{name}/{transport}"]
+                    s = series[f"{name}/{config}"]
                     s["frame"].append(k)
                     s["j_error"].append(_j_error(J, gt.jacobian, moving))
-                    for suffix, lab in (("", label), ("_gated", gated)):
-                        s["iou" + suffix].append(_iou(lab, moving))
-                        s["leak" + suffix].append(float((lab & person).sum() / max(person.sum(), 1)))
-                if record is not None and c == (flows[0], transports[0]):
-                    from dije_gym.baselines.process_figure import process_frame
-
-                    frame = process_frame(obs["image"], flow, J, recognizers[c], gated)
-                    if writer is None:
-                        import imageio.v2 as imageio
-
-                        writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
-                    writer.append_data(frame)
-                    if k == frames:
-                        import imageio.v2 as imageio
-
-                        imageio.imwrite(record.with_suffix(".png"), frame)
+                    s["iou"].append(_iou(label, moving))
+                    s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
+                if record is not None and key == keys[0]:
+                    writer = _record_frame(record, writer, obs["image"], flow, J, recognizers[key], label, k, frames)
         previous = obs["image"]
     if writer is not None:
         writer.close()
@@ -127,10 +160,26 @@ def run_episode(
     return {
         "seed": seed,
         "distractor": distractor,
+        "motion": motion if isinstance(motion, str) else getattr(motion, "__name__", "custom"),
+        "moving_frames": moving_frames,
+        "fps": fps,
         "series": series,
         "baseline": baseline,
-        "overlap_frames": overlap_frames,
     }
+
+
+def _record_frame(record: Path, writer, image, flow, J, recognizer, label, k: int, frames: int):
+    import imageio.v2 as imageio
+
+    from dije_gym.baselines.process_figure import process_frame
+
+    frame = process_frame(image, flow, J, recognizer, label)
+    if writer is None:
+        writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
+    writer.append_data(frame)
+    if k == frames:
+        imageio.imwrite(record.with_suffix(".png"), frame)
+    return writer
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -146,32 +195,35 @@ def _j_error(J: np.ndarray, J_gt: np.ndarray, mask: np.ndarray) -> float:
 
 
 def bench_estimator(
-    seeds: int = 5,
-    distractors: tuple[str, ...] = ("none", "walk", "chair"),
+    seeds: int = 10,
+    distractors: tuple[str, ...] = ("walk", "chair"),
+    motions: tuple[str, ...] = ("babble", "sines", "ou", "servo", "fast"),
     seconds: float = 20.0,
+    still_seconds: float = 2.0,
     out_dir: str | Path = "outputs/bench_estimator",
     workers: int = 2,
     flows: tuple[str, ...] = FLOW_ORDER,
-    transports: tuple[str, ...] = TRANSPORT_ORDER,
+    configs: tuple[str, ...] = DEFAULT_CONFIGS,
     estimator_kwargs: dict | None = None,
-    babble_speed: float = BABBLE_SPEED,
-    babble_spread: float = BABBLE_SPREAD,
     gate_kwargs: dict | None = None,
+    first_seed: int = 0,
 ) -> list[dict]:
+    """Every motion x distractor x seed (seeds ``first_seed`` ..) as parallel jobs."""
     jobs = [
         {
             "seed": s,
             "distractor": d,
+            "motion": m,
             "seconds": seconds,
+            "still_seconds": still_seconds,
             "flows": flows,
-            "transports": transports,
+            "configs": configs,
             "estimator_kwargs": estimator_kwargs,
-            "babble_speed": babble_speed,
-            "babble_spread": babble_spread,
             "gate_kwargs": gate_kwargs,
         }
+        for m in motions
         for d in distractors
-        for s in range(seeds)
+        for s in range(first_seed, first_seed + seeds)
     ]
     return run_jobs(run_episode, jobs, workers, out_dir, "bench estimator")
 
@@ -180,124 +232,113 @@ def record_process_figure(
     out_dir: str | Path,
     distractor: str = "chair",
     seed: int = 0,
+    motion: str = "babble",
     flow: str = "dis_medium",
-    transport: str = "fixed_point",
+    config: str = "dije",
     seconds: float = 20.0,
-    estimator_kwargs: dict | None = None,
-    babble_speed: float = BABBLE_SPEED,
-    babble_spread: float = BABBLE_SPREAD,
 ) -> Path:
     """One episode of one configuration, written as the paper's process figure (PNG + MP4)."""
-    path = Path(out_dir) / f"process_{distractor}_{flow}_{transport}"
-    run_episode(
-        seed,
-        distractor,
-        seconds,
-        (flow,),
-        (transport,),
-        estimator_kwargs=estimator_kwargs,
-        record=path,
-        babble_speed=babble_speed,
-        babble_spread=babble_spread,
-    )
+    path = Path(out_dir) / f"process_{motion}_{distractor}_{flow}_{config}"
+    run_episode(seed, distractor, motion, seconds, 0.0, (flow,), (config,), record=path)
     return path
 
 
-def plot_j_error(results: list[dict], path: str | Path) -> None:
-    """Median J error vs time, mean over seeds, one panel per distractor."""
+def _families(results: list[dict]) -> list[str]:
+    return list(dict.fromkeys(r["motion"] for r in results))
+
+
+def plot_over_time(results: list[dict], path: str | Path) -> None:
+    """J error and self IoU over time, mean over seeds and distractors, one column per motion."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    distractors = sorted({r["distractor"] for r in results}, key=["none", "walk", "chair", "wave"].index)
-    fig, axes = plt.subplots(
-        1, len(distractors), figsize=(5 * len(distractors), 4), sharey=True, squeeze=False
-    )
-    for ax, distractor in zip(axes[0], distractors, strict=True):
-        runs = [r for r in results if r["distractor"] == distractor]
+    families = _families(results)
+    fig, axes = plt.subplots(2, len(families), figsize=(4 * len(families), 6.5), sharey="row", squeeze=False)
+    for col, family in enumerate(families):
+        runs = [r for r in results if r["motion"] == family]
         for key in runs[0]["series"]:
-            frames = np.asarray(runs[0]["series"][key]["frame"]) / 30.0
-            values = np.nanmean([r["series"][key]["j_error"] for r in runs], axis=0)
-            style = "-" if key.startswith("gt") else "--" if key.startswith("dis") else ":"
-            ax.plot(frames, values, style, label=key)
-        ax.set_title(f"distractor = {distractor}")
-        ax.set_xlabel("time (s)")
-        ax.set_ylim(0, 1.0)
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("median |J - J_gt| / |J_gt|, moving robot pixels")
-    axes[0][-1].legend(fontsize=7, ncol=2)
+            frames = np.asarray(runs[0]["series"][key]["frame"]) / runs[0]["fps"]
+            style = "-" if key.startswith("gt") else "--"
+            for row, metric in enumerate(("j_error", "iou")):
+                values = np.nanmean([r["series"][key][metric] for r in runs], axis=0)
+                axes[row][col].plot(frames, values, style, label=key)
+        for row in range(2):
+            ax = axes[row][col]
+            ax.axvline(runs[0]["moving_frames"] / runs[0]["fps"], color="grey", lw=0.8, ls=":")
+            ax.set_ylim(0, 1.0)
+            ax.grid(alpha=0.3)
+        axes[0][col].set_title(f"motion = {family}")
+        axes[1][col].set_xlabel("time (s); dotted: the arm stops")
+    axes[0][0].set_ylabel("median |J - J_gt| / |J_gt|")
+    axes[1][0].set_ylabel("self IoU (moving robot)")
+    axes[0][-1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def _mean_over(frames: list[int], values: list[float], keep) -> float:
-    chosen = [v for f, v in zip(frames, values, strict=True) if keep(f)]
+def _window_mean(frames: list[int], values: list[float], start: float, end: float) -> float:
+    chosen = [v for f, v in zip(frames, values, strict=True) if start < f <= end]
     return float(np.nanmean(chosen)) if chosen and not np.all(np.isnan(chosen)) else float("nan")
 
 
-def _spread(values: list[float]) -> tuple[float, float]:
-    values = np.asarray(values, float)
-    if np.all(np.isnan(values)):
-        return float("nan"), float("nan")
-    return float(np.nanmean(values)), float(np.nanstd(values))
-
-
-def summarize(results: list[dict], last_seconds: float = 5.0) -> list[dict]:
-    """Per distractor and configuration, mean +- std over seeds of each metric averaged over
-    the measurements of the last ``last_seconds``; the IoUs also over the overlap frames
-    among them (the person's image touching the moving arm)."""
+def summarize(results: list[dict], measure_from: float = 10.0) -> list[dict]:
+    """Per motion, distractor and configuration: each metric averaged per seed over the frames
+    from ``measure_from`` s to the end of the motion, then the mean and the worst seed over
+    seeds; the IoU over the last second of motion and of stillness."""
     rows = []
-    distractors = sorted({r["distractor"] for r in results}, key=["none", "walk", "chair", "wave"].index)
-    for distractor in distractors:
-        runs = [r for r in results if r["distractor"] == distractor]
-        for key in runs[0]["series"]:
-            flow = key.split("/")[0]
-            names = (*METRICS, "iou_overlap", "iou_gated_overlap", "baseline_iou", "baseline_iou_overlap")
-            per_seed: dict[str, list[float]] = {m: [] for m in names}
-            for r in runs:
-                s, b = r["series"][key], r["baseline"][flow]
-                start = max(s["frame"]) - 30 * last_seconds
-                overlap = set(r["overlap_frames"])
-
-                def tail(f, start=start):
-                    return f > start
-
-                def tail_overlap(f, start=start, overlap=overlap):
-                    return f > start and f in overlap
-
-                for metric in METRICS:
-                    per_seed[metric].append(_mean_over(s["frame"], s[metric], tail))
-                for metric in ("iou", "iou_gated"):
-                    per_seed[metric + "_overlap"].append(_mean_over(s["frame"], s[metric], tail_overlap))
-                per_seed["baseline_iou"].append(_mean_over(b["frame"], b["iou"], tail))
-                per_seed["baseline_iou_overlap"].append(_mean_over(b["frame"], b["iou"], tail_overlap))
-            rows.append(
-                {"distractor": distractor, "config": key, **{m: _spread(v) for m, v in per_seed.items()}}
-            )
+    for family in _families(results):
+        for distractor in dict.fromkeys(r["distractor"] for r in results if r["motion"] == family):
+            runs = [r for r in results if r["motion"] == family and r["distractor"] == distractor]
+            for key in runs[0]["series"]:
+                per_seed: dict[str, list[float]] = {m: [] for m in (*METRICS, "before", "after", "baseline")}
+                for r in runs:
+                    s, fps, end = r["series"][key], r["fps"], r["moving_frames"]
+                    last = max(s["frame"])
+                    for metric in METRICS:
+                        per_seed[metric].append(_window_mean(s["frame"], s[metric], measure_from * fps, end))
+                    per_seed["before"].append(_window_mean(s["frame"], s["iou"], end - fps, end))
+                    per_seed["after"].append(
+                        _window_mean(s["frame"], s["iou"], last - fps, last) if last > end else float("nan")
+                    )
+                    b = r["baseline"][key.split("/")[0]]
+                    per_seed["baseline"].append(_window_mean(b["frame"], b["iou"], measure_from * fps, end))
+                values = {m: np.asarray(v, float) for m, v in per_seed.items()}
+                drop = values["before"] - values["after"]
+                rows.append(
+                    {
+                        "motion": family,
+                        "distractor": distractor,
+                        "config": key,
+                        "seeds": len(runs),
+                        **{m: _mean_worst(values[m], worst_is_max=m != "iou") for m in METRICS},
+                        "still_drop": _mean_worst(drop, worst_is_max=True),
+                        "baseline": _mean_worst(values["baseline"], worst_is_max=False),
+                    }
+                )
     return rows
 
 
+def _mean_worst(values: np.ndarray, worst_is_max: bool) -> tuple[float, float]:
+    if np.all(np.isnan(values)):
+        return float("nan"), float("nan")
+    worst = np.nanmax(values) if worst_is_max else np.nanmin(values)
+    return float(np.nanmean(values)), float(worst)
+
+
 def format_summary(rows: list[dict]) -> str:
+    """A Markdown table: mean (worst seed) of each metric."""
     lines = [
-        "| distractor | flow / transport | median J rel. error | self IoU | self IoU, overlap frames | "
-        "person labelled self | gated: self IoU | gated: IoU, overlap frames | gated: person labelled self | "
-        "motion-magnitude IoU | motion-magnitude IoU, overlap frames |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| motion | distractor | flow / configuration | seeds | median J rel. error | self IoU | "
+        "person labelled self | IoU drop after 2 s still | motion-magnitude IoU |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    metrics = (
-        "j_error",
-        "iou",
-        "iou_overlap",
-        "leak",
-        "iou_gated",
-        "iou_gated_overlap",
-        "leak_gated",
-        "baseline_iou",
-        "baseline_iou_overlap",
-    )
     for r in rows:
-        cells = ["-" if np.isnan(r[m][0]) else f"{r[m][0]:.2f} +- {r[m][1]:.2f}" for m in metrics]
-        lines.append(f"| {r['distractor']} | {r['config']} | " + " | ".join(cells) + " |")
+        cells = []
+        for m in (*METRICS, "still_drop", "baseline"):
+            mean, worst = r[m]
+            cells.append("-" if np.isnan(mean) else f"{mean:.2f} ({worst:.2f})")
+        lines.append(f"| {r['motion']} | {r['distractor']} | {r['config']} | {r['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -73,12 +73,29 @@ def build_parser() -> argparse.ArgumentParser:
         default=3,
         help="passes over the table; each row keeps its best median (3)",
     )
-    est = bench_sub.add_parser("estimator", help="DIJE vs ground truth on Reach: J error, self IoU, leak-out")
-    est.add_argument("--seeds", type=_positive_int, default=5)
-    est.add_argument("--seconds", type=_positive_float, default=20.0)
-    est.add_argument("--distractors", default="none,walk,chair")
-    est.add_argument("--flows", default="farneback,dis_medium,gt")
-    est.add_argument("--transports", default="observed,predicted,fixed_point,none")
+    est = bench_sub.add_parser(
+        "estimator", help="DIJE vs ground truth on Reach under motion families: J error, self IoU, leak-out"
+    )
+    est.add_argument("--seeds", type=_positive_int, default=10)
+    est.add_argument("--first-seed", type=int, default=0, help="seeds run from here (0)")
+    est.add_argument("--seconds", type=_positive_float, default=20.0, help="seconds of motion (20)")
+    est.add_argument("--still-seconds", type=float, default=2.0, help="seconds of stillness after it (2)")
+    est.add_argument(
+        "--measure-from", type=float, default=10.0, help="metrics averaged from this second to the stop (10)"
+    )
+    est.add_argument(
+        "--motions",
+        default="babble,sines,ou,servo,fast",
+        help="comma-separated motion families (babble, sines, ou, servo, fast) or package.module:factory",
+    )
+    est.add_argument("--distractors", default="walk,chair")
+    est.add_argument("--flows", default="dis_medium,gt")
+    est.add_argument(
+        "--configs",
+        default="dije,fixed_point,paper",
+        help="comma-separated configurations (dije, fixed_point, hybrid_consistency, "
+        "fixed_point_evidence, paper, paper_observed)",
+    )
     est.add_argument("--workers", type=_positive_int, default=2)
     est.add_argument("--out", default="outputs/bench_estimator")
     est.add_argument("--q", type=_positive_float, default=None, help="estimator q, (px/rad)^2 per frame")
@@ -89,18 +106,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--fixed-point-iterations",
         type=_positive_int,
         default=None,
-        help="iterations of the fixed-point transport",
+        help="iterations of the fixed-point (and hybrid) transport",
     )
     est.add_argument("--gate-ratio", type=_positive_float, default=None, help="MotionGate ratio")
     est.add_argument("--gate-alpha", type=_positive_float, default=None, help="MotionGate alpha, in (0, 1]")
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
-    est.add_argument(
-        "--babble-speed", type=_positive_float, default=0.3, help="largest babbling action, of max_dq (0.3)"
-    )
-    est.add_argument(
-        "--babble-spread", type=_positive_float, default=0.15, help="babbling box half-width, rad (0.15)"
-    )
     vac = bench_sub.add_parser(
         "vacuum-resistance", help="the vacuum cleaner's resistance forwards vs sideways (N s/m)"
     )
@@ -170,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.command == "demo":
         from dije_gym.demo import run_demo
 
@@ -204,13 +216,25 @@ def main(argv: list[str] | None = None) -> int:
         print(format_transports(bench_transports(args.repeats, runs=args.runs)))
     elif args.command == "bench" and args.bench == "estimator":
         from dije_gym.baselines.bench_estimator import (
+            CONFIGS,
             bench_estimator,
             format_summary,
-            plot_j_error,
+            plot_over_time,
             record_process_figure,
             summarize,
         )
+        from dije_gym.baselines.motions import resolve_motion
 
+        motions = tuple(args.motions.split(","))
+        configs = tuple(args.configs.split(","))
+        for motion in motions:
+            try:
+                resolve_motion(motion)
+            except ValueError as err:
+                parser.error(str(err))
+        unknown = [c for c in configs if c not in CONFIGS]
+        if unknown:
+            parser.error(f"unknown configurations {unknown}; valid: {', '.join(CONFIGS)}")
         kwargs = {
             k: getattr(args, k)
             for k in ("q", "r", "p0", "p_max", "fixed_point_iterations")
@@ -226,36 +250,37 @@ def main(argv: list[str] | None = None) -> int:
         results = bench_estimator(
             args.seeds,
             tuple(args.distractors.split(",")),
+            motions,
             args.seconds,
+            args.still_seconds,
             args.out,
             args.workers,
             tuple(args.flows.split(",")),
-            tuple(args.transports.split(",")),
+            configs,
             kwargs or None,
-            args.babble_speed,
-            args.babble_spread,
             gate or None,
+            args.first_seed,
         )
-        plot_j_error(results, Path(args.out) / "j_error.png")
+        plot_over_time(results, Path(args.out) / "estimator_over_time.png")
         figure = None
         if not args.no_figure:
-            figure = record_process_figure(
-                args.out,
-                seconds=args.seconds,
-                estimator_kwargs=kwargs or None,
-                babble_speed=args.babble_speed,
-                babble_spread=args.babble_spread,
-            )
-        table = format_summary(summarize(results))
+            figure = record_process_figure(args.out, motion=motions[0], seconds=args.seconds)
+        table = format_summary(summarize(results, args.measure_from))
         (Path(args.out) / "summary.md").write_text(table + "\n")
         params = (
             ", ".join(f"{k}={v}" if isinstance(v, bool) else f"{k}={v:g}" for k, v in kwargs.items())
-            or "default estimator parameters"
+            or "each configuration's own estimator parameters"
         ) + "".join(f", gate {k}={v:g}" for k, v in gate.items())
-        babble = f"babbling speed {args.babble_speed:g}, spread {args.babble_spread:g} rad"
-        print(f"machine: {_machine()}; {args.seeds} seeds, {args.seconds:g} s of {babble}; {params}")
+        seeds = f"seeds {args.first_seed}-{args.first_seed + args.seeds - 1}"
+        print(
+            f"machine: {_machine()}; {seeds}; {args.seconds:g} s of motion then {args.still_seconds:g} s "
+            f"still; metrics from {args.measure_from:g} s to the stop, mean (worst seed); {params}"
+        )
         print(table)
-        print(f"wrote {Path(args.out) / 'j_error.png'}" + (f", {figure}.png, {figure}.mp4" if figure else ""))
+        print(
+            f"wrote {Path(args.out) / 'estimator_over_time.png'}"
+            + (f", {figure}.png, {figure}.mp4" if figure else "")
+        )
     elif args.command == "bench" and args.bench == "vacuum-resistance":
         from dije_gym.baselines.bench_vacuum import measure_resistance
 
