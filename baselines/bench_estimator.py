@@ -152,7 +152,9 @@ def run_episode(
                     s["iou"].append(_iou(label, moving))
                     s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
                 if record is not None and key == keys[0]:
-                    writer = _record_frame(record, writer, obs["image"], flow, J, recognizers[key], label, k, frames)
+                    writer = _record_frame(
+                        record, writer, obs["image"], flow, J, recognizers[key], label, est.evidence, k, frames
+                    )
         previous = obs["image"]
     if writer is not None:
         writer.close()
@@ -168,12 +170,12 @@ def run_episode(
     }
 
 
-def _record_frame(record: Path, writer, image, flow, J, recognizer, label, k: int, frames: int):
+def _record_frame(record: Path, writer, image, flow, J, recognizer, label, evidence, k: int, frames: int):
     import imageio.v2 as imageio
 
     from dije_gym.baselines.process_figure import process_frame
 
-    frame = process_frame(image, flow, J, recognizer, label)
+    frame = process_frame(image, flow, J, recognizer, label, evidence)
     if writer is None:
         writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
     writer.append_data(frame)

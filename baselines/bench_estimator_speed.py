@@ -127,12 +127,13 @@ def bench_assignment(repeats: int = 30) -> dict:
     """Algorithm 2 at 320x240, Nj = 4, five centres."""
     rng = np.random.default_rng(0)
     J, *_ = _inputs(rng, 240, 320, 4)
+    evidence = rng.uniform(-10, 10, J.shape[:2]).astype(np.float32)
     rec = SelfRecognizer(seed=0)
-    rec.cluster(J)
-    rec.assign(J)
+    rec.cluster(J, evidence)
+    rec.assign(J, evidence)
     return {
-        "assign_ms": _median_ms(lambda: rec.assign(J), repeats),
-        "cluster_ms": _median_ms(lambda: rec.cluster(J), 5),
+        "assign_ms": _median_ms(lambda: rec.assign(J, evidence), repeats),
+        "cluster_ms": _median_ms(lambda: rec.cluster(J, evidence), 5),
     }
 
 

@@ -6,21 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from dije_gym.self_recognition import SelfRecognizer, nearest
+from dije_gym.self_recognition import SelfRecognizer
 from dije_gym.viz import caption, vectors_to_hsv
 
 FLOW_SCALE = 8.0  # px/frame at full brightness
 J_SCALE = 400.0  # px/rad at full brightness
 
 
-def cluster_map(J: np.ndarray, recognizer: SelfRecognizer) -> np.ndarray:
+def cluster_map(J: np.ndarray, recognizer: SelfRecognizer, evidence: np.ndarray | None = None) -> np.ndarray:
     """Each pixel coloured by its nearest k-means centre: shades of red, self clusters bright."""
     height, width = J.shape[:2]
     out = np.zeros((height, width, 3), np.uint8)
-    centres, evaluations, self_clusters = recognizer.snapshot()
-    if centres is None:
+    _, evaluations, self_clusters = recognizer.snapshot()
+    index = recognizer.clusters(J, evidence)
+    if index is None:
         return out
-    index = nearest(J.reshape(height * width, -1), centres).reshape(height, width)
     order = np.argsort(evaluations)
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -32,7 +32,12 @@ def cluster_map(J: np.ndarray, recognizer: SelfRecognizer) -> np.ndarray:
 
 
 def process_frame(
-    image: np.ndarray, flow: np.ndarray, J: np.ndarray, recognizer: SelfRecognizer, label: np.ndarray
+    image: np.ndarray,
+    flow: np.ndarray,
+    J: np.ndarray,
+    recognizer: SelfRecognizer,
+    label: np.ndarray,
+    evidence: np.ndarray | None = None,
 ) -> np.ndarray:
     """One frame of the figure: the label, flow and cluster panels over one panel per joint
     (camera size each; rows padded to the longer one)."""
@@ -41,7 +46,7 @@ def process_frame(
     top = [
         caption(overlay, "self label S_D"),
         caption(vectors_to_hsv(flow, FLOW_SCALE), "flow U_D"),
-        caption(cluster_map(J, recognizer), "k-means clusters"),
+        caption(cluster_map(J, recognizer, evidence), "k-means clusters"),
     ]
     columns = [caption(vectors_to_hsv(J[..., j], J_SCALE), f"J_D column {j}") for j in range(J.shape[-1])]
     blank = np.zeros_like(image)

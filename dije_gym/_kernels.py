@@ -221,31 +221,41 @@ def _fixed_point_row(pred, width, height, v, iterations, sx, sy, index, tx, ty):
         _gather_row(pred, width, height, v, sx, sy, sx, sy, index, tx, ty)
 
 
+# A candidate source s traces the content when the predicted flow there leads back to the pixel:
+# |P(x - s) - s|^2 <= TRACE_PX^2 + (TRACE_REL |s|)^2 (a limb's own J varies across it).
+TRACE_PX = np.float32(0.5)
+TRACE_REL = np.float32(0.25)
+
+
 @_inline
-def _score(px, py, sx, sy, fx, fy, valid):
-    """|pred(x - s) - s|^2 (is s a solution of the backward warp?) + |pred(x - s) - u|^2 (does
-    the J found at x - s predict the observed flow u?; left out where u is not valid)."""
+def _judge(px, py, sx, sy, fx, fy, valid):
+    """(traced, mismatch) of the candidate shift s with pred(x - s) = (px, py): whether it
+    solves the backward warp, and |pred(x - s) - u|^2 (0 where u is not valid)."""
     ax = px - sx
     ay = py - sy
-    score = ax * ax + ay * ay
+    traced = ax * ax + ay * ay <= TRACE_PX * TRACE_PX + TRACE_REL * TRACE_REL * (sx * sx + sy * sy)
+    mismatch = np.float32(0.0)
     if valid:
         bx = px - fx
         by = py - fy
-        score += bx * bx + by * by
-    return score
+        mismatch = bx * bx + by * by
+    return traced, mismatch
 
 
 @_inline
-def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, work, index, tx, ty):
-    """The hybrid transport's source shift s for every pixel of row v: of three candidates,
-    the fixed-point shift (A), the observed flow u (B) and the predicted flow pred(x) (C, the
-    paper's eq. 10), the one of least ``_score``. Inside a limb A wins; where a limb's leading
-    edge covers background A converges on the background's 0 and B finds the limb; where its
-    trailing edge uncovers background A lands back on the limb (a ghost of its J) and C finds
-    the background; B is taken for a person's motion only where J predicts that motion.
-    Ties go to A, or to C where u is not valid (content uncovered behind a moving limb, where
-    the exact flow is invalid, is what lay behind it). ``work``: 10 rows of scratch."""
-    cx, cy, ax, ay, bx, by, gx, gy, best, valid = (
+def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, untraced, work, index, tx, ty):
+    """The hybrid transport's source shift s for every pixel of row v. Three candidates: the
+    fixed-point shift (A), the observed flow u (B) and the predicted flow pred(x) (C, the
+    paper's eq. 10). Of those that trace the content (``_judge``), the one whose J predicts u
+    best (ties: A, then B); where none does, the content was uncovered this frame and C is
+    taken (it samples what lay behind), with ``untraced`` set.
+
+    Inside a limb A traces and predicts u. Where a limb's leading edge covers background, A
+    converges on the background (0) and predicts no motion, B traces the limb and predicts u.
+    Where its trailing edge uncovers background, A and C both fail to trace (A would land back
+    on the limb and leave a ghost of its J). B wins for a person's motion only where J
+    predicts that motion. ``work``: 10 rows of scratch."""
+    cx, cy, ax, ay, bx, by, gx, gy, best, choice = (
         work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7], work[8], work[9]
     )
     row0 = v * width
@@ -253,7 +263,7 @@ def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, work
         fx = flow[2 * (row0 + u)]
         fy = flow[2 * (row0 + u) + 1]
         ok = abs(fx) <= max_flow and abs(fy) <= max_flow  # NaN fails too
-        valid[u] = np.float32(1.0) if ok else np.float32(0.0)
+        untraced[u] = np.float32(0.0) if ok else np.float32(-1.0)  # -1: u not valid
         bx[u] = fx if ok else np.float32(0.0)
         by[u] = fy if ok else np.float32(0.0)
     _predicted_row(pred, width, v, cx, cy)  # C = pred(x)
@@ -263,27 +273,31 @@ def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, work
         gy[u] = ay[u]
     for _ in range(iterations - 1):
         _gather_row(pred, width, height, v, ax, ay, ax, ay, index, tx, ty)
-    for u in range(width):
-        ok = valid[u] > np.float32(0.5)
-        score_c = _score(gx[u], gy[u], cx[u], cy[u], bx[u], by[u], ok)
-        best[u] = score_c
-    _gather_row(pred, width, height, v, ax, ay, gx, gy, index, tx, ty)  # pred(x - A)
-    for u in range(width):
-        ok = valid[u] > np.float32(0.5)
-        score_a = _score(gx[u], gy[u], ax[u], ay[u], bx[u], by[u], ok)
-        if score_a < best[u] or (ok and score_a <= best[u]):
-            best[u] = score_a
-            cx[u] = ax[u]
-            cy[u] = ay[u]
-    _gather_row(pred, width, height, v, bx, by, gx, gy, index, tx, ty)  # pred(x - B)
-    for u in range(width):
+    inf = np.float32(np.inf)
+    for u in range(width):  # C judged; the result goes to (sx, sy)
+        traced, mismatch = _judge(gx[u], gy[u], cx[u], cy[u], bx[u], by[u], untraced[u] == 0)
         sx[u] = cx[u]
         sy[u] = cy[u]
-        if valid[u] > np.float32(0.5):
-            score_b = _score(gx[u], gy[u], bx[u], by[u], bx[u], by[u], True)
-            if score_b < best[u]:
+        choice[u] = np.float32(2.0)
+        best[u] = mismatch if traced else inf
+    _gather_row(pred, width, height, v, ax, ay, gx, gy, index, tx, ty)  # pred(x - A)
+    for u in range(width):
+        traced, mismatch = _judge(gx[u], gy[u], ax[u], ay[u], bx[u], by[u], untraced[u] == 0)
+        if traced and mismatch <= best[u]:
+            best[u] = mismatch
+            choice[u] = np.float32(0.0)
+            sx[u] = ax[u]
+            sy[u] = ay[u]
+    _gather_row(pred, width, height, v, bx, by, gx, gy, index, tx, ty)  # pred(x - B)
+    for u in range(width):
+        valid = untraced[u] == 0
+        if valid:
+            traced, mismatch = _judge(gx[u], gy[u], bx[u], by[u], bx[u], by[u], True)
+            if traced and (mismatch < best[u] or (mismatch == best[u] and choice[u] == np.float32(2.0))):
+                best[u] = mismatch
                 sx[u] = bx[u]
                 sy[u] = by[u]
+        untraced[u] = np.float32(1.0) if best[u] == inf else np.float32(0.0)
 
 
 @_inline
@@ -352,6 +366,7 @@ def step(
     sample_tx = np.zeros(width, np.float32)
     sample_ty = np.zeros(width, np.float32)
     work = np.zeros((10, width), np.float32)
+    untraced = np.zeros(width, np.float32)
     for v in range(height):
         row0 = v * width
         if mode == FIXED_POINT:
@@ -360,7 +375,7 @@ def step(
             )
         elif mode == HYBRID:
             _hybrid_row(
-                pred, flow, width, height, v, iterations, max_flow, shift_x, shift_y, work,
+                pred, flow, width, height, v, iterations, max_flow, shift_x, shift_y, untraced, work,
                 sample_index, sample_tx, sample_ty,
             )
         elif mode == PREDICTED:
@@ -448,6 +463,8 @@ def step(
                 if not transport_p:
                     for j in range(nj):
                         pt[j] = p[nj * i + j]
+            if mode == HYBRID and untraced[u] > np.float32(0.5) and et > np.float32(0.0):
+                et = np.float32(0.0)  # uncovered content has no record of its own yet
             # -- Kalman prediction and update (from tuples: see run)
             jv = run2(jt, 0, dq)
             pv = run1(pt, 0, dq)
@@ -488,6 +505,29 @@ def nearest_centre(data, centres, out):
             acc = 0.0
             for j in range(d):
                 diff = data[i, j] - centres[c, j]
+                acc += diff * diff
+            if acc < best:
+                best = acc
+                arg = c
+        out[i] = arg
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def nearest_centre_weighted(data, evidence, inv_full, centres, out):
+    """``nearest_centre`` of each row of ``data`` times its weight clip(evidence * inv_full, 0,
+    1) (``self_recognition.evidence_weight``), without building the weighted array."""
+    n, d = data.shape
+    k = centres.shape[0]
+    for i in range(n):
+        w = evidence[i] * inv_full
+        w = w if w < 1.0 else 1.0
+        w = w if w > 0.0 else 0.0
+        best = np.inf
+        arg = 0
+        for c in range(k):
+            acc = 0.0
+            for j in range(d):
+                diff = w * data[i, j] - centres[c, j]
                 acc += diff * diff
             if acc < best:
                 best = acc

@@ -1,4 +1,4 @@
-"""Pinhole camera of DESIGN.md's conventions, in plain numpy (no MuJoCo).
+"""Pinhole camera of docs/conventions.md, in plain numpy (no MuJoCo).
 
 Camera frame as MuJoCo's: X right, Y up, the camera looks along -Z, so the depth is z = -Z.
 Pixels (u, v) = (column, row) with pixel centres at integers, as OpenCV:

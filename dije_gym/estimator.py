@@ -9,7 +9,15 @@ predict p += q, update with the measured flow u_i and the measured joint displac
     J_i <- J_i + (u_i - J_i dq)(p_i * dq)^T / (p_i^T dq^2 + r)
     p_i <- p_i * (1 - p_i * dq^2 / (p_i^T dq^2 + r)),   p_i <= p_max
 
-Units (DESIGN.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max are
+Beyond the paper, ``evidence`` (H, W) px^2 records per pixel how much of the motion its J
+predicted the flow confirmed: each frame it gains |J_{k|k-1} dq|^2 - |u - J_{k|k-1} dq|^2 /
+``evidence_ratio`` (clipped to +-``evidence_max``) and travels with J. The arm's pixels, whose J
+predicts their motion, gather it; a person's (motion J does not predict) and background that
+inherited a J (a ghost, which predicts motion that does not happen) lose it; a still pixel keeps
+what it had, so the label outlasts a pause. ``SelfRecognizer(evaluation="evidence")`` judges
+clusters by it.
+
+Units (docs/conventions.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max are
 (px/rad)^2 and r is px^2. The paper's p0 = 1 presumes units it does not state: with |J| of
 100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured (README:
 q = 100 follows J as the babbling arm changes configuration better than the prototype's 10).
@@ -44,7 +52,15 @@ class DenseJacobianEstimator:
         height, width: image size in pixels.
         n_joints: Nj, the number of joints whose displacement ``dq`` is given each step.
         transport: how J follows the image content between frames:
-            ``"fixed_point"`` (default) samples J at x - s with s <- (J dq)(x - s) iterated
+            ``"hybrid"`` (default) takes, per pixel, the source among the fixed-point shift,
+            the observed flow and the predicted flow that best solves the backward warp
+            (|P(x - s) - s|, P = J dq) and best predicts the observed flow (|P(x - s) - u|):
+            the fixed point inside a limb, the observed flow where a limb's leading edge
+            covers background (the fixed point finds the background's J there), the predicted
+            flow where its trailing edge uncovers background (the fixed point lands back on
+            the limb and leaves a ghost of its J), never the observed flow of motion J does
+            not predict (which is how the paper's eq. 9 leaks);
+            ``"fixed_point"`` samples J at x - s with s <- (J dq)(x - s) iterated
             ``fixed_point_iterations`` times from the predicted flow: the backward warp of the
             predicted flow, which moves a limb's J with the limb even when it moves much of its
             width in a frame. It converges where the predicted flow varies by less than a pixel
@@ -59,12 +75,18 @@ class DenseJacobianEstimator:
         p_max: upper bound of p, (px/rad)^2: p grows by q every still frame.
         transport_p: move p with J (True) or leave it in place; measured on Reach (README), the
             J error is the same either way and labels differ within the seed spread.
-        fixed_point_iterations: iterations of the fixed-point transport. One (the default)
+        fixed_point_iterations: iterations of the fixed-point (and hybrid) transport. One (the default)
             measured as accurate as three on Reach and two worse (README): at limb edges, where
             the iteration does not contract, s alternates and even counts fall back towards the
             paper's predicted transport. Each further one costs ~0.13 ms at 320x240 (README).
 
-    Attributes ``J`` (H, W, 2, Nj) and ``p`` (H, W, Nj) are the live float32 state, assignable
+        evidence_ratio: share of the predicted motion energy the innovation may take before a
+            frame counts against a pixel's evidence.
+        evidence_max: bound of |evidence|, px^2: how long a record outweighs new frames.
+        min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
+            treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
+
+    Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live float32 state, assignable
     in place (warm starts, tests). ``innovation`` (H, W, 2) px is the last step's flow that the
     transported J did not predict, u - J_{k|k-1} dq (0 where the flow was invalid): the
     evidence ``MotionGate`` uses to tell the robot from other moving things. ``step``
@@ -86,6 +108,7 @@ class DenseJacobianEstimator:
         fixed_point_iterations: int = 1,
         evidence_ratio: float = 0.25,
         evidence_max: float = 100.0,
+        min_dq: float = 0.0,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -107,6 +130,7 @@ class DenseJacobianEstimator:
         self.fixed_point_iterations = int(fixed_point_iterations)
         self.evidence_ratio = check_number("evidence_ratio", evidence_ratio, "share of the motion energy")
         self.evidence_max = check_number("evidence_max", evidence_max, "px^2")
+        self.min_dq = check_number("min_dq", min_dq, "rad/frame", allow_low=True)
         # A point cannot move further than the image diagonal in a frame and stay in view.
         self.max_flow = float(np.hypot(height, width))
         shape = (self.height, self.width)
@@ -153,6 +177,10 @@ class DenseJacobianEstimator:
         rad; return J (the live array). Pixels whose flow is not finite, or has a component
         longer than the image diagonal, keep their J and p."""
         flow, dq = self._check(flow, dq)
+        if float(np.dot(dq, dq)) < self.min_dq**2:
+            # Too little joint motion to learn J from: the flow is then all other things' motion
+            # (a person), which would teach J u dq^T / |dq|^2, unbounded as dq -> 0.
+            dq = np.zeros_like(dq)
         mode = _MODES[self.transport]
         dq_joints = tuple(np.float32(x) for x in dq)
         J = self.J.reshape(-1)
@@ -203,11 +231,18 @@ class DenseJacobianEstimator:
     # -- state -----------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Copies of the state (``np.savez(path, **est.state_dict())`` saves it)."""
-        return {"J": self.J.copy(), "p": self.p.copy(), "frames": np.int64(self.frames)}
+        return {
+            "J": self.J.copy(),
+            "p": self.p.copy(),
+            "evidence": self.evidence.copy(),
+            "frames": np.int64(self.frames),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore ``state_dict()`` output (or an ``np.load`` of it); shapes must match."""
+        """Restore ``state_dict()`` output (or an ``np.load`` of it); shapes must match. A state
+        without ``evidence`` (saved before it existed) starts with none."""
         J, p = np.asarray(state["J"]), np.asarray(state["p"])
+        evidence = np.asarray(state.get("evidence", np.zeros(self.evidence.shape, np.float32)))
         if J.shape != self.J.shape or p.shape != self.p.shape:
             raise ValueError(
                 f"state of shapes J {J.shape}, p {p.shape} does not fit this estimator "
@@ -215,6 +250,9 @@ class DenseJacobianEstimator:
             )
         if not (np.all(np.isfinite(J)) and np.all(np.isfinite(p))) or p.min() < 0 or p.max() > self.p_max:
             raise ValueError(f"state must be finite with 0 <= p <= p_max ({self.p_max})")
+        if evidence.shape != self.evidence.shape or not np.all(np.isfinite(evidence)):
+            raise ValueError(f"evidence must be finite of shape {self.evidence.shape}, got {evidence.shape}")
         self.J[...] = J
         self.p[...] = p
+        self.evidence[...] = np.clip(evidence, -self.evidence_max, self.evidence_max)
         self.frames = int(state.get("frames", 0))

@@ -41,18 +41,28 @@ def bilinear(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) ->
     return out
 
 
-def _hybrid_choice(predicted, fixed, flow, valid, x, y):
-    def score(shift, use_flow):
-        at = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
-        value = np.sum((at - shift) ** 2, axis=-1)
-        return value + np.where(use_flow, np.sum((at - flow) ** 2, axis=-1), 0.0)
+TRACE_PX, TRACE_REL = 0.5, 0.25  # as _kernels: a source traces the content (see ``sources``)
 
-    score_a, score_c = score(fixed, valid), score(predicted, valid)
-    take_c = (score_c < score_a) | (~valid & (score_c <= score_a))
-    shift = np.where(take_c[..., None], predicted, fixed)
-    best = np.where(take_c, score_c, score_a)
-    take_b = valid & (score(flow, True) < best)
-    return np.where(take_b[..., None], flow, shift)
+
+def _hybrid_choice(predicted, fixed, flow, valid, x, y):
+    """The hybrid source shift and the mask of untraced pixels (see ``sources``)."""
+
+    def judge(shift, use_flow):
+        at = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
+        residual = np.sum((at - shift) ** 2, axis=-1)
+        traced = residual <= TRACE_PX**2 + TRACE_REL**2 * np.sum(shift**2, axis=-1)
+        mismatch = np.where(use_flow, np.sum((at - flow) ** 2, axis=-1), 0.0)
+        return np.where(traced, mismatch, np.inf)
+
+    score_c, score_a = judge(predicted, valid), judge(fixed, valid)
+    score_b = np.where(valid, judge(flow, True), np.inf)
+    take_a = np.isfinite(score_a) & (score_a <= score_c)
+    best = np.where(take_a, score_a, score_c)
+    take_b = np.isfinite(score_b) & ((score_b < best) | ((score_b == best) & ~take_a))
+    shift = np.where(take_a[..., None], fixed, predicted)
+    shift = np.where(take_b[..., None], flow, shift)
+    untraced = ~np.isfinite(np.minimum(best, score_b))
+    return shift, untraced
 
 
 def sources(
@@ -63,13 +73,17 @@ def sources(
     - ``observed``: x - u (the paper's naive update, eq. 9)
     - ``predicted``: x - J_{k-1}(x) dq (the paper's update, eq. 10)
     - ``fixed_point``: s <- interp(J_{k-1} dq, x - s), started from the predicted flow
-    - ``hybrid``: of the fixed-point shift A, the observed flow B and the predicted flow C, the
-      one of least |P(x - s) - s|^2 + |P(x - s) - u|^2 (P = J_{k-1} dq; the second term only
-      where u is valid); ties go to A, or to C where u is not valid
+    - ``hybrid``: of the fixed-point shift A, the observed flow B and the predicted flow C
+      (P = J_{k-1} dq), those that trace the content, |P(x - s) - s|^2 <= TRACE_PX^2 +
+      (TRACE_REL |s|)^2; of them the one of least |P(x - s) - u|^2 (0 where u is not valid;
+      ties: A, then B); C where none traces (then also returned: the untraced mask)
+
+    Returns (x, y) and, for ``hybrid``, the untraced mask (None otherwise).
     """
     height, width = J.shape[:2]
     y, x = np.mgrid[0:height, 0:width].astype(np.float64)
     valid = np.ones((height, width), bool) if valid is None else valid
+    untraced = None
     predicted = J @ dq  # (H, W, 2) px
     if transport == "observed":
         shift = flow
@@ -80,10 +94,10 @@ def sources(
         for _ in range(iterations):
             shift = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
         if transport == "hybrid":
-            shift = _hybrid_choice(predicted, shift, flow, valid, x, y)
+            shift, untraced = _hybrid_choice(predicted, shift, flow, valid, x, y)
     else:
         raise ValueError(f"no source for transport {transport!r}")
-    return x - shift[..., 0], y - shift[..., 1]
+    return x - shift[..., 0], y - shift[..., 1], untraced
 
 
 def reference_step(
@@ -117,10 +131,12 @@ def reference_step(
     if transport == "none":
         J_pred, p_pred, e_pred = J, p, evidence
     else:
-        sx, sy = sources(J, flow_safe, dq, transport, iterations, finite)
+        sx, sy, untraced = sources(J, flow_safe, dq, transport, iterations, finite)
         J_pred = bilinear(J, sx, sy, 0.0)
         p_pred = bilinear(p, sx, sy, p0) if transport_p else p
         e_pred = bilinear(evidence, sx, sy, 0.0)
+        if untraced is not None:  # uncovered content has no record of its own yet
+            e_pred = np.where(untraced, np.minimum(e_pred, 0.0), e_pred)
     p_pred = p_pred + q
     innovation = flow_safe - J_pred @ dq  # (H, W, 2)
     denom = p_pred @ (dq * dq) + r  # (H, W)

@@ -1,4 +1,4 @@
-"""Dense optical flow backends, all in DESIGN.md's convention.
+"""Dense optical flow backends, all in the convention of docs/conventions.md.
 
 ``flow[v, u]`` is defined at the pixels of the *current* frame k: the displacement of the
 surface point seen at (u, v) since frame k-1 (it was at (u, v) - flow[v, u]), the paper's

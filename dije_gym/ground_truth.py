@@ -5,7 +5,7 @@ and optical flow, computed from the simulation alone.
   its body b; P's velocity Jacobian is ``jacp(b) + omega_j x (P - x_b)`` per joint column j,
   restricted to the active joints' dofs, times the projection's 2x3 derivative. Vectorised over
   pixels: MuJoCo is asked for one Jacobian per body, not per pixel.
-- Flow (DESIGN.md's convention, at frame-k pixels): each pixel's body-fixed point is carried
+- Flow (docs/conventions.md, at frame-k pixels): each pixel's body-fixed point is carried
   back to its body's pose at frame k-1 and projected; flow = x_k - x_{k-1}. A pixel is valid
   when the point was in the image at k-1 and visible there (the k-1 render shows the same body
   at a matching depth there).

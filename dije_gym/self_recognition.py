@@ -11,10 +11,20 @@ that centre is a self centre.
 A cluster of consistently near-zero J (the still background) scores Consistency ~ 0 and
 decays run after run; one whose J jumps between runs (external motion, which does not
 correlate with dq) scores Consistency ~ 1 when dist ~ |centre|, so it keeps the evaluation it
-inherits unless it jumps further: the paper's rule penalises jumps only mildly. Algorithm 1
-runs every ``kmeans_every`` frames, in the caller's thread by default (deterministic under a
-seed) or in a background thread as the paper did (``background=True``: labels then use
-whichever clustering finished last).
+inherits unless it jumps further: the paper's rule penalises jumps only mildly. And it cannot
+tell the arm from a *ghost*: J that background inherited where the arm swept over it, or that
+a passing person taught it, stays as steady as the arm's while the joints that would expose it
+do not move (smooth motion, a servo holding still). Under any motion but babbling such ghosts
+took the self label and the arm lost it (IoU 0.00 from frame 300 on in one servo episode).
+
+So the default evaluation (``evaluation="evidence"``) judges a cluster by its pixels' record:
+the estimator's ``evidence``, the motion their J predicted that the flow confirmed, less what
+it failed to predict. A cluster is self when more than ``evidence_share`` of its (sampled)
+pixels have positive evidence. A ghost's prediction is never confirmed; the arm's is whenever
+it moves, and the record stays while it is still. ``evaluation="consistency"`` is the paper's
+rule. Algorithm 1 runs every ``kmeans_every`` frames, in the caller's thread by default
+(deterministic under a seed) or in a background thread as the paper did (``background=True``:
+labels then use whichever clustering finished last).
 """
 
 from __future__ import annotations
@@ -27,6 +37,14 @@ from dije_gym import _kernels
 from dije_gym.validation import check_count, check_number
 
 EVALUATIONS = ("evidence", "consistency")
+# Evidence (px^2) at which a pixel's J counts in full in the clustering: a few frames of the
+# arm's motion gather it.
+EVIDENCE_FULL = 10.0
+
+
+def evidence_weight(evidence: np.ndarray) -> np.ndarray:
+    """The weight of each pixel's J in the clustering: evidence / EVIDENCE_FULL in [0, 1]."""
+    return np.clip(np.asarray(evidence, np.float32) / np.float32(EVIDENCE_FULL), 0.0, 1.0)
 
 
 def kmeans(
@@ -153,6 +171,12 @@ class SelfRecognizer:
         if len(data) > self.sample:
             picked = self.rng.choice(len(data), self.sample, replace=False)
             data = data[picked]
+        if self.evaluation == "evidence":
+            # Each pixel's J counts as far as its evidence confirms it: ghosts, whose large J
+            # would otherwise take most clusters and leave the arm in one with the background,
+            # fall to 0 with the background; the clusters split what the flow confirmed.
+            record = evidence.reshape(-1) if picked is None else evidence.reshape(-1)[picked]
+            data = data * evidence_weight(record)[:, None]
         centres = kmeans(data, self.n_clusters, self.rng)
         with self._lock:
             previous, evaluations = self.centres, self.evaluations
@@ -181,14 +205,30 @@ class SelfRecognizer:
             return self.centres, self.evaluations, self.self_clusters
 
     # -- Algorithm 2 -----------------------------------------------------------------------
-    def assign(self, J: np.ndarray) -> np.ndarray:
-        """Algorithm 2: (H, W) uint8 self label (1 = self) from the latest clustering."""
-        centres, _, self_clusters = self.snapshot()
-        height, width = J.shape[:2]
+    def clusters(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray | None:
+        """(H, W) index of every pixel's nearest centre (None before the first clustering);
+        ``evidence`` is needed where the clustering used it."""
+        centres, _, _ = self.snapshot()
         if centres is None:
-            return np.zeros((height, width), np.uint8)
-        data = J.reshape(height * width, -1)
-        return self_clusters[nearest(data, centres)].reshape(height, width).astype(np.uint8)
+            return None
+        height, width = J.shape[:2]
+        data = np.ascontiguousarray(J.reshape(height * width, -1), np.float32)
+        if self.evaluation != "evidence":
+            return nearest(data, centres).reshape(height, width)
+        if evidence is None or evidence.shape != (height, width):
+            raise ValueError(f"evaluation='evidence' needs the estimator's evidence of shape {(height, width)}")
+        out = np.empty(len(data), np.int64)
+        record = np.ascontiguousarray(evidence.reshape(-1), np.float32)
+        _kernels.nearest_centre_weighted(data, record, np.float32(1.0 / EVIDENCE_FULL), centres, out)
+        return out.reshape(height, width)
+
+    def assign(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray:
+        """Algorithm 2: (H, W) uint8 self label (1 = self) from the latest clustering."""
+        _, _, self_clusters = self.snapshot()
+        index = self.clusters(J, evidence)
+        if index is None:
+            return np.zeros(J.shape[:2], np.uint8)
+        return self_clusters[index].astype(np.uint8)
 
     def update(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray:
         """Run Algorithm 1 when due (every ``kmeans_every`` frames), then Algorithm 2."""
@@ -201,7 +241,7 @@ class SelfRecognizer:
             else:
                 self.cluster(J, evidence)
         self.frames += 1
-        return self.assign(J)
+        return self.assign(J, evidence)
 
     def join(self) -> None:
         """Wait for a background clustering to finish."""

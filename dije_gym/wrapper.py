@@ -168,7 +168,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self._self_point = np.array(obs["self_point"])
         self._image = obs["image"]
         self._flow_now = np.zeros((self.height, self.width, 2), np.float32)
-        self._labels = self.recognizer.assign(self.estimator.J)
+        self._labels = self.recognizer.assign(self.estimator.J, self.estimator.evidence)
         if self.gate is not None:
             self.gate.reset()
         info["tracker_accepted"] = False

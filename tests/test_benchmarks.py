@@ -14,24 +14,35 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
     result = run_episode(
         0,
         "walk",
+        "sines",
         seconds=1.0,
+        still_seconds=0.5,
         flows=("gt",),
-        transports=("predicted", "observed"),
+        configs=("paper", "dije"),
         every=10,
         record=tmp_path / "figure",
     )
-    series = result["series"]["gt/predicted"]
-    assert series["frame"] == [10, 20, 30]
-    assert all(0 <= v <= 1 for v in series["iou"] + series["leak"] + series["iou_gated"])
-    # the gated label is a subset of Algorithm 2's: it cannot label more of the person
-    assert all(g <= r for g, r in zip(series["leak_gated"], series["leak"], strict=True))
-    # with exact flow, one second of babbling already beats the zero initial J (error 1.0)
-    assert series["j_error"][-1] < 0.9
+    series = result["series"]["gt/paper"]
+    assert series["frame"] == [10, 20, 30, 40, 45]
+    assert all(0 <= v <= 1 for v in series["iou"] + series["leak"])
+    # with exact flow, one second of motion already beats the zero initial J (error 1.0)
+    assert result["series"]["gt/dije"]["j_error"][-1] < 0.9
     assert (tmp_path / "figure.png").is_file() and (tmp_path / "figure.mp4").stat().st_size > 1000
-    rows = summarize([result])
+    rows = summarize([result], measure_from=0.0)
+    assert [r["config"] for r in rows] == ["gt/paper", "gt/dije"]
     table = format_summary(rows)
-    assert "gt/predicted" in table and "| walk |" in table
+    assert "| sines | walk | gt/paper | 1 |" in table
     json.dumps(result)  # what bench_estimator writes
+
+
+def test_estimator_bench_rejects_unknown_names(capsys):
+    with pytest.raises(ValueError, match="unknown configurations"):
+        run_episode(0, "none", configs=("nosuch",))
+    for flag, value in (("--motions", "nosuch"), ("--configs", "nosuch")):
+        with pytest.raises(SystemExit) as exit_:
+            main(["bench", "estimator", flag, value])
+        assert exit_.value.code == 2
+        assert "nosuch" in capsys.readouterr().err
 
 
 def test_estimator_speed_rows():

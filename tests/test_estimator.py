@@ -239,6 +239,7 @@ def test_state_save_load_roundtrip(tmp_path):
     other.load_state_dict(dict(np.load(tmp_path / "state.npz")))
     np.testing.assert_array_equal(other.J, est.J)
     np.testing.assert_array_equal(other.p, est.p)
+    np.testing.assert_array_equal(other.evidence, est.evidence)
     assert other.frames == 5
     flow, dq = rng.normal(0, 1, (6, 8, 2)).astype(np.float32), rng.normal(0, 0.1, 2)
     np.testing.assert_array_equal(other.step(flow, dq), est.step(flow, dq))
@@ -246,6 +247,8 @@ def test_state_save_load_roundtrip(tmp_path):
         DenseJacobianEstimator(6, 9, 2).load_state_dict(est.state_dict())
     with pytest.raises(ValueError, match="p_max"):
         other.load_state_dict({**est.state_dict(), "p": np.full_like(est.p, 2 * est.p_max)})
+    with pytest.raises(ValueError, match="evidence"):
+        other.load_state_dict({**est.state_dict(), "evidence": np.zeros((2, 2))})
     est.reset()
     assert not est.J.any() and np.all(est.p == est.p0)
 

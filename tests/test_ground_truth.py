@@ -11,7 +11,7 @@ from dije_gym import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT, LABEL_TOOL
 
 
 def project(model, data, cam_id, points):
-    """Independent pinhole projection (DESIGN.md's formula) of world points (n, 3)."""
+    """Independent pinhole projection (docs/conventions.md) of world points (n, 3)."""
     pos, mat = data.cam_xpos[cam_id], data.cam_xmat[cam_id].reshape(3, 3)
     pc = (points - pos) @ mat
     h, w = 240, 320
@@ -73,7 +73,7 @@ def test_labels_depth_and_shapes(moved_env):
 
 
 def test_dense_jacobian_matches_finite_differences(moved_any_env):
-    """The tree Jacobian of every robot and tool pixel (passive joints held, DESIGN.md)."""
+    """The tree Jacobian of every robot and tool pixel (passive joints held, docs/conventions.md)."""
     u = moved_any_env.unwrapped
     gt = u.ground_truth()
     robot = (gt.labels == LABEL_ROBOT) | (gt.labels == LABEL_TOOL)

@@ -32,7 +32,7 @@ def scene_jacobian(rng, frame):
 
 def test_the_steady_robot_is_self_and_the_still_background_is_not():
     rng = np.random.default_rng(0)
-    rec = SelfRecognizer(kmeans_every=1, seed=0)
+    rec = SelfRecognizer(kmeans_every=1, seed=0, evaluation="consistency")
     for frame in range(40):
         J, robot, person = scene_jacobian(rng, frame)
         label = rec.update(J).astype(bool)
@@ -57,7 +57,7 @@ def test_evaluation_update_by_hand():
 def test_same_seed_same_labels_and_background_thread_agrees():
     def labels(background):
         rng = np.random.default_rng(3)
-        rec = SelfRecognizer(kmeans_every=1, seed=7, background=background)
+        rec = SelfRecognizer(kmeans_every=1, seed=7, background=background, evaluation="consistency")
         out = []
         for frame in range(30):
             J, *_ = scene_jacobian(rng, frame)
@@ -71,7 +71,7 @@ def test_same_seed_same_labels_and_background_thread_agrees():
 
 
 def test_no_label_before_the_first_clustering_and_reset():
-    rec = SelfRecognizer(kmeans_every=5, seed=0)
+    rec = SelfRecognizer(kmeans_every=5, seed=0, evaluation="consistency")
     assert not rec.assign(np.ones((4, 4, 2, 2), np.float32)).any()
     rec.update(np.ones((4, 4, 2, 2), np.float32))
     assert rec.centres is not None
@@ -88,7 +88,17 @@ def test_kmeans_finds_separated_clusters():
     np.testing.assert_allclose(centres[order], truth, atol=0.2)
 
 
-@pytest.mark.parametrize("kwargs", [{"n_clusters": 1}, {"e_thresh": 1.5}, {"kmeans_every": 0}, {"sample": 2}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"n_clusters": 1},
+        {"e_thresh": 1.5},
+        {"kmeans_every": 0},
+        {"sample": 2},
+        {"evaluation": "nosuch"},
+        {"evidence_share": 1.0},
+    ],
+)
 def test_bad_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         SelfRecognizer(**kwargs)

@@ -1,0 +1,141 @@
+"""Self-recognition that holds off the babbling protocol: smooth single-direction motion, ghosts
+of J left on still background, stillness, and a short episode of every motion family."""
+
+import numpy as np
+import pytest
+
+from dije_gym.baselines.bench_estimator import run_episode, summarize
+from dije_gym.baselines.motions import MOTIONS, make_motion
+from dije_gym.estimator import DenseJacobianEstimator
+from dije_gym.self_recognition import MotionGate, SelfRecognizer
+
+H, W, NJ = 48, 64, 2
+# The patch moves with joint 0 only (smooth, one direction): J = d(u, v) / dq.
+J_PATCH = np.array([[150.0, 90.0], [0.0, -60.0]], np.float32)
+
+
+def _patch_scene(frames: int, evaluation: str):
+    """A 12x12 patch that slides back and forth with dq = (0.008 sin t, 0): its exact flow
+    each frame. A still 'ghost' patch starts with an arm-like J, as the arm leaves behind when
+    it sweeps over background with few directions excited. Returns the last label and masks."""
+    est = DenseJacobianEstimator(H, W, NJ)
+    rec = SelfRecognizer(kmeans_every=5, seed=0, evaluation=evaluation)
+    gate = MotionGate()
+    ghost = np.zeros((H, W), bool)
+    ghost[30:42, 45:60] = True
+    est.J[ghost] = [[0.0, 90.0], [0.0, -60.0]]  # J along the joint that never moves
+    left = 10.0
+    label = None
+    for k in range(frames):
+        dq = np.array([0.008 * np.sin(2 * np.pi * k / 60), 0.0], np.float32)
+        step = float(J_PATCH[0] @ dq)  # px this frame, along u
+        left += step
+        patch = np.zeros((H, W), bool)
+        patch[8:20, int(round(left)) : int(round(left)) + 12] = True
+        flow = np.zeros((H, W, 2), np.float32)
+        flow[patch] = J_PATCH @ dq
+        est.step(flow, dq)
+        label = gate.update(rec.update(est.J, est.evidence), flow, est.innovation).astype(bool)
+    return label, patch, ghost, est
+
+
+def test_smooth_single_direction_motion_labels_the_patch_and_not_a_still_ghost():
+    label, patch, ghost, est = _patch_scene(150, "evidence")
+    assert (label & patch).sum() / patch.sum() > 0.8
+    assert not (label & ghost).any()
+    assert est.evidence[patch].mean() > 0 and est.evidence[ghost].max() <= 0
+
+
+def test_the_papers_consistency_rule_keeps_a_steady_ghost_as_self():
+    """Why the evidence evaluation exists: a ghost's J is as steady as the arm's, which is all
+    that Algorithm 1's Consistency rewards."""
+    label, patch, ghost, _ = _patch_scene(150, "consistency")
+    assert (label & ghost).sum() / ghost.sum() > 0.5
+
+
+def test_evidence_gains_explained_motion_and_loses_unexplained():
+    est = DenseJacobianEstimator(1, 3, 1, transport="none", evidence_ratio=0.25, evidence_max=50.0)
+    est.J[0, :, 0, 0] = [100.0, 0.0, 100.0]
+    dq = np.array([0.02], np.float32)
+    # pixel 0 moves as J predicts (2 px); pixel 1 moves without a J; pixel 2's J predicts 2 px of
+    # motion that does not happen
+    flow = np.array([[[2.0, 0.0], [1.0, 0.0], [0.0, 0.0]]], np.float32)
+    J_prior = est.J.copy()
+    est.step(flow, dq)
+    explained = (J_prior[0, :, :, 0] * 0.02) ** 2  # |J dq|^2 before the update
+    innovation = flow[0] - J_prior[0, :, :, 0] * 0.02
+    expected = explained.sum(-1) - (innovation**2).sum(-1) / 0.25
+    np.testing.assert_allclose(est.evidence[0], expected, rtol=1e-5)
+    assert est.evidence[0, 0] > 0 > est.evidence[0, 2] and est.evidence[0, 1] < 0
+    for _ in range(100):
+        est.step(flow, dq)
+    assert np.abs(est.evidence).max() <= 50.0
+
+
+def test_evidence_moves_with_the_content():
+    est = DenseJacobianEstimator(20, 30, 1)
+    est.J[:, 10:14, 0, 0] = 100.0  # a band moving 2 px right per frame for dq = 0.02
+    est.evidence[:, 10:14] = 7.0
+    flow = np.zeros((20, 30, 2), np.float32)
+    flow[:, 12:16, 0] = 2.0
+    est.step(flow, np.array([0.02], np.float32))
+    assert est.evidence[5, 13] > 7.0 and est.evidence[5, 15] > 7.0
+    assert est.evidence[5, 10] <= 0.0  # uncovered background
+
+
+def test_evaluation_evidence_needs_the_evidence():
+    rec = SelfRecognizer(seed=0)
+    with pytest.raises(ValueError, match="evidence"):
+        rec.update(np.zeros((4, 4, 2, 2), np.float32))
+
+
+@pytest.mark.parametrize("name", sorted(MOTIONS))
+def test_motion_families_are_seeded_and_keep_to_the_joint_limits(make_reach, name):
+    import dije_gym
+
+    env = make_reach(distractor="none")
+    if name == "servo":
+        env = dije_gym.DIJEWrapper(env, flow="dis_ultrafast")
+
+    def actions(seed):
+        obs, _ = env.reset(seed=0)
+        policy = make_motion(name, env, seed)
+        out = []
+        for _ in range(40):
+            a = policy.act(obs)
+            assert env.action_space.contains(a)
+            obs, *_ = env.step(a)
+            out.append(a)
+        return np.array(out)
+
+    np.testing.assert_array_equal(actions(3), actions(3))
+    if name != "servo":  # the servo explores from J = 0 with its own seed, then servos
+        assert not np.array_equal(actions(3), actions(4))
+
+
+def test_unknown_motion_and_bad_parameters_raise(make_reach):
+    env = make_reach()
+    with pytest.raises(ValueError, match="unknown motion"):
+        make_motion("nosuch", env)
+    with pytest.raises(ValueError, match="bad parameters"):
+        make_motion("sines", env, 0, nosuch=1)
+    with pytest.raises(ValueError, match="cannot load"):
+        make_motion("nosuch_module_xyz:factory", env)
+    assert make_motion("dije_gym.baselines.motions:OUMotion", env, 0).sigma > 0
+
+
+# Loose floors (regression guards, not the benchmark's targets): 4 s with exact flow, the
+# walking person, metrics over the last 2 s of motion, then 1 s still.
+FLOORS = {"babble": (0.3, 0.6), "sines": (0.3, 0.6), "ou": (0.3, 0.6), "servo": (0.6, 0.5), "fast": (0.6, 0.3)}
+
+
+@pytest.mark.parametrize("motion", sorted(FLOORS))
+def test_a_short_episode_of_each_motion_family(motion):
+    result = run_episode(0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",))
+    again = run_episode(0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",))
+    assert result["series"] == again["series"]  # same seed, same numbers
+    (row,) = summarize([result], measure_from=2.0)
+    max_error, min_iou = FLOORS[motion]
+    assert row["j_error"][0] < max_error
+    assert row["iou"][0] > min_iou
+    assert row["leak"][0] < 0.2
