@@ -515,13 +515,25 @@ def nearest_centre(data, centres, out):
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
 def nearest_centre_weighted(data, evidence, inv_full, centres, out):
     """``nearest_centre`` of each row of ``data`` times its weight clip(evidence * inv_full, 0,
-    1) (``self_recognition.evidence_weight``), without building the weighted array."""
+    1) (``self_recognition.evidence_weight``), without building the weighted array. Weight 0
+    (most of the background) has one answer for all, the centre nearest to 0."""
     n, d = data.shape
     k = centres.shape[0]
+    nearest_zero = 0
+    smallest = np.inf
+    for c in range(k):
+        acc = 0.0
+        for j in range(d):
+            acc += centres[c, j] * centres[c, j]
+        if acc < smallest:
+            smallest = acc
+            nearest_zero = c
     for i in range(n):
         w = evidence[i] * inv_full
+        if w <= 0.0:
+            out[i] = nearest_zero
+            continue
         w = w if w < 1.0 else 1.0
-        w = w if w > 0.0 else 0.0
         best = np.inf
         arg = 0
         for c in range(k):
