@@ -433,18 +433,18 @@ def step(
                                 pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
                         else:
                             _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
-                    et = (
-                        w00 * evidence[b00]
-                        + w01 * evidence[b00 + 1]
-                        + w10 * evidence[b10]
-                        + w11 * evidence[b10 + 1]
-                    )
+                    # The record of the nearest source pixel: interpolating it would smear the
+                    # arm's record onto the background its trailing edge uncovers.
+                    top = w00 + w01 >= w10 + w11
+                    left = w00 + w10 >= w01 + w11
+                    et = evidence[(b00 if top else b10) + (0 if left else 1)]
                 else:  # at or beyond the border: J reads 0, p reads p0, evidence 0 outside
                     for k in range(m):
                         jt[k] = 0.0
                     for j in range(nj):
                         pt[j] = 0.0
                     et = np.float32(0.0)
+                    best_weight = np.float32(-1.0)
                     for dy in range(2):
                         yi = y0 + dy
                         for dx in range(2):
@@ -456,8 +456,13 @@ def step(
                                     jt[k] += wt * J[m * b + k]
                                 for j in range(nj):
                                     pt[j] += wt * p[nj * b + j]
-                                et += wt * evidence[b]
+                                if wt > best_weight:
+                                    best_weight = wt
+                                    et = evidence[b]
                             else:
+                                if wt > best_weight:
+                                    best_weight = wt
+                                    et = np.float32(0.0)
                                 for j in range(nj):
                                     pt[j] += wt * p0
                 if not transport_p:

@@ -107,7 +107,7 @@ class DenseJacobianEstimator:
         transport_p: bool = True,
         fixed_point_iterations: int = 1,
         evidence_ratio: float = 0.25,
-        evidence_max: float = 100.0,
+        evidence_max: float = 30.0,
         min_dq: float = 0.0,
     ) -> None:
         check_count("height", height, "pixels")

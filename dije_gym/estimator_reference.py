@@ -44,6 +44,16 @@ def bilinear(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) ->
 TRACE_PX, TRACE_REL = 0.5, 0.25  # as _kernels: a source traces the content (see ``sources``)
 
 
+def nearest_sample(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) -> np.ndarray:
+    """``field`` (H, W) at the pixel a bilinear sample at (x, y) weighs most (ties: top, left)."""
+    height, width = field.shape
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    xi = x0 + (x - x0 > 0.5)
+    yi = y0 + (y - y0 > 0.5)
+    inside = (xi >= 0) & (xi < width) & (yi >= 0) & (yi < height)
+    return np.where(inside, field[np.clip(yi, 0, height - 1), np.clip(xi, 0, width - 1)], outside)
+
+
 def _hybrid_choice(predicted, fixed, flow, valid, x, y):
     """The hybrid source shift and the mask of untraced pixels (see ``sources``)."""
 
@@ -115,11 +125,12 @@ def reference_step(
     max_flow: float = np.inf,
     evidence: np.ndarray | None = None,
     evidence_ratio: float = 0.25,
-    evidence_max: float = 100.0,
+    evidence_max: float = 30.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
-    transported as p is (0 outside the image) and gains |J_{k|k-1} dq|^2 - |innovation|^2 /
+    transported from the same source as J, from the nearest pixel (0 outside the image), and
+    gains |J_{k|k-1} dq|^2 - |innovation|^2 /
     evidence_ratio, clipped to +-evidence_max."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
@@ -134,7 +145,7 @@ def reference_step(
         sx, sy, untraced = sources(J, flow_safe, dq, transport, iterations, finite)
         J_pred = bilinear(J, sx, sy, 0.0)
         p_pred = bilinear(p, sx, sy, p0) if transport_p else p
-        e_pred = bilinear(evidence, sx, sy, 0.0)
+        e_pred = nearest_sample(evidence, sx, sy, 0.0)
         if untraced is not None:  # uncovered content has no record of its own yet
             e_pred = np.where(untraced, np.minimum(e_pred, 0.0), e_pred)
     p_pred = p_pred + q

@@ -15,7 +15,8 @@ J_PATCH = np.array([[150.0, 90.0], [0.0, -60.0]], np.float32)
 
 
 def _patch_scene(frames: int, evaluation: str):
-    """A 12x12 patch that slides back and forth with dq = (0.008 sin t, 0): its exact flow
+    """A 12x12 patch that slides back and forth with joint 0 alone (a smooth, sinusoidal
+    trajectory; whole pixels a frame so that image and flow agree exactly), and its exact flow
     each frame. A still 'ghost' patch starts with an arm-like J, as the arm leaves behind when
     it sweeps over background with few directions excited. Returns the last label and masks."""
     est = DenseJacobianEstimator(H, W, NJ)
@@ -24,14 +25,14 @@ def _patch_scene(frames: int, evaluation: str):
     ghost = np.zeros((H, W), bool)
     ghost[30:42, 45:60] = True
     est.J[ghost] = [[0.0, 90.0], [0.0, -60.0]]  # J along the joint that never moves
-    left = 10.0
+    left = 10
     label = None
-    for k in range(frames):
-        dq = np.array([0.008 * np.sin(2 * np.pi * k / 60), 0.0], np.float32)
-        step = float(J_PATCH[0] @ dq)  # px this frame, along u
+    for k in range(1, frames + 1):
+        step = int(round(10 + 12 * (1 - np.cos(2 * np.pi * k / 90)))) - left  # px this frame
         left += step
+        dq = np.array([step / J_PATCH[0, 0], 0.0], np.float32)
         patch = np.zeros((H, W), bool)
-        patch[8:20, int(round(left)) : int(round(left)) + 12] = True
+        patch[8:20, left : left + 12] = True
         flow = np.zeros((H, W, 2), np.float32)
         flow[patch] = J_PATCH @ dq
         est.step(flow, dq)
