@@ -100,7 +100,9 @@ def run_episode(
     if unknown:
         raise ValueError(f"unknown configurations {unknown}; valid: {', '.join(CONFIGS)}")
     cv2.setNumThreads(1)
-    env = gym.make("DIJE/Reach-v0", distractor=distractor, max_episode_steps=None, retarget_every=SERVO_RETARGET)
+    env = gym.make(
+        "DIJE/Reach-v0", distractor=distractor, max_episode_steps=None, retarget_every=SERVO_RETARGET
+    )
     if motion in WRAPPED_MOTIONS:
         env = dije_gym.DIJEWrapper(env)
     u = env.unwrapped
@@ -114,7 +116,9 @@ def run_episode(
     for key in keys:
         config = CONFIGS[key[1]]
         kwargs = {**config["estimator"], **(estimator_kwargs or {})}
-        estimators[key] = DenseJacobianEstimator(u.height, u.width, nj, transport=config["transport"], **kwargs)
+        estimators[key] = DenseJacobianEstimator(
+            u.height, u.width, nj, transport=config["transport"], **kwargs
+        )
         recognizers[key] = SelfRecognizer(seed=seed, **config["recognizer"])
         gates[key] = MotionGate(**(gate_kwargs or {})) if config["gate"] else None
     series: dict = {f"{f}/{c}": {m: [] for m in ("frame", *METRICS)} for f, c in keys}
@@ -153,7 +157,16 @@ def run_episode(
                     s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
                 if record is not None and key == keys[0]:
                     writer = _record_frame(
-                        record, writer, obs["image"], flow, J, recognizers[key], label, est.evidence, k, frames
+                        record,
+                        writer,
+                        obs["image"],
+                        flow,
+                        J,
+                        recognizers[key],
+                        label,
+                        est.evidence,
+                        k,
+                        frames,
                     )
         previous = obs["image"]
     if writer is not None:
@@ -209,8 +222,10 @@ def bench_estimator(
     estimator_kwargs: dict | None = None,
     gate_kwargs: dict | None = None,
     first_seed: int = 0,
+    motion_kwargs: dict[str, dict] | None = None,
 ) -> list[dict]:
-    """Every motion x distractor x seed (seeds ``first_seed`` ..) as parallel jobs."""
+    """Every motion x distractor x seed (seeds ``first_seed`` ..) as parallel jobs;
+    ``motion_kwargs`` maps a motion to its parameters (``motions`` module)."""
     jobs = [
         {
             "seed": s,
@@ -222,6 +237,7 @@ def bench_estimator(
             "configs": configs,
             "estimator_kwargs": estimator_kwargs,
             "gate_kwargs": gate_kwargs,
+            "motion_kwargs": (motion_kwargs or {}).get(m),
         }
         for m in motions
         for d in distractors
@@ -342,5 +358,9 @@ def format_summary(rows: list[dict]) -> str:
         for m in (*METRICS, "still_drop", "baseline"):
             mean, worst = r[m]
             cells.append("-" if np.isnan(mean) else f"{mean:.2f} ({worst:.2f})")
-        lines.append(f"| {r['motion']} | {r['distractor']} | {r['config']} | {r['seeds']} | " + " | ".join(cells) + " |")
+        lines.append(
+            f"| {r['motion']} | {r['distractor']} | {r['config']} | {r['seeds']} | "
+            + " | ".join(cells)
+            + " |"
+        )
     return "\n".join(lines)

@@ -97,7 +97,7 @@ def _time_setups(
 
 
 def bench_estimator_speed(
-    transport: str = "fixed_point", repeats: int = 30, reference_repeats: int = 3, runs: int = 3
+    transport: str = "hybrid", repeats: int = 30, reference_repeats: int = 3, runs: int = 3
 ) -> list[dict]:
     """Rows over ``SIZES`` x ``JOINTS``: compiled step ms (state restore excluded), reference ms."""
     cv2.setNumThreads(1)
@@ -109,7 +109,7 @@ def bench_estimator_speed(
 # Non-default estimator options worth their cost: (transport, label, options).
 VARIANTS = (
     ("fixed_point", "3 iterations", {"fixed_point_iterations": 3}),
-    ("fixed_point", "p left in place", {"transport_p": False}),
+    ("hybrid", "p left in place", {"transport_p": False}),
 )
 
 

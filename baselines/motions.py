@@ -111,7 +111,12 @@ class OUMotion:
     """
 
     def __init__(
-        self, env: gym.Env, seed: int | None = None, tau: float = 0.5, sigma: float = 0.15, spread: float = 0.2
+        self,
+        env: gym.Env,
+        seed: int | None = None,
+        tau: float = 0.5,
+        sigma: float = 0.15,
+        spread: float = 0.2,
     ) -> None:
         self.env, self._seed = env, seed
         self.tau = check_number("tau", tau, "s")

@@ -256,7 +256,16 @@ def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, untr
     on the limb and leave a ghost of its J). B wins for a person's motion only where J
     predicts that motion. ``work``: 10 rows of scratch."""
     cx, cy, ax, ay, bx, by, gx, gy, best, choice = (
-        work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7], work[8], work[9]
+        work[0],
+        work[1],
+        work[2],
+        work[3],
+        work[4],
+        work[5],
+        work[6],
+        work[7],
+        work[8],
+        work[9],
     )
     row0 = v * width
     for u in range(width):
@@ -375,8 +384,20 @@ def step(
             )
         elif mode == HYBRID:
             _hybrid_row(
-                pred, flow, width, height, v, iterations, max_flow, shift_x, shift_y, untraced, work,
-                sample_index, sample_tx, sample_ty,
+                pred,
+                flow,
+                width,
+                height,
+                v,
+                iterations,
+                max_flow,
+                shift_x,
+                shift_y,
+                untraced,
+                work,
+                sample_index,
+                sample_tx,
+                sample_ty,
             )
         elif mode == PREDICTED:
             for u in range(width):

@@ -38,7 +38,10 @@ def stamp(argv: list[str]) -> str:
     try:
         root = Path(__file__).resolve().parent.parent
         commit = subprocess.run(
-            ["git", "-C", str(root), "describe", "--always", "--dirty"], capture_output=True, text=True, check=True
+            ["git", "-C", str(root), "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
@@ -79,8 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     speed.add_argument(
         "--transport",
-        default="fixed_point",
-        help="transport mode of the size x Nj grid (default: fixed_point)",
+        default="hybrid",
+        help="transport mode of the size x Nj grid (default: hybrid)",
     )
     speed.add_argument("--repeats", type=_positive_int, default=30, help="steps a median is taken over (30)")
     speed.add_argument(
@@ -89,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=3,
         help="passes over the table; each row keeps its best median (3)",
     )
+    speed.add_argument("--doc", default=None, help="also write the stamped tables to this Markdown file")
     est = bench_sub.add_parser(
         "estimator", help="DIJE vs ground truth on Reach under motion families: J error, self IoU, leak-out"
     )
@@ -103,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--motions",
         default="babble,sines,ou,servo,fast",
         help="comma-separated motion families (babble, sines, ou, servo, fast) or package.module:factory",
+    )
+    est.add_argument(
+        "--motion-kwargs",
+        type=json.loads,
+        default=None,
+        help='JSON: parameters per motion, e.g. \'{"sines": {"amplitude": 0.3}}\'',
     )
     est.add_argument("--distractors", default="walk,chair")
     est.add_argument("--flows", default="dis_medium,gt")
@@ -224,13 +234,16 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
         rows = bench_estimator_speed(args.transport, args.repeats, runs=args.runs)
-        print(
+        text = (
             f"machine: {_machine()}; pinned to one core; transport={args.transport}; each row the best of "
-            f"{args.runs} passes of {args.repeats}-step medians"
+            f"{args.runs} passes of {args.repeats}-step medians\n\n"
+            + format_rows(rows, bench_assignment(args.repeats))
+            + "\n\n"
+            + format_transports(bench_transports(args.repeats, runs=args.runs))
         )
-        print(format_rows(rows, bench_assignment(args.repeats)))
-        print()
-        print(format_transports(bench_transports(args.repeats, runs=args.runs)))
+        print(text)
+        if args.doc:
+            Path(args.doc).write_text(f"{stamp(sys.argv[1:] if argv is None else argv)}\n\n{text}\n")
     elif args.command == "bench" and args.bench == "estimator":
         from dije_gym.baselines.bench_estimator import (
             CONFIGS,
@@ -277,6 +290,7 @@ def main(argv: list[str] | None = None) -> int:
             kwargs or None,
             gate or None,
             args.first_seed,
+            args.motion_kwargs,
         )
         plot_over_time(results, Path(args.out) / "estimator_over_time.png")
         figure = None
@@ -291,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
             or "each configuration's own estimator parameters"
         ) + "".join(f", gate {k}={v:g}" for k, v in gate.items())
         seeds = f"seeds {args.first_seed}-{args.first_seed + args.seeds - 1}"
+        if args.motion_kwargs:
+            seeds += f"; motion parameters {json.dumps(args.motion_kwargs)}"
         print(
             f"machine: {_machine()}; {seeds}; {args.seconds:g} s of motion then {args.still_seconds:g} s "
             f"still; metrics from {args.measure_from:g} s to the stop, mean (worst seed); {params}"

@@ -86,12 +86,12 @@ class DenseJacobianEstimator:
         min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
             treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
 
-    Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live float32 state, assignable
-    in place (warm starts, tests). ``innovation`` (H, W, 2) px is the last step's flow that the
-    transported J did not predict, u - J_{k|k-1} dq (0 where the flow was invalid): the
-    evidence ``MotionGate`` uses to tell the robot from other moving things. ``step``
-    double-buffers: after a step they are other arrays, so read ``est.J`` (or the return
-    value) anew rather than keeping an old one.
+    Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
+    float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
+    last step's flow that the transported J did not predict, u - J_{k|k-1} dq (0 where the flow
+    was invalid): the evidence ``MotionGate`` uses to tell the robot from other moving things.
+    ``step`` double-buffers: after a step they are other arrays, so read ``est.J`` (or the
+    return value) anew rather than keeping an old one.
     """
 
     def __init__(

@@ -76,7 +76,12 @@ def _hybrid_choice(predicted, fixed, flow, valid, x, y):
 
 
 def sources(
-    J: np.ndarray, flow: np.ndarray, dq: np.ndarray, transport: str, iterations: int, valid: np.ndarray | None = None
+    J: np.ndarray,
+    flow: np.ndarray,
+    dq: np.ndarray,
+    transport: str,
+    iterations: int,
+    valid: np.ndarray | None = None,
 ):
     """Where each pixel's content was a frame ago, (x, y) arrays, for each transport mode:
 

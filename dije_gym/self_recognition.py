@@ -165,7 +165,9 @@ class SelfRecognizer:
         data = J.reshape(-1, J.shape[-2] * J.shape[-1]).astype(np.float32, copy=False)
         if self.evaluation == "evidence":
             if evidence is None or evidence.shape != J.shape[:2]:
-                raise ValueError(f"evaluation='evidence' needs the estimator's evidence of shape {J.shape[:2]}")
+                raise ValueError(
+                    f"evaluation='evidence' needs the estimator's evidence of shape {J.shape[:2]}"
+                )
             confirmed = evidence.reshape(-1) > 0
         picked = None
         if len(data) > self.sample:
@@ -216,7 +218,9 @@ class SelfRecognizer:
         if self.evaluation != "evidence":
             return nearest(data, centres).reshape(height, width)
         if evidence is None or evidence.shape != (height, width):
-            raise ValueError(f"evaluation='evidence' needs the estimator's evidence of shape {(height, width)}")
+            raise ValueError(
+                f"evaluation='evidence' needs the estimator's evidence of shape {(height, width)}"
+            )
         out = np.empty(len(data), np.int64)
         record = np.ascontiguousarray(evidence.reshape(-1), np.float32)
         _kernels.nearest_centre_weighted(data, record, np.float32(1.0 / EVIDENCE_FULL), centres, out)

@@ -28,7 +28,9 @@ def _close(actual, desired, atol, ties):
 
 
 def assert_matches_reference(est, J0, p0, flow, dq, ties=False):
-    e0 = np.random.default_rng(1).uniform(-est.evidence_max, est.evidence_max, J0.shape[:2]).astype(np.float32)
+    e0 = (
+        np.random.default_rng(1).uniform(-est.evidence_max, est.evidence_max, J0.shape[:2]).astype(np.float32)
+    )
     est.J[...] = J0
     est.p[...] = p0
     est.evidence[...] = e0

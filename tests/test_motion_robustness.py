@@ -127,7 +127,13 @@ def test_unknown_motion_and_bad_parameters_raise(make_reach):
 
 # Loose floors (regression guards, not the benchmark's targets): 4 s with exact flow, the
 # walking person, metrics over the last 2 s of motion, then 1 s still.
-FLOORS = {"babble": (0.3, 0.6), "sines": (0.3, 0.6), "ou": (0.3, 0.6), "servo": (0.6, 0.5), "fast": (0.6, 0.3)}
+FLOORS = {
+    "babble": (0.3, 0.6),
+    "sines": (0.3, 0.6),
+    "ou": (0.3, 0.6),
+    "servo": (0.6, 0.5),
+    "fast": (0.6, 0.3),
+}
 
 
 @pytest.mark.parametrize("motion", sorted(FLOORS))

@@ -126,7 +126,7 @@ def test_self_label_is_algorithm_2_without_the_gate_and_a_subset_with_it(make_wr
         env = make_wrapped({"flow": "gt", "motion_gate": gate}, distractor="walk")
         run = _babble(env, 3, 40)
         obs = run[-1][0]
-        raw = env.recognizer.assign(env.estimator.J)
+        raw = env.recognizer.assign(env.estimator.J, env.estimator.evidence)
         if not gate:
             np.testing.assert_array_equal(obs["self_label"], raw)
         labels[gate] = obs["self_label"]
