@@ -5,7 +5,7 @@ one run; p: Nj values), so that index arithmetic is plain. The joint displacemen
 as a tuple of Nj float32: numba compiles one specialisation per joint count, in which every
 per-joint loop has a constant trip count and unrolls.
 
-Speed (README, ``dije-gym bench estimator-speed``; each of these was measured against the
+Speed (docs/estimator.md, ``dije-gym bench estimator-speed``; each of these was measured against the
 version without it):
 
 - Per row, the shifts s and then the sample corners and bilinear weights of every pixel are

@@ -19,8 +19,9 @@ clusters by it.
 
 Units (docs/conventions.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max are
 (px/rad)^2 and r is px^2. The paper's p0 = 1 presumes units it does not state: with |J| of
-100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured (README:
-q = 100 follows J as the babbling arm changes configuration better than the prototype's 10).
+100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured
+(docs/estimator_history.md: q = 100 follows J as the babbling arm changes configuration better
+than the prototype's 10).
 """
 
 from __future__ import annotations
@@ -73,12 +74,13 @@ class DenseJacobianEstimator:
         r: observation noise variance of the flow, px^2.
         p0: initial variance, (px/rad)^2; also the variance of content entering the view.
         p_max: upper bound of p, (px/rad)^2: p grows by q every still frame.
-        transport_p: move p with J (True) or leave it in place; measured on Reach (README), the
-            J error is the same either way and labels differ within the seed spread.
-        fixed_point_iterations: iterations of the fixed-point (and hybrid) transport. One (the default)
-            measured as accurate as three on Reach and two worse (README): at limb edges, where
-            the iteration does not contract, s alternates and even counts fall back towards the
-            paper's predicted transport. Each further one costs ~0.13 ms at 320x240 (README).
+        transport_p: move p with J (True) or leave it in place; measured on Reach
+            (docs/estimator_history.md), the J error is the same either way and labels differ
+            within the seed spread.
+        fixed_point_iterations: iterations of the fixed-point (and hybrid) transport. One (the
+            default) measured as accurate as three on Reach and two worse
+            (docs/estimator_history.md): at limb edges, where the iteration does not contract,
+            s alternates and even counts fall back towards the paper's predicted transport.
 
         evidence_ratio: share of the predicted motion energy the innovation may take before a
             frame counts against a pixel's evidence.

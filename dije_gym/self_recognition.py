@@ -268,7 +268,7 @@ class MotionGate:
     |innovation|^2, |u|^2 and |J dq|^2 (= |u - innovation|^2); the motion energy is the larger
     of the last two. Where it is above ``min_motion`` px^2 and the innovation average is above
     ``ratio`` times it, the pixel is not self. Pixels that neither move nor are expected to keep
-    the clustering's label. Defaults measured on Reach (README).
+    the clustering's label. Defaults measured on Reach (docs/estimator_history.md).
 
     Args:
         ratio: largest share of the motion energy the prediction may miss on a self pixel.
