@@ -223,7 +223,7 @@ def _fixed_point_row(pred, width, height, v, iterations, sx, sy, index, tx, ty):
 
 # A candidate source s traces the content when the predicted flow there leads back to the pixel:
 # |P(x - s) - s|^2 <= TRACE_PX^2 + (TRACE_REL |s|)^2 (a limb's own J varies across it).
-TRACE_PX = np.float32(0.5)
+TRACE_PX = np.float32(1.0)
 TRACE_REL = np.float32(0.25)
 
 

@@ -41,7 +41,7 @@ def bilinear(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) ->
     return out
 
 
-TRACE_PX, TRACE_REL = 0.5, 0.25  # as _kernels: a source traces the content (see ``sources``)
+TRACE_PX, TRACE_REL = 1.0, 0.25  # as _kernels: a source traces the content (see ``sources``)
 
 
 def nearest_sample(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: float) -> np.ndarray:
