@@ -196,9 +196,26 @@
   </actuator>
 
   <keyframe>
+    <!-- qpos and ctrl in the joint order neck_y neck_p, l_shoulder_p l_shoulder_r l_shoulder_y
+         l_elbow_p l_elbow_y l_wrist_r l_wrist_p, then the same for the right arm. The task
+         postures (reach, rake, vacuum) are read by joint name (envs/physics.py), so that a tool
+         attached later, whose joints enter qpos in the middle of the tree, cannot shift them. -->
     <!-- Arms relaxed at the sides, elbows slightly bent, looking ahead and down. -->
     <key name="home"
          qpos="0 0.5  0.1 0.1 0 0.3 0 0 0  0.1 0.1 0 0.3 0 0 0"
          ctrl="0 0.5  0.1 0.1 0 0.3 0 0 0  0.1 0.1 0 0.3 0 0 0"/>
+    <!-- DIJE/Reach-v0: left arm raised forward and out, elbow bent; the head turned left and
+         down so that the wrist and the elbow are both in view. -->
+    <key name="reach"
+         qpos="0.85 0.5  1.0 0.6 0 0.9 0 0 0  0.1 0.1 0 0.3 0 0 0"
+         ctrl="0.85 0.5  1.0 0.6 0 0.9 0 0 0  0.1 0.1 0 0.3 0 0 0"/>
+    <!-- DIJE/Rake-v0: right hand before the chest, left arm forward and low. -->
+    <key name="rake"
+         qpos="0.75 0.8  0.5 0.1 0 0.3 0 0 0  0.5 0.1 0 1.2 0 0 0"
+         ctrl="0.75 0.8  0.5 0.1 0 0.3 0 0 0  0.5 0.1 0 1.2 0 0 0"/>
+    <!-- DIJE/Vacuum-v0: left arm forward, elbow bent, the cleaner's stick down to the floor. -->
+    <key name="vacuum"
+         qpos="0.1 0.9  0.55 0.1 0 0.9 0 0 0  0.1 0.1 0 0.3 0 0 0"
+         ctrl="0.1 0.9  0.55 0.1 0 0.9 0 0 0  0.1 0.1 0 0.3 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -1,32 +1,23 @@
 """dije_gym: DIJE (dense image Jacobian estimation) on a simulated humanoid, for Gymnasium.
 
-Importing the package registers ``DIJE/Reach-v0``, ``DIJE/Rake-v0`` and ``DIJE/Vacuum-v0`` and
-picks a headless OpenGL backend for MuJoCo when none is set (see ``dije_gym._gl``).
+Importing the package registers ``DIJE/Reach-v0``, ``DIJE/Rake-v0`` and ``DIJE/Vacuum-v0``.
+It imports neither mujoco nor OpenGL: the core (estimator, flow, self-recognition, tracking,
+the wrapper) runs on a real robot's camera; the simulator and its OpenGL backend load with the
+first env (``dije_gym.envs``).
 """
 
-from dije_gym._gl import choose_backend
-
-choose_backend()
-
-from gymnasium.envs.registration import register, registry  # noqa: E402
-
-from dije_gym.labels import (  # noqa: E402
+from dije_gym.labels import (
     LABEL_BACKGROUND,
     LABEL_DISTRACTOR,
     LABEL_NAMES,
     LABEL_ROBOT,
     LABEL_TOOL,
 )
+from dije_gym.tasks import register_tasks
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
-for _name, _entry in (
-    ("Reach", "dije_gym.envs.reach:ReachEnv"),
-    ("Rake", "dije_gym.envs.rake:RakeEnv"),
-    ("Vacuum", "dije_gym.envs.vacuum:VacuumEnv"),
-):
-    if f"DIJE/{_name}-v0" not in registry:
-        register(id=f"DIJE/{_name}-v0", entry_point=_entry, max_episode_steps=600)
+register_tasks()
 
 _LAZY = {
     "DIJEWrapper": "dije_gym.wrapper",

@@ -1,5 +1,5 @@
 import sys
 
-from dije_gym.cli import main
+from dije_gym.baselines.cli import main
 
 sys.exit(main())

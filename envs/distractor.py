@@ -14,12 +14,15 @@ same seed replays the same motion bit for bit. Modes:
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 DISTRACTOR_MODES = ("none", "walk", "chair", "wave")
+# The attributes ``reset`` draws: the distractor's whole state between resets.
+_DRAWN = ("_params", "_wave_yaw", "_wave_offset")
 PARKED = np.array([-50.0, 0.0, 0.0])
 STANDING_PELVIS = 0.97
 SEATED_PELVIS = 0.52
@@ -84,6 +87,13 @@ class Distractor:
         if self.mode == "wave":
             self._wave_yaw = np.arctan2(-self._forward[1], -self._forward[0]) + 0.3 * self._params["yaw"]
             self._wave_offset = self._hand_offset(self._model, self._wave_yaw)
+
+    def get_state(self) -> dict:
+        """What ``reset`` drew (the person's motion), for a copy of the env to move alike."""
+        return copy.deepcopy({k: v for k, v in vars(self).items() if k in _DRAWN})
+
+    def set_state(self, state: dict) -> None:
+        vars(self).update(copy.deepcopy(state))
 
     def apply(self, data: mujoco.MjData, t: float) -> None:
         """Set the person's pose at time ``t`` (s); the caller runs ``mj_forward`` afterwards."""

@@ -14,13 +14,12 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from dije_gym._gl import make_renderer
-from dije_gym.envs.tools import attach_tool
+from dije_gym.envs._gl import make_renderer
+from dije_gym.envs.tools import TOOL_PREFIX, attach_tool
 from dije_gym.labels import LABEL_BACKGROUND, LABEL_DISTRACTOR, LABEL_ROBOT, LABEL_TOOL
 
 ROBOT_ROOT_BODY = "base"
 DISTRACTOR_PREFIX = "person"
-TOOL_PREFIX = "tool"
 CAMERA_NAME = "head_cam"
 MAX_IMAGE_SIZE = 4096
 ARM_JOINTS = tuple(
@@ -98,8 +97,10 @@ class HumanoidPhysics:
         multisample: 4x multisample anti-aliasing and trilinear texture filtering of the colour
             image (by default: neither, see ``_cheap_texture_filtering``).
         tool, tool_hand: a tool file (``tools.attach_tool``) and the hand that holds it.
-        edit: called with the ``mujoco.MjSpec`` before it is compiled (a task's additions,
-            e.g. the rake's sliding grip).
+        keyframe: the MJCF keyframe (``humanoid.xml``) whose joint angles are the task posture
+            (``posture``, by joint name).
+        edit: called with the ``mujoco.MjSpec`` and ``posture`` before the spec is compiled
+            (a task's additions, e.g. the rake's sliding grip).
     """
 
     def __init__(
@@ -111,13 +112,17 @@ class HumanoidPhysics:
         multisample: bool = False,
         tool: str | None = None,
         tool_hand: str = "left",
-        edit: Callable[[mujoco.MjSpec], None] | None = None,
+        edit: Callable[[mujoco.MjSpec, dict[str, float]], None] | None = None,
+        keyframe: str = "home",
     ) -> None:
         spec = mujoco.MjSpec.from_file(asset_path(scene))
+        self.posture = self._read_posture(spec, keyframe)
         if tool is not None:
+            for key in list(spec.keys):  # a tool's joints enter qpos mid-tree: the keys no longer fit
+                spec.delete(key)
             attach_tool(spec, tool, tool_hand)
         if edit is not None:
-            edit(spec)
+            edit(spec, self.posture)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.width, self.height = width, height
@@ -139,6 +144,19 @@ class HumanoidPhysics:
             _cheap_texture_filtering(self._renderer)
         self._shadows = bool(shadows)
         self._scene_option = mujoco.MjvOption()
+
+    @staticmethod
+    def _read_posture(spec: mujoco.MjSpec, keyframe: str) -> dict[str, float]:
+        """The keyframe's joint angles by name (its qpos runs in ``ROBOT_JOINTS`` order)."""
+        key = spec.key(keyframe)
+        if key is None:
+            raise ValueError(f"unknown keyframe {keyframe!r}; valid: {[k.name for k in spec.keys]}")
+        if len(key.qpos) != len(ROBOT_JOINTS):
+            raise ValueError(
+                f"keyframe {keyframe!r} has {len(key.qpos)} qpos values; it must give the "
+                f"{len(ROBOT_JOINTS)} robot joints {list(ROBOT_JOINTS)} in order"
+            )
+        return dict(zip(ROBOT_JOINTS, map(float, key.qpos), strict=True))
 
     # -- named accessors -------------------------------------------------------------------
     def qpos_index(self, joints: list[str] | tuple[str, ...]) -> np.ndarray:

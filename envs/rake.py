@@ -6,6 +6,7 @@ import mujoco
 
 from dije_gym.envs.distractor import Stage
 from dije_gym.envs.servo_env import ServoEnv
+from dije_gym.envs.task_config import TaskConfig
 
 
 class RakeEnv(ServoEnv):
@@ -64,35 +65,28 @@ class RakeEnv(ServoEnv):
     - v0: initial release.
     """
 
-    default_active_joints = ("l_shoulder_p", "l_elbow_p", "r_elbow_p")
-    default_self_site = "tool_tip"
-    default_redefine_site = "l_wrist"
-    default_tool = "rake"
-    default_tool_hand = "right"
-    # The shaft is a lever: the head moves ~300 px/rad with l_shoulder_p, 15 px a frame at
-    # Reach's 0.05 rad; and the closed chain answers the servos late, so a servo command
-    # that fast overshoots. 0.02 rad keeps the head under ~6 px a frame.
-    default_max_dq = 0.02
-    max_target_lead = 0.03
-    # The lever makes 0.5 rad (Reach's spread) a 150 px throw of the head: targets within
-    # 0.2 rad keep it in view.
-    default_target_joint_spread = 0.2
-    settle_frames = 45
-    simulate_targets = True
-    posture = {
-        "neck_y": 0.75,
-        "neck_p": 0.8,
-        "l_shoulder_p": 0.5,
-        "l_shoulder_r": 0.1,
-        "l_elbow_p": 0.3,
-        "r_shoulder_p": 0.5,
-        "r_shoulder_r": 0.1,
-        "r_elbow_p": 1.2,
-    }
-    stage = Stage(viewpoint=(0.1, 0.05), focus=(2.0, 1.2), wave_spot=(1.1, 0.9))
+    default_config = TaskConfig(
+        keyframe="rake",
+        active_joints=("l_shoulder_p", "l_elbow_p", "r_elbow_p"),
+        self_site="tool_tip",
+        redefine_self_site="l_wrist",
+        tool="rake",
+        tool_hand="right",
+        # The shaft is a lever: the head moves ~300 px/rad with l_shoulder_p, 15 px a frame
+        # at Reach's 0.05 rad; and the closed chain answers the servos late, so a servo
+        # command that fast overshoots. 0.02 rad keeps the head under ~6 px a frame.
+        max_dq=0.02,
+        max_target_lead=0.03,
+        # The lever makes 0.5 rad (Reach's spread) a 150 px throw of the head: targets
+        # within 0.2 rad keep it in view.
+        target_joint_spread=0.2,
+        settle_frames=45,
+        simulate_targets=True,
+        stage=Stage(viewpoint=(0.1, 0.05), focus=(2.0, 1.2), wave_spot=(1.1, 0.9)),
+    )
 
-    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
-        super()._edit_spec(spec)
+    def _edit_spec(self, spec: mujoco.MjSpec, posture: dict[str, float]) -> None:
+        super()._edit_spec(spec, posture)
         if spec.site("tool_hold") is None:
             raise ValueError(
                 f"tool {str(self.tool)!r} has no 'hold' site: DIJE/Rake-v0 joins the left hand to "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dije_gym.envs.distractor import Stage
 from dije_gym.envs.servo_env import ServoEnv
+from dije_gym.envs.task_config import TaskConfig
 
 
 class ReachEnv(ServoEnv):
@@ -97,20 +98,10 @@ class ReachEnv(ServoEnv):
     - v0: initial release.
     """
 
-    scene_file = "scene.xml"
-    default_active_joints = ("l_shoulder_p", "l_shoulder_r", "l_shoulder_y", "l_elbow_p")
-    default_self_site = "l_wrist"
-    default_redefine_site = "l_elbow"
-    posture = {
-        "neck_y": 0.85,
-        "neck_p": 0.5,
-        "l_shoulder_p": 1.0,
-        "l_shoulder_r": 0.6,
-        "l_elbow_p": 0.9,
-        "r_shoulder_p": 0.1,
-        "r_shoulder_r": 0.1,
-        "r_elbow_p": 0.3,
-    }
-    # The person moves about 1.9 m out along the camera's line of sight to the arm; a waving
-    # hand swings 0.4 m behind the wrist on that line.
-    stage = Stage(viewpoint=(0.1, 0.1), focus=(1.35, 1.5), wave_spot=(0.65, 0.8))
+    default_config = TaskConfig(
+        keyframe="reach",
+        active_joints=("l_shoulder_p", "l_shoulder_r", "l_shoulder_y", "l_elbow_p"),
+        self_site="l_wrist",
+        redefine_self_site="l_elbow",
+        stage=Stage(viewpoint=(0.1, 0.1), focus=(1.35, 1.5), wave_spot=(0.65, 0.8)),
+    )

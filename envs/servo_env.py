@@ -1,15 +1,19 @@
-"""``ServoEnv``: the task logic shared by the DIJE tasks.
+"""``ServoEnv``: the Gymnasium side shared by the DIJE tasks.
 
 A servo task moves a point of the robot's body (or of a tool it holds), seen by the head
-camera, onto a target pixel, with joint-angle increments of a few active joints. The
-subclasses (``ReachEnv``, ...) fix the scene, the posture, the active joints and the tracked
-point; everything else lives here.
+camera, onto a target pixel, with joint-angle increments of a few active joints. A task is a
+``TaskConfig`` (``task_config.py``: joints, sites, tool, limits), plus, where it needs one, a
+model edit (``_edit_spec``) or a target rule (``_sample_target``). The parts live beside this
+file: the simulation (``physics.py``), the tracked point (``self_point.py``), targets
+(``targets.py``), ground truth (``ground_truth.py``, ``gt_cache.py``), the person
+(``distractor.py``).
 """
 
 from __future__ import annotations
 
+import copy
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import mujoco
@@ -17,13 +21,15 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from dije_gym.camera import world_to_camera
-from dije_gym.envs.distractor import DISTRACTOR_MODES, Distractor, Stage
-from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS, FramePoses, HumanoidPhysics
-from dije_gym.envs.tools import TIP_SITE, TOOL_PREFIX, hand_site, robot_contacts, tool_path
-from dije_gym.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.envs.distractor import Distractor
+from dije_gym.envs.ground_truth import GroundTruth, GroundTruthCamera
+from dije_gym.envs.gt_cache import DepthCache
+from dije_gym.envs.physics import ROBOT_JOINTS, FramePoses, HumanoidPhysics
+from dije_gym.envs.self_point import SelfPoint
+from dije_gym.envs.targets import in_margin, joint_space_target
+from dije_gym.envs.task_config import RENDER_MODES, TaskConfig
+from dije_gym.envs.tools import robot_contacts, tool_path
 from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
-from dije_gym.validation import check_count, check_number, is_int
 from dije_gym.viz import draw_markers
 
 FPS = 30
@@ -38,182 +44,86 @@ MAX_JOINT_DELTA = 1.0
 # large armature on the held dofs (kg m^2) locks them, and keeps implicitfast stable where a
 # stiffer servo would not be.
 HELD_ARMATURE = 1e3
-# Geom groups the camera renders (MuJoCo's default visual flags: 0, 1, 2; collision geoms
-# are in group 3), for the ray that finds the surface seen at the self site's pixel.
-RENDERED_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)
 # Frames simulated from a random servo target to find where a closed chain takes the point.
 TARGET_SETTLE_FRAMES = 30
-TOOL_TIP_SITE = TOOL_PREFIX + TIP_SITE
-
-
-def _check_size(name: str, value: Any) -> int:
-    if not is_int(value):
-        raise ValueError(f"{name} must be an int number of pixels in 1..{MAX_IMAGE_SIZE}, got {value!r}")
-    if not 1 <= value <= MAX_IMAGE_SIZE:
-        raise ValueError(f"{name} must be in 1..{MAX_IMAGE_SIZE} pixels, got {value}")
-    return int(value)
+# The simulation's full integration state: what a copy must carry to step bit-identically.
+SIM_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+# The env's own per-episode state (besides the simulation and the person), for copies.
+EPISODE_STATE = (
+    "_frame",
+    "_target",
+    "_success_count",
+    "self_site",
+    "_redefined",
+    "_self",
+    "_prev_poses",
+    "_prev_qpos",
+    "_joint_delta",
+    "_self_point",
+    "_image",
+    "_np_random_seed",
+)
 
 
 class ServoEnv(gym.Env, EzPickle):
-    """Base of the DIJE servo tasks; see ``ReachEnv`` for the documented interface."""
+    """Base of the DIJE servo tasks; see ``ReachEnv`` for the documented interface.
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+    ``env.config`` is the task's ``TaskConfig`` with the ``gym.make`` keyword arguments
+    applied. ``copy.deepcopy(env)`` and pickling carry the whole state (simulation, person,
+    ``np_random``), so that a copy steps bit-identically to the original.
+    """
 
-    # Set by subclasses.
-    scene_file: str = "scene.xml"
-    default_active_joints: tuple[str, ...] = ()
-    posture: dict[str, float] = {}
-    default_self_site: str = ""
-    default_redefine_site: str = ""
-    default_tool: str | None = None
-    default_tool_hand: str = "left"
-    default_max_dq: float = 0.05
-    default_target_joint_spread: float = 0.5
-    # How far (rad) a servo target may lead the measured angle (None: no limit). Where a
-    # closed chain or a tool's load stalls a joint, increments would otherwise pile up in its
-    # target (wind-up) and release later in a jerk.
-    max_target_lead: float | None = None
-    # Frames simulated at reset before the first observation, for passive joints (a tool's
-    # swivel, a sliding grip) to come to rest; and whether targets are drawn by simulating
-    # (closed chains and passive joints: where the physics takes the point) rather than by
-    # kinematics alone.
-    settle_frames: int = 0
-    simulate_targets: bool = False
-    stage: Stage = Stage((0.0, 0.0), (2.0, 0.0), (1.0, 0.0))
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": FPS}
+    default_config: ClassVar[TaskConfig]
 
-    def __init__(
-        self,
-        distractor: str = "none",
-        width: int = 320,
-        height: int = 240,
-        render_mode: str | None = None,
-        active_joints: list[str] | tuple[str, ...] | None = None,
-        max_dq: float | None = None,
-        self_site: str | None = None,
-        success_px: float | None = None,
-        success_frames: int = 10,
-        distance_reward_weight: float = 1.0,
-        success_reward_weight: float = 1.0,
-        target_margin: float = 0.1,
-        target_joint_spread: float | None = None,
-        reset_noise_scale: float = 0.05,
-        retarget_every: int | None = None,
-        redefine_self_at: int | None = None,
-        redefine_self_site: str | None = None,
-        shadows: bool = False,
-        multisample: bool = False,
-        tool: str | None = None,
-        tool_hand: str | None = None,
-    ) -> None:
-        EzPickle.__init__(
-            self,
-            distractor,
-            width,
-            height,
-            render_mode,
-            active_joints,
-            max_dq,
-            self_site,
-            success_px,
-            success_frames,
-            distance_reward_weight,
-            success_reward_weight,
-            target_margin,
-            target_joint_spread,
-            reset_noise_scale,
-            retarget_every,
-            redefine_self_at,
-            redefine_self_site,
-            shadows,
-            multisample,
-            tool,
-            tool_hand,
-        )
-        self.width = _check_size("width", width)
-        self.height = _check_size("height", height)
-        if distractor not in DISTRACTOR_MODES:
-            raise ValueError(
-                f"unknown distractor mode {distractor!r}; valid modes: {', '.join(DISTRACTOR_MODES)}"
-            )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None"
-            )
-        if isinstance(active_joints, str):
-            raise ValueError(f"active_joints must be a list of joint names, not the string {active_joints!r}")
-        joints = tuple(self.default_active_joints if active_joints is None else active_joints)
-        bad = [j for j in joints if j not in ROBOT_JOINTS]
-        if bad:
-            raise ValueError(f"unknown joints {bad} in active_joints; valid joints: {list(ROBOT_JOINTS)}")
-        if not joints or len(set(joints)) != len(joints):
-            raise ValueError(
-                f"active_joints must be one or more distinct joints of {list(ROBOT_JOINTS)}, "
-                f"got {list(joints)}"
-            )
-        self.render_mode = render_mode
-        self.active_joints = joints
-        self.max_dq = check_number(
-            "max_dq", self.default_max_dq if max_dq is None else max_dq, "rad per frame"
-        )
-        self.success_px = (
-            6.0 * self.width / 320 if success_px is None else check_number("success_px", success_px, "px")
-        )
-        self.success_frames = check_count("success_frames", success_frames, "frames")
-        self.distance_reward_weight = check_number(
-            "distance_reward_weight", distance_reward_weight, "reward per diagonal", allow_low=True
-        )
-        self.success_reward_weight = check_number(
-            "success_reward_weight", success_reward_weight, "reward per frame", allow_low=True
-        )
-        self.target_margin = check_number("target_margin", target_margin, "image fraction", allow_low=True)
-        if self.target_margin >= 0.5:
-            raise ValueError(f"target_margin must be below 0.5 of the image, got {target_margin}")
-        self.target_joint_spread = check_number(
-            "target_joint_spread",
-            self.default_target_joint_spread if target_joint_spread is None else target_joint_spread,
-            "rad",
-        )
-        self.reset_noise_scale = check_number("reset_noise_scale", reset_noise_scale, "rad", allow_low=True)
-        self.retarget_every = check_count("retarget_every", retarget_every, "frames", optional=True)
-        self.redefine_self_at = check_count("redefine_self_at", redefine_self_at, "frames", optional=True)
-
-        self.tool = self.default_tool if tool is None else tool
-        self.tool_hand = self.default_tool_hand if tool_hand is None else tool_hand
-        hand_site(self.tool_hand)  # a clear error for an unknown hand before building anything
-        if self.tool is not None and self_site is None and self.default_tool is None:
-            self_site = TOOL_TIP_SITE  # a user's tool on a body task: its tip is the point
+    def __init__(self, **kwargs: Any) -> None:
+        EzPickle.__init__(self, **kwargs)
+        self.config = config = self.default_config.configure(**kwargs)
+        self.width, self.height = config.width, config.height
+        self.render_mode = config.render_mode
+        self.active_joints = config.active_joints
+        self.max_dq = config.max_dq
+        self.success_px = config.success_threshold_px
+        self.tool, self.tool_hand = config.tool, config.tool_hand
+        self.retarget_every, self.redefine_self_at = config.retarget_every, config.redefine_self_at
+        self.redefine_self_site = config.redefine_self_site
         self.physics = HumanoidPhysics(
-            self.scene_file,
+            config.scene_file,
             self.width,
             self.height,
-            shadows,
-            multisample,
+            config.shadows,
+            config.multisample,
             tool=None if self.tool is None else str(tool_path(self.tool)),
             tool_hand=self.tool_hand,
             edit=self._edit_spec,
+            keyframe=config.keyframe,
         )
         try:
-            self._bind(self_site, redefine_self_site, distractor)
+            self._bind()
             self._check_tool_clear()
         except Exception:
             self.physics.close()  # free the GL context of an env that will never exist
             raise
 
-        nj = len(joints)
         self.dt = self.model.opt.timestep * N_SUBSTEPS
-        assert abs(self.dt - 1.0 / FPS) < 1e-9, "the scene's timestep must give 30 frames/s"
+        if abs(self.dt - 1.0 / FPS) > 1e-9:
+            raise ValueError(f"the scene's timestep gives {1 / self.dt:.3g} frames/s; the tasks run at {FPS}")
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        nj = len(self.active_joints)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(nj,), dtype=np.float32)
         pixel_high = np.array([self.width - 1, self.height - 1], np.float32)
+        joint_low = (self._range[:, 0] - JOINT_MARGIN).astype(np.float32)
+        joint_high = (self._range[:, 1] + JOINT_MARGIN).astype(np.float32)
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0, 255, (self.height, self.width, 3), np.uint8),
-                "joint_pos": spaces.Box(
-                    (self._range[:, 0] - JOINT_MARGIN).astype(np.float32),
-                    (self._range[:, 1] + JOINT_MARGIN).astype(np.float32),
+                "joint_pos": spaces.Box(joint_low, joint_high, dtype=np.float32),
+                "joint_delta": spaces.Box(-MAX_JOINT_DELTA, MAX_JOINT_DELTA, (nj,), np.float32),
+                "joint_target": spaces.Box(
+                    self._range[:, 0].astype(np.float32),
+                    self._range[:, 1].astype(np.float32),
                     dtype=np.float32,
                 ),
-                "joint_delta": spaces.Box(-MAX_JOINT_DELTA, MAX_JOINT_DELTA, (nj,), np.float32),
                 "target": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
                 "self_point": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
             }
@@ -222,36 +132,34 @@ class ServoEnv(gym.Env, EzPickle):
         self._frame = 0
         self._closed = False
 
-    def _bind(self, self_site: str | None, redefine_self_site: str | None, distractor: str) -> None:
+    def _bind(self) -> None:
         """Look up the task's names in the loaded model (raises ValueError for unknown sites)."""
-        joints = self.active_joints
-        self.model, self.data = self.physics.model, self.physics.data
-        self.camera_name = self.physics.camera_name
-        sites = self.physics.site_names()
-        self.self_site = self.default_self_site if self_site is None else self_site
-        self.redefine_self_site = (
-            self.default_redefine_site if redefine_self_site is None else redefine_self_site
-        )
-        for name in (self.self_site, self.redefine_self_site):
+        config, physics = self.config, self.physics
+        self.model, self.data = physics.model, physics.data
+        self.camera_name = physics.camera_name
+        sites = physics.site_names()
+        self.self_site = self._initial_self_site = config.self_site
+        for name in (config.self_site, config.redefine_self_site):
             if name not in sites:
                 raise ValueError(f"unknown site {name!r}; valid sites: {sites}")
-        self._initial_self_site = self.self_site
-
-        self._qpos_idx = self.physics.qpos_index(joints)
-        self._dof_idx = self.physics.dof_index(joints)
-        self._act_idx = self.physics.actuator_index(joints)
-        self._range = self.physics.joint_range(joints)
-        self._all_qpos = self.physics.qpos_index(ROBOT_JOINTS)
-        self._all_act = self.physics.actuator_index(ROBOT_JOINTS)
-        self._posture = np.array([self.posture.get(j, 0.0) for j in ROBOT_JOINTS])
+        joints = self.active_joints
+        self._qpos_idx = physics.qpos_index(joints)
+        self._dof_idx = physics.dof_index(joints)
+        self._act_idx = physics.actuator_index(joints)
+        self._range = physics.joint_range(joints)
+        self._all_qpos = physics.qpos_index(ROBOT_JOINTS)
+        self._all_act = physics.actuator_index(ROBOT_JOINTS)
+        self._posture = np.array([physics.posture[j] for j in ROBOT_JOINTS])
         held = [j for j in ROBOT_JOINTS if j not in joints]
-        self.model.dof_armature[self.physics.dof_index(held)] = HELD_ARMATURE
-        self.distractor = Distractor(self.model, distractor, self.stage)
-        self._gt = GroundTruthCamera(self.model, self.physics.camera_id, self.width, self.height)
+        self.model.dof_armature[physics.dof_index(held)] = HELD_ARMATURE
+        self.distractor = Distractor(self.model, config.distractor, config.stage)
+        self._gt = GroundTruthCamera(self.model, physics.camera_id, self.width, self.height)
+        self._depth = DepthCache(physics.render_depth_segmentation)
         self._scratch = mujoco.MjData(self.model)
 
-    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
-        """A task's additions to the model before it is compiled.
+    def _edit_spec(self, spec: mujoco.MjSpec, posture: dict[str, float]) -> None:
+        """A task's additions to the model before it is compiled (``posture``: the keyframe's
+        joint angles by name).
 
         With a tool in hand, the joints that are not active are locked by joint equality
         constraints at the task posture. The large armature alone (``HELD_ARMATURE``) holds
@@ -265,7 +173,7 @@ class ServoEnv(gym.Env, EzPickle):
                 lock = spec.add_equality()
                 lock.type, lock.objtype = mujoco.mjtEq.mjEQ_JOINT, mujoco.mjtObj.mjOBJ_JOINT
                 lock.name, lock.name1 = f"hold_{joint}", joint
-                lock.data[:5] = [self.posture.get(joint, 0.0), 0.0, 0.0, 0.0, 0.0]
+                lock.data[:5] = [posture[joint], 0.0, 0.0, 0.0, 0.0]
 
     def _set_posture(self, data: mujoco.MjData, noise: np.ndarray | None = None) -> None:
         """Task posture (plus ``noise`` on the active joints) as joint angles and servo targets."""
@@ -293,49 +201,18 @@ class ServoEnv(gym.Env, EzPickle):
                 "contype=0 conaffinity=0"
             )
 
-    # -- geometry --------------------------------------------------------------------------
-    def _attach_self_point(self, site: str) -> None:
-        """Fix the self point to the body surface the camera sees at the site's pixel.
-
-        A user marks a point by clicking on the image, that is on the visible surface, and an
-        image-based tracker follows that surface point, on the limb around the site: its body
-        or the body next to it in the chain (at the wrist site the forearm shows, at the elbow
-        the upper arm). The site itself lies inside the limb and moves differently in the
-        image (by ~1 px a frame when the forearm turns about its axis). Where the ray to the
-        site meets another body first (the site is hidden) or nothing, the site is used.
-        """
-        data, model = self.data, self.model
-        site_id = model.site(site).id
-        body = int(model.site_bodyid[site_id])
-        point = data.site_xpos[site_id].copy()
-        cam_pos = data.cam_xpos[self.physics.camera_id]
-        geom = np.zeros(1, np.int32)
-        head = int(model.cam_bodyid[self.physics.camera_id])
-        x = mujoco.mj_ray(model, data, cam_pos, point - cam_pos, RENDERED_GROUPS, 1, head, geom)
-        hit = int(model.geom_bodyid[geom[0]]) if x >= 0 else -1
-        limb = (body, int(model.body_parentid[body]))  # the site's body and its parent
-        if hit >= 0 and (hit in limb or int(model.body_parentid[hit]) == body):
-            body, point = hit, cam_pos + x * (point - cam_pos)
-        self._self_body = body
-        self._self_local = data.xmat[body].reshape(3, 3).T @ (point - data.xpos[body])
-
+    # -- the tracked point -----------------------------------------------------------------
     def self_point_world(self, data: mujoco.MjData | None = None) -> np.ndarray:
-        """World position (3,) m of the tracked point (see ``_attach_self_point``)."""
-        data = self.data if data is None else data
-        b = self._self_body
-        return data.xpos[b] + data.xmat[b].reshape(3, 3) @ self._self_local
+        """World position (3,) m of the tracked point (``self_point.SelfPoint``)."""
+        return self._self.world(self.data if data is None else data)
 
     def self_point_pixel(self, data: mujoco.MjData | None = None) -> np.ndarray:
         """Pixel (u, v) of the tracked point (float64): the privileged p_self."""
-        data = self.data if data is None else data
-        uv, _ = self._gt.project_world(self.self_point_world(data), data)
-        return uv
+        return self._self.pixel(self._gt, self.data if data is None else data)
 
     def self_point_jacobian(self) -> np.ndarray:
         """Exact image Jacobian (2, Nj) px/rad of the tracked point (the oracle's J)."""
-        cam_pos, mat = self._gt.camera_pose(self.data)
-        point_cam = world_to_camera(self.self_point_world()[None], cam_pos, mat)
-        return self._gt.jacobian(self.data, point_cam, np.array([self._self_body]), self._dof_idx)[0]
+        return self._self.jacobian(self._gt, self.data, self._dof_idx)
 
     def motion_jacobian(self, delta: float = 0.02, frames: int = 10) -> np.ndarray:
         """The image Jacobian (2, Nj) px/rad the tracked point actually follows.
@@ -347,7 +224,7 @@ class ServoEnv(gym.Env, EzPickle):
         dp = J dq over those runs (dq the measured joint motion, dp the pixel motion, both
         relative to a run with the targets unchanged). Nothing of the env's state changes.
         """
-        if not self.simulate_targets:
+        if not self.config.simulate_targets:
             return self.self_point_jacobian()
         runs = []
         for i in range(-1, len(self.active_joints)):
@@ -371,9 +248,19 @@ class ServoEnv(gym.Env, EzPickle):
         mujoco.mj_forward(self.model, scratch)
         return scratch
 
+    def _posed(self, q: np.ndarray) -> mujoco.MjData:
+        """The scratch data with the active joints at ``q`` and everything else as now."""
+        scratch = self._scratch
+        scratch.qpos[:] = self.data.qpos
+        scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
+        scratch.qpos[self._qpos_idx] = q
+        mujoco.mj_kinematics(self.model, scratch)
+        mujoco.mj_camlight(self.model, scratch)
+        return scratch
+
     def servo_targets(self) -> np.ndarray:
         """Position targets (Nj,) rad of the active joints' servos: the sum of the agent's own
-        increments, which a robot knows (its commands), unlike the pixel positions."""
+        increments, which a robot knows (its commands); also ``obs["joint_target"]``."""
         return self.data.ctrl[self._act_idx].copy()
 
     def project_site(self, site: str, data: mujoco.MjData | None = None) -> np.ndarray:
@@ -382,65 +269,63 @@ class ServoEnv(gym.Env, EzPickle):
         uv, _ = self._gt.project_world(data.site(site).xpos, data)
         return uv
 
+    # -- targets ---------------------------------------------------------------------------
     def _in_margin(self, uv: np.ndarray) -> bool:
-        mu, mv = self.target_margin * self.width, self.target_margin * self.height
-        return bool(mu <= uv[0] <= self.width - 1 - mu and mv <= uv[1] <= self.height - 1 - mv)
+        return in_margin(uv, self.width, self.height, self.config.target_margin)
 
     def _sample_target(self) -> np.ndarray:
         """Project the tracked point at a random joint configuration within
         ``target_joint_spread`` of the current one (so that it is reachable), or, where the arm
         has wandered so far that none of those projects inside the margin, of the task posture."""
-        scratch = self._scratch
+        config = self.config
+        if config.simulate_targets:
+
+            def project(q: np.ndarray) -> np.ndarray:
+                return self.self_point_pixel(self._simulate(q, TARGET_SETTLE_FRAMES))
+        else:
+
+            def project(q: np.ndarray) -> np.ndarray:
+                return self.self_point_pixel(self._posed(q))
+
         posture = self._posture[[ROBOT_JOINTS.index(j) for j in self.active_joints]]
-        for centre in (self.data.qpos[self._qpos_idx], posture):
-            lo = np.maximum(self._range[:, 0], centre - self.target_joint_spread)
-            hi = np.minimum(self._range[:, 1], centre + self.target_joint_spread)
-            for _ in range(100):
-                q = self.np_random.uniform(lo, hi)
-                if self.simulate_targets:
-                    self._simulate(q, TARGET_SETTLE_FRAMES)
-                else:
-                    scratch.qpos[:] = self.data.qpos
-                    scratch.mocap_pos[:], scratch.mocap_quat[:] = self.data.mocap_pos, self.data.mocap_quat
-                    scratch.qpos[self._qpos_idx] = q
-                    mujoco.mj_kinematics(self.model, scratch)
-                    mujoco.mj_camlight(self.model, scratch)
-                uv = self.self_point_pixel(scratch)
-                if self._in_margin(uv):
-                    return uv.astype(np.float32)
-        raise RuntimeError(
-            f"no reachable target for site {self.self_site!r} inside a {self.target_margin:.0%} "
-            "image margin in 200 draws: widen target_joint_spread or lower target_margin"
+        centres = (self.data.qpos[self._qpos_idx].copy(), posture)
+        uv = joint_space_target(
+            self.np_random, centres, self._range, config.target_joint_spread, project, self._in_margin
         )
+        if uv is None:
+            raise RuntimeError(
+                f"no reachable target for site {self.self_site!r} inside a {config.target_margin:.0%} "
+                "image margin in 200 draws: widen target_joint_spread or lower target_margin"
+            )
+        return uv
 
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._check_open()
         target = self._target_option(options or {})  # before any state changes
         super().reset(seed=seed)
-        physics = self.physics
+        physics, config = self.physics, self.config
         mujoco.mj_resetData(self.model, self.data)
         n = len(self.active_joints)
-        self._set_posture(
-            self.data, self.np_random.uniform(-self.reset_noise_scale, self.reset_noise_scale, n)
-        )
+        noise = config.reset_noise_scale
+        self._set_posture(self.data, self.np_random.uniform(-noise, noise, n))
         self.distractor.reset(self.np_random)
         self.distractor.apply(self.data, 0.0)
         physics.forward()
-        if self.settle_frames:
-            physics.step(self.settle_frames * N_SUBSTEPS)
+        if config.settle_frames:
+            physics.step(config.settle_frames * N_SUBSTEPS)
             physics.forward()
         self._frame = 0
         self.self_site = self._initial_self_site
         self._redefined = False
-        self._attach_self_point(self.self_site)
+        self._self = SelfPoint.at_site(self.model, self.data, self.self_site, physics.camera_id)
         self._prev_poses = FramePoses.capture(self.data)
         self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
-        self._joint_delta = np.zeros(len(self.active_joints))
+        self._joint_delta = np.zeros(n)
         self._self_point = self.self_point_pixel().astype(np.float32)
         self._target = self._sample_target() if target is None else target
         self._success_count = 0
-        self._depth_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._depth.clear()
         self._image = physics.render_rgb()
         return self._obs(), self._info(self._distance())
 
@@ -480,9 +365,10 @@ class ServoEnv(gym.Env, EzPickle):
             raise RuntimeError("call reset() before step()")
         a = self._validate_action(action)
         ctrl = self.data.ctrl[self._act_idx] + a * self.max_dq
-        if self.max_target_lead is not None:
+        lead = self.config.max_target_lead
+        if lead is not None:
             q = self.data.qpos[self._qpos_idx]
-            ctrl = np.clip(ctrl, q - self.max_target_lead, q + self.max_target_lead)
+            ctrl = np.clip(ctrl, q - lead, q + lead)
         self.data.ctrl[self._act_idx] = np.clip(ctrl, self._range[:, 0], self._range[:, 1])
         self._prev_poses = FramePoses.capture(self.data)
         self._prev_qpos = self.data.qpos[self._qpos_idx].copy()
@@ -496,7 +382,7 @@ class ServoEnv(gym.Env, EzPickle):
         if self._redefinition_due():
             self.self_site = self.redefine_self_site
             self._redefined = True
-            self._attach_self_point(self.self_site)
+            self._self = SelfPoint.at_site(self.model, self.data, self.self_site, self.physics.camera_id)
             self._self_point = self.self_point_pixel().astype(np.float32)
             retarget = True  # the old target was the old point's
         if retarget:
@@ -531,59 +417,45 @@ class ServoEnv(gym.Env, EzPickle):
                 self.data.qpos[self._qpos_idx], space["joint_pos"].low, space["joint_pos"].high
             ).astype(np.float32),
             "joint_delta": np.clip(self._joint_delta, -MAX_JOINT_DELTA, MAX_JOINT_DELTA).astype(np.float32),
+            "joint_target": self.servo_targets().astype(np.float32),
             "target": self._target.copy(),
             "self_point": np.clip(self._self_point, box.low, box.high),
         }
 
     def _info(self, distance: float) -> dict[str, Any]:
         within = distance <= self.success_px
-        success = self._success_count >= self.success_frames
+        config = self.config
         p_self = self.self_point_pixel()
         return {
             "p_self": p_self.astype(np.float32),
             "p_target": self._target.copy(),
             "distance_px": distance,
             "within_success_px": bool(within),
-            "success": bool(success),
-            "is_success": bool(success),
+            "success": bool(self._success_count >= config.success_frames),
             "self_site": self.self_site,
             "self_in_view": bool(0 <= p_self[0] <= self.width - 1 and 0 <= p_self[1] <= self.height - 1),
-            "reward_dist": -self.distance_reward_weight * distance / math.hypot(self.width, self.height),
-            "reward_success": self.success_reward_weight * float(within),
+            "reward_dist": -config.distance_reward_weight * distance / math.hypot(self.width, self.height),
+            "reward_success": config.success_reward_weight * float(within),
             "frame": self._frame,
         }
 
     def ground_truth(self) -> GroundTruth:
-        """Exact depth, labels, dense Jacobian and flow of the current frame (computed now).
-
-        Flow occlusion needs the previous frame's depth and segmentation too; they are
-        rendered from the stored previous poses, or reused when ``ground_truth()`` ran on the
-        previous frame (so calling it every frame costs one such render, not two).
-        """
+        """Exact depth, labels, dense Jacobian and flow of the current frame (computed now)."""
         self._check_open()
         if self._image is None:
             raise RuntimeError("call reset() before ground_truth()")
-        physics = self.physics
-        depth, body_id = self._frame_depth(self._frame, None)
-        prev_depth, prev_body = self._frame_depth(self._frame - 1, self._prev_poses)
+        depth, body_id = self._depth.get(self._frame, self._frame, None)
+        prev_depth, prev_body = self._depth.get(self._frame - 1, self._frame, self._prev_poses)
         return self._gt.compute(
             self.data,
             depth,
             body_id,
-            physics.body_labels,
+            self.physics.body_labels,
             self._dof_idx,
             self._prev_poses,
             prev_depth,
             prev_body,
         )
-
-    def _frame_depth(self, frame: int, poses: FramePoses | None) -> tuple[np.ndarray, np.ndarray]:
-        if frame < 0:  # before the first frame: the scene stood as it was at reset
-            frame, poses = 0, None
-        if frame not in self._depth_cache:
-            self._depth_cache = {k: v for k, v in self._depth_cache.items() if k >= self._frame - 1}
-            self._depth_cache[frame] = self.physics.render_depth_segmentation(poses)
-        return self._depth_cache[frame]
 
     def render(self) -> np.ndarray | None:
         """The head-camera frame with the paper's markers: + at the true p_self, x at the target."""
@@ -596,3 +468,41 @@ class ServoEnv(gym.Env, EzPickle):
         if not self._closed:
             self.physics.close()
             self._closed = True
+
+    # -- copies ----------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        """The whole episode state: the simulation's integration state, the person's drawn
+        motion, ``np_random`` and the env's own counters (None before the first reset)."""
+        if self._image is None:
+            return {}
+        sim = np.empty(mujoco.mj_stateSize(self.model, SIM_STATE))
+        mujoco.mj_getState(self.model, self.data, sim, SIM_STATE)
+        own = {name: getattr(self, name) for name in self._episode_state()}
+        return {
+            "sim": sim,
+            "distractor": self.distractor.get_state(),
+            "np_random": self.np_random.bit_generator.state,
+            "own": copy.deepcopy(own),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore ``get_state()``'s result (of an env made with the same arguments)."""
+        if not state:
+            return
+        mujoco.mj_setState(self.model, self.data, state["sim"], SIM_STATE)
+        self.physics.forward()
+        self.distractor.set_state(state["distractor"])
+        self.np_random.bit_generator.state = state["np_random"]
+        for name, value in copy.deepcopy(state["own"]).items():
+            setattr(self, name, value)
+        self._depth.clear()
+
+    def _episode_state(self) -> tuple[str, ...]:
+        return EPISODE_STATE
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**EzPickle.__getstate__(self), "episode": self.get_state()}
+
+    def __setstate__(self, d: dict[str, Any]) -> None:
+        EzPickle.__setstate__(self, d)
+        self.set_state(d.get("episode", {}))

@@ -7,6 +7,8 @@ import numpy as np
 
 from dije_gym.envs.distractor import Stage
 from dije_gym.envs.servo_env import ServoEnv
+from dije_gym.envs.targets import line_target
+from dije_gym.envs.task_config import TaskConfig
 
 # Where targets lie along the line the head rolls on, m from where it stands (+ forwards):
 # it reaches about 0.15 m further out before the stick stands too flat, and back to the feet.
@@ -69,49 +71,48 @@ class VacuumEnv(ServoEnv):
     - v0: initial release.
     """
 
-    default_active_joints = ("l_shoulder_p", "l_elbow_p", "l_wrist_p")
-    default_self_site = "tool_tip"
-    default_redefine_site = "l_wrist"
-    default_tool = "vacuum"
-    # Slower than Reach (0.05): the head follows the hand through a passive swivel and rolls;
-    # at full Reach speed it moves 4-5 px a frame, more than the tracker keeps hold of.
-    default_max_dq = 0.03
-    default_tool_hand = "left"
-    settle_frames = 45
-    simulate_targets = True
-    posture = {
-        "neck_y": 0.1,
-        "neck_p": 0.9,
-        "l_shoulder_p": 0.55,
-        "l_shoulder_r": 0.1,
-        "l_elbow_p": 0.9,
-        "r_shoulder_p": 0.1,
-        "r_shoulder_r": 0.1,
-        "r_elbow_p": 0.3,
-    }
-    # The person walks about 2 m out, behind the cleaner's head as the camera sees it.
-    stage = Stage(viewpoint=(0.05, 0.0), focus=(2.1, -0.2), wave_spot=(1.3, 0.1))
+    default_config = TaskConfig(
+        keyframe="vacuum",
+        active_joints=("l_shoulder_p", "l_elbow_p", "l_wrist_p"),
+        self_site="tool_tip",
+        redefine_self_site="l_wrist",
+        tool="vacuum",
+        tool_hand="left",
+        # Slower than Reach (0.05): the head follows the hand through a passive swivel and
+        # rolls; at full Reach speed it moves 4-5 px a frame, more than the tracker keeps hold of.
+        max_dq=0.03,
+        settle_frames=45,
+        simulate_targets=True,
+        # The person walks about 2 m out, behind the cleaner's head as the camera sees it.
+        stage=Stage(viewpoint=(0.05, 0.0), focus=(2.1, -0.2), wave_spot=(1.3, 0.1)),
+    )
 
     def rolling_direction(self) -> np.ndarray:
         """Unit world vector (3,), horizontal, along which the head rolls (its forward axis)."""
-        head = self.model.site(self.default_self_site).bodyid[0]
+        head = self.model.site(self.default_config.self_site).bodyid[0]
         forward = self.data.xmat[head].reshape(3, 3)[:, 0] * [1.0, 1.0, 0.0]
         return forward / np.linalg.norm(forward)
 
     def _sample_target(self) -> np.ndarray:
-        if self.self_site != self.default_self_site:
+        if self.self_site != self.default_config.self_site:
             return super()._sample_target()
         line = (self.self_point_world(), self.rolling_direction())
         if self._frame == 0:
             self._home_line = line
         # Around where the head is, or, where it has wandered too far, where it started.
-        for origin, direction in (line, self._home_line):
-            for _ in range(100):
-                offset = self.np_random.uniform(*TARGET_LINE)
-                if abs(offset) < MIN_TARGET_DISTANCE:
-                    continue
-                point = origin + offset * direction
-                uv, _ = self._gt.project_world(point, self.data)
-                if self._in_margin(uv):
-                    return uv.astype(np.float32)
-        raise RuntimeError(f"no target on the head's line inside a {self.target_margin:.0%} image margin")
+        uv = line_target(
+            self.np_random,
+            (line, self._home_line),
+            TARGET_LINE,
+            MIN_TARGET_DISTANCE,
+            lambda point: self._gt.project_world(point, self.data)[0],
+            self._in_margin,
+        )
+        if uv is None:
+            raise RuntimeError(
+                f"no target on the head's line inside a {self.config.target_margin:.0%} image margin"
+            )
+        return uv
+
+    def _episode_state(self) -> tuple[str, ...]:
+        return (*super()._episode_state(), "_home_line")

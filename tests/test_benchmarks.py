@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from dije_gym.baselines.bench_estimator import format_summary, run_episode, summarize
-from dije_gym.baselines.bench_estimator_speed import _setup, _time_setups
-from dije_gym.cli import main
+from dije_gym.baselines.bench.estimator import format_summary, run_episode, summarize
+from dije_gym.baselines.bench.estimator_speed import _setup, _time_setups
+from dije_gym.baselines.cli import main
 
 
 def test_estimator_episode_measures_against_ground_truth(tmp_path):

@@ -4,8 +4,8 @@ of J left on still background, stillness, and a short episode of every motion fa
 import numpy as np
 import pytest
 
-from dije_gym.baselines.bench_estimator import run_episode, summarize
-from dije_gym.baselines.motions import MOTIONS, make_motion
+from dije_gym.baselines.bench.estimator import run_episode, summarize
+from dije_gym.baselines.controllers.motions import MOTIONS, make_motion
 from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
 
@@ -122,7 +122,7 @@ def test_unknown_motion_and_bad_parameters_raise(make_reach):
         make_motion("sines", env, 0, nosuch=1)
     with pytest.raises(ValueError, match="cannot load"):
         make_motion("nosuch_module_xyz:factory", env)
-    assert make_motion("dije_gym.baselines.motions:OUMotion", env, 0).sigma > 0
+    assert make_motion("dije_gym.baselines.controllers.motions:OUMotion", env, 0).sigma > 0
 
 
 # Loose floors (regression guards, not the benchmark's targets): 4 s with exact flow, the

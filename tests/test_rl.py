@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
-from dije_gym.baselines.train import (
+from dije_gym.baselines.cli import main
+from dije_gym.baselines.rl.observations import OBS_SETS, make_rl_env, map_extractor_class
+from dije_gym.baselines.rl.train import (
     ALGOS,
     eval_curve,
     evaluate,
@@ -14,7 +15,6 @@ from dije_gym.baselines.train import (
     learning_curve,
     train,
 )
-from dije_gym.cli import main
 
 TINY = {
     "ppo": {"n_steps": 32, "batch_size": 16, "n_epochs": 1},
@@ -163,7 +163,7 @@ def test_bad_choices_raise(algo, obs_set, match):
 
 
 def test_bench_rl_trains_what_is_missing_and_tabulates_beside_the_scripted_servos(tmp_path):
-    from dije_gym.baselines.bench_rl import bench_rl, format_table, plot_task
+    from dije_gym.baselines.bench.rl import bench_rl, format_table, plot_task
 
     kwargs = {"seeds": 1, "out_dir": tmp_path, "workers": 1, "episodes": 1, "frames": 10}
     results = bench_rl(("reach/td3/privileged/64",), **kwargs)
@@ -197,7 +197,7 @@ def test_bench_rl_trains_what_is_missing_and_tabulates_beside_the_scripted_servo
     ],
 )
 def test_bad_run_specs_raise(run, match):
-    from dije_gym.baselines.bench_rl import RunSpec
+    from dije_gym.baselines.bench.rl import RunSpec
 
     with pytest.raises(ValueError, match=match):
         RunSpec.parse(run)

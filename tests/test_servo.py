@@ -7,8 +7,9 @@ import pytest
 
 import dije_gym
 from dije_gym.baselines import BroydenServo, DIJEServo, OracleServo, SparseKalmanServo
-from dije_gym.baselines.bench_servo import make_controller, run_servo_episode
-from dije_gym.baselines.servo import damped_pinv
+from dije_gym.baselines.bench.servo import run_servo_episode
+from dije_gym.baselines.controllers import make_controller
+from dije_gym.baselines.controllers.servo import damped_pinv
 
 
 @pytest.fixture
@@ -158,7 +159,8 @@ def test_learning_servos_need_the_wrapper(make_reach):
 
 @pytest.mark.parametrize("task", ["rake", "vacuum"])
 def test_servo_episode_runs_on_the_tool_tasks(task):
-    from dije_gym.baselines.bench_servo import summarize, task_id
+    from dije_gym.baselines.bench.servo import summarize
+    from dije_gym.tasks import task_id
 
     result = run_servo_episode("oracle", "walk", 0, task=task_id(task), frames=30, retarget_every=15)
     assert result["task"] == f"DIJE/{task.capitalize()}-v0" and len(result["segments"]) == 2

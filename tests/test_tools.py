@@ -233,7 +233,7 @@ def test_vacuum_targets_lie_on_the_line_the_head_rolls_on(vacuum):
 
 
 def test_the_vacuum_head_rolls_forwards_and_resists_sideways():
-    from dije_gym.baselines.bench_vacuum import measure_resistance
+    from dije_gym.baselines.bench.vacuum import measure_resistance
 
     r = measure_resistance(force=2.0)
     assert r["forward_speed"] > 0.01  # m/s under 2 N: it rolls (0.025 measured)

@@ -1,7 +1,7 @@
 """``dije-gym bench estimator``: DIJE measured against the exact ground truth on Reach, under
 many motions of the arm.
 
-Each job is one episode of one motion family (``dije_gym.baselines.motions``: babbling, sines,
+Each job is one episode of one motion family (``dije_gym.baselines.controllers.motions``: babbling, sines,
 an Ornstein-Uhlenbeck walk, the DIJE servo's own reaching, full-speed babbling, or a user's
 policy), one distractor and one seed: ``seconds`` of motion, then ``still_seconds`` with the
 arm holding still. Every frame each flow backend computes the flow once and feeds one
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from dije_gym.baselines.episodes import run_jobs
+from dije_gym.baselines.bench.jobs import run_jobs
 
 # Named configurations: transport, estimator and recognizer arguments, and the motion gate.
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -91,7 +91,7 @@ def run_episode(
 
     import dije_gym
     from dije_gym import LABEL_DISTRACTOR, LABEL_ROBOT
-    from dije_gym.baselines.motions import WRAPPED_MOTIONS, make_motion
+    from dije_gym.baselines.controllers.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
     from dije_gym.flow import make_flow
     from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
@@ -186,7 +186,7 @@ def run_episode(
 def _record_frame(record: Path, writer, image, flow, J, recognizer, label, evidence, k: int, frames: int):
     import imageio.v2 as imageio
 
-    from dije_gym.baselines.process_figure import process_frame
+    from dije_gym.baselines.bench.process_figure import process_frame
 
     frame = process_frame(image, flow, J, recognizer, label, evidence)
     if writer is None:

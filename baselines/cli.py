@@ -211,19 +211,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "demo":
-        from dije_gym.demo import run_demo
+        from dije_gym.baselines.bench.demo import run_demo
 
         video, png = run_demo(args.out, args.distractor, args.seconds, args.seed, args.width, args.height)
         print(f"wrote {video}\nwrote {png}")
     elif args.command == "bench" and args.bench == "env":
-        from dije_gym.baselines.bench_env import bench_env, format_rows
+        from dije_gym.baselines.bench.env import bench_env, format_rows
 
         rows = bench_env(args.steps, args.width, args.height, one_core=not args.all_cores)
         pinned = "all cores" if args.all_cores else "pinned to one core"
         print(f"machine: {_machine()}; {pinned}; Python {platform.python_version()}")
         print(format_rows(rows))
     elif args.command == "bench" and args.bench == "estimator-speed":
-        from dije_gym.baselines.bench_estimator_speed import (
+        from dije_gym.baselines.bench.estimator_speed import (
             bench_assignment,
             bench_estimator_speed,
             bench_transports,
@@ -245,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.doc:
             Path(args.doc).write_text(f"{stamp(sys.argv[1:] if argv is None else argv)}\n\n{text}\n")
     elif args.command == "bench" and args.bench == "estimator":
-        from dije_gym.baselines.bench_estimator import (
+        from dije_gym.baselines.bench.estimator import (
             CONFIGS,
             bench_estimator,
             format_summary,
@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
             record_process_figure,
             summarize,
         )
-        from dije_gym.baselines.motions import resolve_motion
+        from dije_gym.baselines.controllers.motions import resolve_motion
 
         motions = tuple(args.motions.split(","))
         configs = tuple(args.configs.split(","))
@@ -317,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
             + (f", {figure}.png, {figure}.mp4" if figure else "")
         )
     elif args.command == "bench" and args.bench == "vacuum-resistance":
-        from dije_gym.baselines.bench_vacuum import measure_resistance
+        from dije_gym.baselines.bench.vacuum import measure_resistance
 
         r = measure_resistance(args.force)
         print(f"machine: {_machine()}; push {args.force:g} N for 1 s, speed over the last 0.5 s")
@@ -326,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {name} | {r[name + '_speed']:.4f} | {r[name + '_resistance']:.1f} |")
         print(f"ratio sideways / forward: {r['ratio']:.0f}")
     elif args.command == "bench" and args.bench == "servo":
-        from dije_gym.baselines.bench_servo import bench_servo, format_summary, record_servo, summarize
+        from dije_gym.baselines.bench.servo import bench_servo, format_summary, record_servo, summarize
 
         results = bench_servo(
             tuple(args.controllers.split(",")),
@@ -349,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
                 video = record_servo(args.out, flow=args.flow, task=task)
                 print(f"wrote {video}.mp4, {video}.png")
     elif args.command == "bench" and args.bench == "rl":
-        from dije_gym.baselines.bench_rl import DEFAULT_RUNS, bench_rl, format_table, plot_task
+        from dije_gym.baselines.bench.rl import DEFAULT_RUNS, bench_rl, format_table, plot_task
 
         runs = DEFAULT_RUNS if args.runs is None else tuple(args.runs.split(","))
         results = bench_rl(
@@ -364,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
         (Path(args.out) / "summary.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
     elif args.command == "train":
-        from dije_gym.baselines.train import train
+        from dije_gym.baselines.rl.train import train
 
         path = train(
             args.task,
@@ -383,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"wrote {path}; TensorBoard: tensorboard --logdir {path.parent / 'tb'}")
     elif args.command == "eval":
-        from dije_gym.baselines.train import evaluate, evaluate_scripted
+        from dije_gym.baselines.rl.train import evaluate, evaluate_scripted
 
         if (args.model is None) == (args.scripted is None):
             raise SystemExit("dije-gym eval: give either MODEL or --scripted CONTROLLER")
@@ -405,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['success_rate']:.0%} | {first} | {r['median_final_px']:.1f} |"
         )
     elif args.command == "curves":
-        from dije_gym.baselines.train import plot_learning_curves
+        from dije_gym.baselines.rl.train import plot_learning_curves
 
         references = {}
         for item in args.reference:

@@ -44,8 +44,13 @@ def _normalise(uv: np.ndarray, width: int, height: int) -> np.ndarray:
     return 2.0 * np.asarray(uv, np.float32) / np.array([width - 1, height - 1], np.float32) - 1.0
 
 
-class RLObservation(gym.ObservationWrapper):
-    """Turns a DIJE task's (or ``DIJEWrapper``'s) Dict observation into one of ``OBS_SETS``.
+class RLObservation(gym.Wrapper):
+    """Turns a DIJE task's (or ``DIJEWrapper``'s) Dict observation into one of ``OBS_SETS``,
+    and adds ``info["is_success"]`` (the name SB3's success-rate logging reads) from
+    ``info["success"]``.
+
+    The privileged channel is explicit: the ``privileged`` set takes the true p_self from
+    ``info["p_self"]``; the other sets use the observation alone.
 
     Args:
         env: the task, wrapped in ``DIJEWrapper`` for the ``dije`` sets.
@@ -62,6 +67,8 @@ class RLObservation(gym.ObservationWrapper):
         self.obs_set = obs_set
         self.width, self.height = space["image"].shape[1], space["image"].shape[0]
         nj = space["joint_pos"].shape[0]
+        # The action scale: one increment is max_dq rad (a fixed property of the task's
+        # action space, not a privileged value).
         self.max_dq = env.unwrapped.max_dq
         size = 6 + 3 * nj + (3 * nj if obs_set != "privileged" else 0)
         vector = spaces.Box(-np.inf, np.inf, (size,), np.float32)
@@ -72,11 +79,25 @@ class RLObservation(gym.ObservationWrapper):
         else:
             self.observation_space = vector
 
-    def observation(self, obs: dict) -> Any:
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        obs, info = self.env.reset(**kwargs)
+        return self.observation(obs, info), self._with_success(info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.observation(obs, info), reward, terminated, truncated, self._with_success(info)
+
+    @staticmethod
+    def _with_success(info: dict) -> dict:
+        return {**info, "is_success": info["success"]}
+
+    def observation(self, obs: dict, info: dict) -> Any:
+        """The observation set's value from the task's ``obs`` (and, for ``privileged``,
+        its ``info``)."""
         w, h = self.width, self.height
         target = _normalise(obs["target"], w, h)
         if self.obs_set == "privileged":
-            point = _normalise(self.env.unwrapped.self_point_pixel(), w, h)
+            point = _normalise(info["p_self"], w, h)
             extra: list[np.ndarray] = []
         else:
             point = _normalise(obs["p_self_est"], w, h)
@@ -87,7 +108,7 @@ class RLObservation(gym.ObservationWrapper):
         q = np.asarray(obs["joint_pos"], np.float32)
         motion = [  # in units of the largest increment: the arm's velocity and its servo lead
             np.asarray(obs["joint_delta"], np.float32) / self.max_dq,
-            (self.env.unwrapped.servo_targets() - q) / self.max_dq,
+            (np.asarray(obs["joint_target"], np.float32) - q) / self.max_dq,
         ]
         vector = np.concatenate([point, target, target - point, q, *motion, *extra]).astype(np.float32)
         if self.obs_set != "dije_maps":
@@ -111,7 +132,7 @@ def make_rl_env(
     ``max_episode_steps`` frames, ``DIJEWrapper`` for the ``dije`` sets, the observation set,
     and ``info["is_success"]`` (SB3's success-rate logging) from the task."""
     import dije_gym
-    from dije_gym.baselines.bench_servo import task_id
+    from dije_gym.tasks import task_id
 
     if obs_set not in OBS_SETS:  # before an env (and its GL context) exists
         raise ValueError(f"unknown obs set {obs_set!r}; valid: {', '.join(OBS_SETS)}")

@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from dije_gym.baselines.babble import MotorBabbling
+from dije_gym.baselines.controllers.babble import MotorBabbling
 from dije_gym.validation import check_count, check_number
 
 
@@ -150,7 +150,7 @@ class OUMotion:
 
 
 def _servo(env: gym.Env, seed: int | None = None, **kwargs: Any):
-    from dije_gym.baselines.servo import DIJEServo
+    from dije_gym.baselines.controllers.servo import DIJEServo
 
     return DIJEServo(env, seed=seed, **kwargs)
 

@@ -24,35 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dije_gym.baselines.episodes import run_jobs
+from dije_gym.baselines.bench.jobs import run_jobs
+from dije_gym.baselines.controllers import CONTROLLERS, make_controller
+from dije_gym.tasks import TASKS, task_id
 
-CONTROLLERS = ("dije", "oracle", "broyden", "sparse_kf", "random")
 DISTRACTORS = ("none", "walk", "chair")
-TASKS = {"reach": "DIJE/Reach-v0", "rake": "DIJE/Rake-v0", "vacuum": "DIJE/Vacuum-v0"}
-
-
-def task_id(name: str) -> str:
-    """``reach`` -> ``DIJE/Reach-v0``; a full id passes through."""
-    if name in TASKS.values():
-        return name
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; valid: {', '.join(TASKS)}")
-    return TASKS[name]
-
-
-def make_controller(name: str, env, seed: int, **kwargs):
-    from dije_gym import baselines
-
-    classes = {
-        "dije": baselines.DIJEServo,
-        "oracle": baselines.OracleServo,
-        "broyden": baselines.BroydenServo,
-        "sparse_kf": baselines.SparseKalmanServo,
-        "random": baselines.RandomPolicy,
-    }
-    if name not in classes:
-        raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
-    return classes[name](env, seed=seed, **kwargs)
 
 
 def run_servo_episode(

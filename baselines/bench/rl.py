@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dije_gym.baselines.episodes import run_jobs
-from dije_gym.baselines.rl import OBS_SETS
-from dije_gym.baselines.train import ALGOS
+from dije_gym.baselines.bench.jobs import run_jobs
+from dije_gym.baselines.rl.observations import OBS_SETS
+from dije_gym.baselines.rl.train import ALGOS
 
 DEFAULT_RUNS = (
     "reach/sac/privileged/20000/3",
@@ -54,7 +54,7 @@ class RunSpec:
     def parse(cls, text: str) -> RunSpec:
         """``reach/sac/dije/20000`` or ``reach/sac/dije/20000/3`` (3 seeds) -> RunSpec; a clear
         ValueError for anything else."""
-        from dije_gym.baselines.bench_servo import TASKS
+        from dije_gym.tasks import TASKS
 
         parts = text.split("/")
         numbers = parts[3:]
@@ -88,7 +88,7 @@ def _trained(run: Path, steps: int) -> bool:
 def _train_job(task: str, algo: str, obs_set: str, steps: int, seed: int, out_dir: str) -> str:
     import torch
 
-    from dije_gym.baselines.train import train
+    from dije_gym.baselines.rl.train import train
 
     torch.set_num_threads(1)  # one worker per core
     return str(train(task, algo, obs_set, steps, seed, out_dir, progress=False))
@@ -99,7 +99,7 @@ def _eval_job(
 ) -> dict:
     import torch
 
-    from dije_gym.baselines.train import evaluate, evaluate_scripted
+    from dije_gym.baselines.rl.train import evaluate, evaluate_scripted
 
     torch.set_num_threads(1)
     if scripted:
@@ -109,7 +109,7 @@ def _eval_job(
 
 def steps_to_solve(run: str | Path, level: float = SOLVED) -> float:
     """Env steps at the first evaluation during training with success >= ``level`` (NaN if none)."""
-    from dije_gym.baselines.train import eval_curve
+    from dije_gym.baselines.rl.train import eval_curve
 
     steps, success = eval_curve(run)
     hit = np.flatnonzero(success >= level)
@@ -198,7 +198,7 @@ def plot_task(results: list[dict], task: str, path: str | Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dije_gym.baselines.train import draw_references, eval_curve
+    from dije_gym.baselines.rl.train import draw_references, eval_curve
 
     panels: dict[str, dict[str, list[str]]] = {}
     references = {}

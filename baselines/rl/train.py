@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from dije_gym.baselines.rl import OBS_SETS, make_rl_env, map_extractor_class
+from dije_gym.baselines.rl.observations import OBS_SETS, make_rl_env, map_extractor_class
 
 ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS: dict[str, dict[str, Any]] = {
@@ -222,7 +222,8 @@ def evaluate_scripted(
     import gymnasium as gym
 
     import dije_gym
-    from dije_gym.baselines.bench_servo import make_controller, task_id
+    from dije_gym.baselines.controllers import make_controller
+    from dije_gym.tasks import task_id
 
     env = dije_gym.DIJEWrapper(gym.make(task_id(task), distractor=distractor, max_episode_steps=frames))
     policy = make_controller(controller, env, seed=0)

@@ -1,11 +1,11 @@
 """Pick an OpenGL backend for MuJoCo's offscreen renderer before mujoco is imported.
 
 MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so this runs from
-``dije_gym/__init__.py``. A user's own ``MUJOCO_GL`` always wins. Without one and without a
-display: EGL when its library is installed (Mesa renders on the CPU through it), else OSMesa
-when that is. PyOpenGL binds its platform on first import, so a backend cannot be swapped
-for another inside a running process: where EGL is installed but cannot make a context, set
-MUJOCO_GL=osmesa.
+``dije_gym/envs/__init__.py``, before any env module imports mujoco. A user's own
+``MUJOCO_GL`` always wins. Without one and without a display: EGL when its library is
+installed (Mesa renders on the CPU through it), else OSMesa when that is. PyOpenGL binds its
+platform on first import, so a backend cannot be swapped for another inside a running
+process: where EGL is installed but cannot make a context, set MUJOCO_GL=osmesa.
 """
 
 from __future__ import annotations

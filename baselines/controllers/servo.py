@@ -10,7 +10,7 @@ increments. They differ only in where J and p_self come from:
 
 - ``DIJEServo``: J_self and p_self_est of ``DIJEWrapper`` (the dense estimate, markerless);
 - ``OracleServo``: the exact J and p_self of the simulation (the upper bound);
-- ``BroydenServo`` / ``SparseKalmanServo`` (``dije_gym.baselines.sparse``): one J learnt
+- ``BroydenServo`` / ``SparseKalmanServo`` (``dije_gym.baselines.controllers.sparse``): one J learnt
   at the tracked point only.
 
 A learning controller starts knowing nothing: J = 0 gives dq = 0. It first explores, with
@@ -26,7 +26,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from dije_gym.baselines.babble import MotorBabbling
+from dije_gym.baselines.controllers.babble import MotorBabbling
 from dije_gym.validation import check_count, check_number
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from dije_gym.baselines.servo import ImageJacobianServo
+from dije_gym.baselines.controllers.servo import ImageJacobianServo
 from dije_gym.validation import check_number
 
 

@@ -1,0 +1,62 @@
+"""Where targets come from: pixels the tracked point can reach, inside the image margin.
+
+The env supplies the projection (kinematic, or simulated where passive joints move with the
+active ones); these functions draw the candidates from the env's ``np_random``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+# Draws per centre before the next centre (or the error) is tried.
+DRAWS = 100
+
+
+def in_margin(uv: np.ndarray, width: int, height: int, margin: float) -> bool:
+    """Is pixel ``uv`` at least ``margin`` (image fraction) inside every image edge?"""
+    mu, mv = margin * width, margin * height
+    return bool(mu <= uv[0] <= width - 1 - mu and mv <= uv[1] <= height - 1 - mv)
+
+
+def joint_space_target(
+    rng: np.random.Generator,
+    centres: Iterable[np.ndarray],
+    joint_range: np.ndarray,
+    spread: float,
+    project: Callable[[np.ndarray], np.ndarray],
+    accept: Callable[[np.ndarray], bool],
+) -> np.ndarray | None:
+    """The pixel ``project(q)`` of joint angles q drawn uniformly within ``spread`` rad of
+    each centre in turn (clipped to ``joint_range`` (Nj, 2)), the first that ``accept``s;
+    None where no draw does."""
+    for centre in centres:
+        lo = np.maximum(joint_range[:, 0], centre - spread)
+        hi = np.minimum(joint_range[:, 1], centre + spread)
+        for _ in range(DRAWS):
+            uv = project(rng.uniform(lo, hi))
+            if accept(uv):
+                return uv.astype(np.float32)
+    return None
+
+
+def line_target(
+    rng: np.random.Generator,
+    lines: Iterable[tuple[np.ndarray, np.ndarray]],
+    offsets: tuple[float, float],
+    min_offset: float,
+    project: Callable[[np.ndarray], np.ndarray],
+    accept: Callable[[np.ndarray], bool],
+) -> np.ndarray | None:
+    """The pixel of a world point ``origin + t direction`` on each line in turn, t drawn
+    uniformly from ``offsets`` (m) with |t| >= ``min_offset``, the first that ``accept``s."""
+    for origin, direction in lines:
+        for _ in range(DRAWS):
+            t = rng.uniform(*offsets)
+            if abs(t) < min_offset:
+                continue
+            uv = project(origin + t * direction)
+            if accept(uv):
+                return uv.astype(np.float32)
+    return None
