@@ -147,6 +147,16 @@ class SelfRecognizer:
         self._thread: threading.Thread | None = None
         self.reset()
 
+    def __getstate__(self) -> dict:
+        """Everything but the lock and the background thread (a copy starts with its own)."""
+        self.join()
+        return {k: v for k, v in vars(self).items() if k not in ("_lock", "_thread")}
+
+    def __setstate__(self, state: dict) -> None:
+        vars(self).update(state)
+        self._lock = threading.Lock()
+        self._thread = None
+
     def reset(self, seed: int | None = None) -> None:
         """Forget the clusters; ``seed`` replaces the k-means seed given at construction."""
         self.join()

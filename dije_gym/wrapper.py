@@ -36,6 +36,10 @@ def _build(cls, name: str, kwargs: dict | None, **fixed):
         raise ValueError(f"bad {name} for {cls.__name__}: {err}") from None
 
 
+# What a copy carries besides the env: the learnt state and the previous frame.
+DIJE_STATE = ("estimator", "recognizer", "gate", "tracker", "_self_point", "_image", "_flow_now", "_labels")
+
+
 class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     """Adds the dense Jacobian, the self label and the tracked self point to observations.
 
@@ -222,3 +226,16 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     def close(self) -> None:
         self.recognizer.join()
         super().close()
+
+    # -- copies ----------------------------------------------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        """The constructor's arguments (the env with its own state) and the DIJE state, so
+        that ``copy.deepcopy`` and pickling give a wrapper that steps like this one."""
+        self.recognizer.join()
+        state = EzPickle.__getstate__(self)
+        state["dije"] = {name: getattr(self, name) for name in DIJE_STATE if hasattr(self, name)}
+        return state
+
+    def __setstate__(self, d: dict[str, Any]) -> None:
+        EzPickle.__setstate__(self, d)
+        vars(self).update(d.get("dije", {}))

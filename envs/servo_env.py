@@ -201,6 +201,32 @@ class ServoEnv(gym.Env, EzPickle):
                 "contype=0 conaffinity=0"
             )
 
+    # -- read-only views of the episode ---------------------------------------------------
+    @property
+    def frame(self) -> int:
+        """Frames stepped since the last reset (also ``info["frame"]``)."""
+        return self._frame
+
+    @property
+    def target(self) -> np.ndarray:
+        """The current target pixel (u, v) (a copy; also ``obs["target"]``)."""
+        return self._target.copy()
+
+    @property
+    def joint_range(self) -> np.ndarray:
+        """(Nj, 2) rad: the active joints' limits, in action order."""
+        return self._range.copy()
+
+    @property
+    def previous_poses(self) -> FramePoses:
+        """The kinematics of the previous frame, which the ground-truth flow starts from."""
+        return self._prev_poses
+
+    @property
+    def camera(self) -> GroundTruthCamera:
+        """The head camera's projection and exact Jacobians (``ground_truth.GroundTruthCamera``)."""
+        return self._gt
+
     # -- the tracked point -----------------------------------------------------------------
     def self_point_world(self, data: mujoco.MjData | None = None) -> np.ndarray:
         """World position (3,) m of the tracked point (``self_point.SelfPoint``)."""

@@ -37,7 +37,7 @@ def kinematic_derivative(env, measure, eps: float = 1e-6) -> np.ndarray:
     u = env.unwrapped
     scratch = mujoco.MjData(u.model)
     columns = []
-    for adr in u._qpos_idx:
+    for adr in u.physics.qpos_index(u.active_joints):
         values = []
         for sign in (1, -1):
             scratch.qpos[:] = u.data.qpos

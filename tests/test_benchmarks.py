@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from dije_gym.baselines.bench.estimator import format_summary, run_episode, summarize
+from dije_gym.baselines.bench.estimator import estimator_episode, format_summary, summarize
 from dije_gym.baselines.bench.estimator_speed import _setup, _time_setups
 from dije_gym.baselines.cli import main
 
 
 def test_estimator_episode_measures_against_ground_truth(tmp_path):
-    result = run_episode(
+    result = estimator_episode(
         0,
         "walk",
         "sines",
@@ -37,7 +37,7 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
 
 def test_estimator_bench_rejects_unknown_names(capsys):
     with pytest.raises(ValueError, match="unknown configurations"):
-        run_episode(0, "none", configs=("nosuch",))
+        estimator_episode(0, "none", configs=("nosuch",))
     for flag, value in (("--motions", "nosuch"), ("--configs", "nosuch")):
         with pytest.raises(SystemExit) as exit_:
             main(["bench", "estimator", flag, value])

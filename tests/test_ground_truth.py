@@ -116,7 +116,7 @@ def test_flow_is_j_times_the_joint_displacement_for_small_motions(make_reach, jo
 def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_any_env):
     """x - flow, looked up in the previous frame's depth, is the same body-fixed point."""
     u = moved_any_env.unwrapped
-    prev_depth, prev_body = u.physics.render_depth_segmentation(u._prev_poses)
+    prev_depth, prev_body = u.physics.render_depth_segmentation(u.previous_poses)
     gt = u.ground_truth()
     cam = u.model.camera(u.camera_name).id
     mask = gt.flow_valid & (gt.labels != LABEL_BACKGROUND)
@@ -127,7 +127,7 @@ def test_flow_points_back_to_the_same_body_point_in_the_previous_render(moved_an
     )[0].astype(np.float64)
     f = 120 / np.tan(np.deg2rad(u.model.cam_fovy[cam]) / 2)
     pc = np.stack([(src_u - 159.5) * z_prev / f, -(src_v - 119.5) * z_prev / f, -z_prev], axis=1)
-    poses = u._prev_poses
+    poses = u.previous_poses
     p_prev = pc @ poses.cam_xmat[cam].reshape(3, 3).T + poses.cam_xpos[cam]
     bodies = gt.body_id[mask]
     local_prev = np.einsum("nji,nj->ni", poses.xmat[bodies].reshape(-1, 3, 3), p_prev - poses.xpos[bodies])
@@ -211,12 +211,12 @@ def test_occlusion_and_static_world(make_reach):
     occluded_total = 0
     for _ in range(90):
         env.step(rng.uniform(-1, 1, 4).astype(np.float32))
-        prev_depth, prev_body = u.physics.render_depth_segmentation(u._prev_poses)
+        prev_depth, prev_body = u.physics.render_depth_segmentation(u.previous_poses)
         gt = u.ground_truth()
         person = gt.labels == LABEL_DISTRACTOR
         points, bodies, cam = surface_points(env, gt, person)
         local = np.einsum("nji,nj->ni", u.data.xmat[bodies].reshape(-1, 3, 3), points - u.data.xpos[bodies])
-        poses = u._prev_poses
+        poses = u.previous_poses
         back = np.einsum("nij,nj->ni", poses.xmat[bodies].reshape(-1, 3, 3), local) + poses.xpos[bodies]
         uv = project(u.model, poses, cam, back)
         col, row = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)

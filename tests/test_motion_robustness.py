@@ -4,7 +4,7 @@ of J left on still background, stillness, and a short episode of every motion fa
 import numpy as np
 import pytest
 
-from dije_gym.baselines.bench.estimator import run_episode, summarize
+from dije_gym.baselines.bench.estimator import estimator_episode, summarize
 from dije_gym.baselines.controllers.motions import MOTIONS, make_motion
 from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
@@ -138,8 +138,12 @@ FLOORS = {
 
 @pytest.mark.parametrize("motion", sorted(FLOORS))
 def test_a_short_episode_of_each_motion_family(motion):
-    result = run_episode(0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",))
-    again = run_episode(0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",))
+    result = estimator_episode(
+        0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",)
+    )
+    again = estimator_episode(
+        0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",)
+    )
     assert result["series"] == again["series"]  # same seed, same numbers
     (row,) = summarize([result], measure_from=2.0)
     max_error, min_iou = FLOORS[motion]

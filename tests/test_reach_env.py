@@ -100,13 +100,13 @@ def test_action_moves_joint_targets_by_max_dq(make_reach):
     env = make_reach(max_dq=0.02)
     env.reset(seed=0)
     u = env.unwrapped
-    before = u.data.ctrl[u._act_idx].copy()
+    before = u.servo_targets()
     env.step(np.array([1, -1, 0.5, 0], np.float32))
-    np.testing.assert_allclose(u.data.ctrl[u._act_idx] - before, [0.02, -0.02, 0.01, 0], atol=1e-12)
+    np.testing.assert_allclose(u.servo_targets() - before, [0.02, -0.02, 0.01, 0], atol=1e-12)
     # actions beyond [-1, 1] are clipped, and the targets to the joint range
     for _ in range(400):
         env.step(np.array([5, 5, 5, 5], np.float32))
-    np.testing.assert_allclose(u.data.ctrl[u._act_idx], u._range[:, 1])
+    np.testing.assert_allclose(u.servo_targets(), u.joint_range[:, 1])
 
 
 def test_joint_delta_is_the_measured_displacement(make_reach):
@@ -206,12 +206,12 @@ def test_bad_actions_raise_and_leave_state_untouched(make_reach, action, match):
     env = make_reach()
     env.reset(seed=0)
     u = env.unwrapped
-    qpos, ctrl, frame = u.data.qpos.copy(), u.data.ctrl.copy(), u._frame
+    qpos, ctrl, frame = u.data.qpos.copy(), u.data.ctrl.copy(), u.frame
     with pytest.raises(ValueError, match=match):
         env.step(action)
     np.testing.assert_array_equal(u.data.qpos, qpos)
     np.testing.assert_array_equal(u.data.ctrl, ctrl)
-    assert u._frame == frame
+    assert u.frame == frame
 
 
 @pytest.mark.parametrize(
@@ -261,15 +261,15 @@ def test_bad_reset_options_raise_and_leave_state_untouched(make_reach):
     for _ in range(5):
         env.step(np.ones(4, np.float32))
     u = env.unwrapped
-    qpos, frame, target = u.data.qpos.copy(), u._frame, u._target.copy()
+    qpos, frame, target = u.data.qpos.copy(), u.frame, u.target
     rng_state = u.np_random.bit_generator.state
     with pytest.raises(ValueError, match="inside the 320x240 image"):
         env.reset(seed=1, options={"target": (400.0, 10.0)})
     with pytest.raises(ValueError, match="valid options: \\['target'\\]"):
         env.reset(seed=1, options={"targt": (100.0, 10.0)})
     np.testing.assert_array_equal(u.data.qpos, qpos)
-    np.testing.assert_array_equal(u._target, target)
-    assert u._frame == frame and u.np_random.bit_generator.state == rng_state
+    np.testing.assert_array_equal(u.target, target)
+    assert u.frame == frame and u.np_random.bit_generator.state == rng_state
 
 
 def test_use_after_close_raises(make_reach):
@@ -297,9 +297,9 @@ def test_a_target_is_found_even_when_the_arm_wandered_out_of_view(make_reach):
     env = make_reach(self_site="l_elbow", retarget_every=1, redefine_self_at=1, redefine_self_site="l_wrist")
     env.reset(seed=0)
     u = env.unwrapped
-    far = u._range[:, 0]  # every active joint at its lower limit: the elbow leaves the view
-    u.data.qpos[u._qpos_idx] = far
-    u.data.ctrl[u._act_idx] = far
+    far = u.joint_range[:, 0]  # every active joint at its lower limit: the elbow leaves the view
+    u.data.qpos[u.physics.qpos_index(u.active_joints)] = far
+    u.data.ctrl[u.physics.actuator_index(u.active_joints)] = far
     obs, _, _, _, info = env.step(np.zeros(4, np.float32))
     assert info["self_site"] == "l_elbow" and not info["self_in_view"]
     assert 32 <= obs["target"][0] <= 287 and 24 <= obs["target"][1] <= 215

@@ -105,7 +105,7 @@ def test_broyden_update_satisfies_the_secant_condition(wrapped):
     servo = BroydenServo(wrapped, w=1e4, r=1e-6)
     dq = np.array([0.01, -0.02, 0.005])
     dp = np.array([1.5, -0.7])
-    servo._update(dp, dq)
+    servo.learn(dp, dq)
     np.testing.assert_allclose(servo.J @ dq, dp, rtol=1e-6)
 
 
@@ -115,7 +115,7 @@ def test_sparse_kalman_filter_learns_a_fixed_jacobian(wrapped):
     J_true = np.array([[120.0, -40.0, 10.0], [30.0, 80.0, -60.0]])
     for _ in range(60):
         dq = rng.normal(0, 0.02, 3)
-        servo._update(J_true @ dq + rng.normal(0, 0.05, 2), dq)
+        servo.learn(J_true @ dq + rng.normal(0, 0.05, 2), dq)
     assert np.linalg.norm(servo.J - J_true) / np.linalg.norm(J_true) < 0.02
     _, variance = servo.jacobian({})
     assert variance.max() < 100.0
@@ -125,7 +125,7 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
     servo = BroydenServo(wrapped, explore_min=1)
     obs = _obs(np.zeros((2, 3)), [1.0] * 3, (10.0, 10.0), (20.0, 10.0))
     servo.act(obs)
-    servo._update(np.array([1.0, 0.0]), np.array([0.01, 0.0, 0.0]))
+    servo.learn(np.array([1.0, 0.0]), np.array([0.01, 0.0, 0.0]))
     servo.act(obs)
     assert not servo.exploring and servo.J.any()
     obs["self_point"] = np.array([100.0, 50.0], np.float32)

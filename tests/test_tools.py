@@ -176,13 +176,13 @@ def test_tool_task_motion_jacobian_predicts_the_tips_motion_and_the_tree_jacobia
     u = env.unwrapped
     env.reset(seed=1)
     J_motion, J_tree = u.motion_jacobian(), u.self_point_jacobian()
-    before, q_before = u.self_point_pixel(), u.data.qpos[u._qpos_idx].copy()
+    before, q_before = u.self_point_pixel(), u.data.qpos[u.physics.qpos_index(u.active_joints)].copy()
     for _ in range(6):
         env.step(np.array([1.0, 0.0, 0.0], np.float32))
     for _ in range(6):
         env.step(np.zeros(3, np.float32))
     moved = u.self_point_pixel() - before
-    dq = u.data.qpos[u._qpos_idx] - q_before
+    dq = u.data.qpos[u.physics.qpos_index(u.active_joints)] - q_before
     assert np.linalg.norm(moved) > 2
     assert np.linalg.norm(J_motion @ dq - moved) < 0.3 * np.linalg.norm(moved)
     assert np.linalg.norm(J_tree @ dq - moved) > 0.5 * np.linalg.norm(moved)
@@ -222,7 +222,7 @@ def test_vacuum_targets_lie_on_the_line_the_head_rolls_on(vacuum):
         # The line's image: the projections of points along the forward axis.
         line = np.array(
             [
-                u._gt.project_world(u.self_point_world() + t * forward * [1, 1, 0], u.data)[0]
+                u.camera.project_world(u.self_point_world() + t * forward * [1, 1, 0], u.data)[0]
                 for t in (-0.25, 0.12)
             ]
         )

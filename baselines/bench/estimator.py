@@ -70,7 +70,7 @@ METRICS = ("j_error", "iou", "leak")
 SERVO_RETARGET = 90
 
 
-def run_episode(
+def estimator_episode(
     seed: int,
     distractor: str,
     motion: str | Callable[..., Any] = "babble",
@@ -243,7 +243,7 @@ def bench_estimator(
         for d in distractors
         for s in range(first_seed, first_seed + seeds)
     ]
-    return run_jobs(run_episode, jobs, workers, out_dir, "bench estimator")
+    return run_jobs(estimator_episode, jobs, workers, out_dir, "bench estimator")
 
 
 def record_process_figure(
@@ -257,7 +257,7 @@ def record_process_figure(
 ) -> Path:
     """One episode of one configuration, written as the paper's process figure (PNG + MP4)."""
     path = Path(out_dir) / f"process_{motion}_{distractor}_{flow}_{config}"
-    run_episode(seed, distractor, motion, seconds, 0.0, (flow,), (config,), record=path)
+    estimator_episode(seed, distractor, motion, seconds, 0.0, (flow,), (config,), record=path)
     return path
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.controllers import CONTROLLERS, make_controller
+from dije_gym.baselines.runner import run_episode
 from dije_gym.tasks import TASKS, task_id
 
 DISTRACTORS = ("none", "walk", "chair")
@@ -62,35 +63,15 @@ def run_servo_episode(
         flow=flow,
     )
     policy = make_controller(controller, env, seed, **(controller_kwargs or {}))
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    first_success, back, reached, redefined_at = None, None, False, None
-    initial_site = info["self_site"]
-    explored = None if not getattr(policy, "learns", False) else 0
-    segments, track_error, trace = [], [], []
+    fps = env.unwrapped.metadata["render_fps"]
+    trace: list[list[float]] = []
     writer = None
     if record is not None:
         import imageio.v2 as imageio
 
-        writer = imageio.get_writer(record.with_suffix(".mp4"), fps=30, macro_block_size=1)
-    for k in range(1, frames + 1):
-        action = policy.act(obs)
-        if explored is not None and explored == k - 1 and policy.exploring:
-            explored = k  # still in the first exploration
-        before_retarget = info
-        obs, _, _, _, info = env.step(action)
-        if k % retarget_every == 0:  # the target just moved: close the segment on the frame before
-            segments.append({"reached": reached, "final_px": before_retarget["distance_px"]})
-            reached = False
-        reached = reached or info["success"]
-        if info["success"] and first_success is None:
-            first_success = k
-        if redefined_at is None and info["self_site"] != initial_site:
-            redefined_at = k
-        if redefined_at is not None and back is None and info["within_success_px"]:
-            back = k - redefined_at
-        if info["self_in_view"]:
-            track_error.append(float(np.linalg.norm(obs["p_self_est"] - info["p_self"])))
+        writer = imageio.get_writer(record.with_suffix(".mp4"), fps=fps, macro_block_size=1)
+
+    def on_frame(k: int, obs: dict, info: dict) -> None:
         trace.append([k, *info["p_self"], *obs["p_self_est"], *info["p_target"]])
         if writer is not None:
             frame = overlay_labels(obs["image"], obs["self_label"], alpha=0.35)
@@ -98,22 +79,19 @@ def run_servo_episode(
             phase = "exploring" if getattr(policy, "exploring", False) else "servo"
             text = f"{controller} {distractor}  frame {k}  {phase}  error {info['distance_px']:.0f} px"
             writer.append_data(caption(frame, text))
-    if k % retarget_every != 0:
-        segments.append({"reached": reached, "final_px": info["distance_px"]})
-    if writer is not None:
-        writer.close()
-    env.close()
+
+    try:
+        result = run_episode(env, policy, seed, frames, on_frame)
+    finally:
+        if writer is not None:
+            writer.close()
+        env.close()
     return {
         "controller": controller,
         "distractor": distractor,
-        "seed": seed,
         "task": task,
-        "first_success": first_success,
-        "segments": segments,
-        "explored_frames": explored,
-        "redefined_at": redefined_at,
-        "back_after_redefine": back,
-        "track_error_px": float(np.median(track_error)) if track_error else float("nan"),
+        "fps": fps,
+        **result,
         "trace": trace if record is not None else None,
     }
 
@@ -218,16 +196,17 @@ def plot_trace(result: dict, path: str | Path, retarget_every: int = 200) -> Non
     import matplotlib.pyplot as plt
 
     t = np.asarray(result["trace"], float)
-    seconds = t[:, 0] / 30.0
+    fps = result["fps"]
+    seconds = t[:, 0] / fps
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     for ax, i, name in ((axes[0], 0, "u"), (axes[1], 1, "v")):
         ax.plot(seconds, t[:, 1 + i], "r-", label="p_self (true)")
         ax.plot(seconds, t[:, 3 + i], "m--", label="p_self_est (tracked)")
         ax.plot(seconds, t[:, 5 + i], "g-", label="p_target")
         for f in range(retarget_every, int(t[-1, 0]) + 1, retarget_every):
-            ax.axvline(f / 30.0, color="k", alpha=0.2)
+            ax.axvline(f / fps, color="k", alpha=0.2)
         if result["redefined_at"] is not None:
-            ax.axvline(result["redefined_at"] / 30.0, color="b", alpha=0.4, ls=":", label="p_self redefined")
+            ax.axvline(result["redefined_at"] / fps, color="b", alpha=0.4, ls=":", label="p_self redefined")
         ax.set_ylabel(f"{name} (px)")
         ax.grid(alpha=0.3)
     title = (

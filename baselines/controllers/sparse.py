@@ -35,7 +35,7 @@ class _SparseServo(ImageJacobianServo):
             self._reset_estimate()
             self._start_exploring()
         elif self._previous is not None:
-            self._update(p - self._previous, np.asarray(obs["joint_delta"], np.float64))
+            self.learn(p - self._previous, np.asarray(obs["joint_delta"], np.float64))
         self._previous = p
 
 
@@ -51,7 +51,8 @@ class BroydenServo(_SparseServo):
     def _reset_estimate(self) -> None:
         self.J = np.zeros((2, self.n_joints))
 
-    def _update(self, dp: np.ndarray, dq: np.ndarray) -> None:
+    def learn(self, dp: np.ndarray, dq: np.ndarray) -> None:
+        """Broyden's secant update from one observed motion: afterwards J dq = dp."""
         self.J += np.outer(dp - self.J @ dq, self.w * dq) / (self.w * dq @ dq + self.r)
 
     def jacobian(self, obs: dict) -> tuple[np.ndarray, np.ndarray | None]:
@@ -74,7 +75,8 @@ class SparseKalmanServo(_SparseServo):
         self.x = np.zeros(m)
         self.P = self.p0 * np.eye(m)
 
-    def _update(self, dp: np.ndarray, dq: np.ndarray) -> None:
+    def learn(self, dp: np.ndarray, dq: np.ndarray) -> None:
+        """One Kalman step of the point's J from an observed motion dp (px) over dq (rad)."""
         H = np.kron(np.eye(2), dq[None])  # (2, 2 Nj)
         P = self.P + self.q * np.eye(len(self.x))
         S = H @ P @ H.T + self.r * np.eye(2)

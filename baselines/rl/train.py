@@ -170,33 +170,17 @@ def train(
     return path
 
 
-def _run_episodes(env, act, episodes: int, frames: int, reset=None) -> dict:
+def _run_episodes(env, policy, episodes: int, frames: int) -> dict:
     """The evaluation protocol: ``episodes`` episodes of ``frames`` frames on seeds from
-    ``EVAL_SEED``, ``act(obs)`` each frame (``reset()`` after each env reset); the servo
-    benchmark's columns (first target reached, median frames to first success, median final
-    error)."""
-    firsts, finals = [], []
-    for episode in range(episodes):
-        obs, info = env.reset(seed=EVAL_SEED + episode)
-        if reset is not None:
-            reset()
-        first = None
-        for k in range(1, frames + 1):
-            obs, _, terminated, truncated, info = env.step(act(obs))
-            if info["success"] and first is None:
-                first = k
-            if terminated or truncated:
-                break
-        firsts.append(first)
-        finals.append(info["distance_px"])
-    env.close()
-    reached = [f for f in firsts if f is not None]
-    return {
-        "episodes": episodes,
-        "success_rate": float(np.mean([f is not None for f in firsts])),
-        "median_first_success": float(np.median(reached)) if reached else float("nan"),
-        "median_final_px": float(np.median(finals)),
-    }
+    ``EVAL_SEED`` (``runner.run_episode``); the servo benchmark's columns (first target
+    reached, median frames to first success, median final error)."""
+    from dije_gym.baselines.runner import run_episode, success_summary
+
+    try:
+        results = [run_episode(env, policy, EVAL_SEED + episode, frames) for episode in range(episodes)]
+    finally:
+        env.close()
+    return success_summary(results)
 
 
 def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk", frames: int = 200) -> dict:
@@ -209,7 +193,9 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     env = make_rl_env(
         config["task"], config["obs_set"], distractor, max_episode_steps=frames, task_kwargs=task_kwargs
     )
-    result = _run_episodes(env, lambda obs: model.predict(obs, deterministic=True)[0], episodes, frames)
+    from dije_gym.baselines.runner import ModelPolicy
+
+    result = _run_episodes(env, ModelPolicy(model), episodes, frames)
     return {**config, "distractor": distractor, **result}
 
 
@@ -227,7 +213,7 @@ def evaluate_scripted(
 
     env = dije_gym.DIJEWrapper(gym.make(task_id(task), distractor=distractor, max_episode_steps=frames))
     policy = make_controller(controller, env, seed=0)
-    result = _run_episodes(env, policy.act, episodes, frames, reset=policy.reset)
+    result = _run_episodes(env, policy, episodes, frames)
     return {"task": task, "algo": controller, "obs_set": "scripted", "steps": 0, "seed": 0, **result}
 
 

@@ -1,0 +1,50 @@
+"""``runner.run_episode``: the metrics every benchmark reads, against the info stream."""
+
+import gymnasium as gym
+import numpy as np
+
+import dije_gym  # noqa: F401  (registers the envs)
+from dije_gym.baselines.controllers import OracleServo
+from dije_gym.baselines.runner import run_episode, success_summary
+
+
+def test_metrics_match_the_frames_they_summarise():
+    env = gym.make("DIJE/Reach-v0", retarget_every=40, max_episode_steps=None)
+    seen = []
+    result = run_episode(
+        env, OracleServo(env), seed=3, frames=100, on_frame=lambda k, o, i: seen.append((k, i))
+    )
+    assert [k for k, _ in seen] == list(range(1, 101))
+    successes = [k for k, info in seen if info["success"]]
+    assert successes, "the oracle reaches its first target in 100 frames"
+    assert result["first_success"] == successes[0]
+    # Segments end on the frame before each retarget (40, 80) and at the last frame (100).
+    assert [s["final_px"] for s in result["segments"]] == [
+        seen[k - 1][1]["distance_px"] for k in (39, 79, 100)
+    ]
+    reached = [
+        any(info["success"] for k, info in seen if lo < k <= hi) for lo, hi in ((0, 39), (39, 79), (79, 100))
+    ]
+    assert [s["reached"] for s in result["segments"]] == reached
+    assert result["final_px"] == seen[-1][1]["distance_px"]
+    assert np.isnan(result["track_error_px"])  # no tracker without DIJEWrapper
+    env.close()
+
+
+def test_truncation_ends_the_episode():
+    env = gym.make("DIJE/Reach-v0", max_episode_steps=12)
+    result = run_episode(env, OracleServo(env), seed=0, frames=50)
+    assert result["frames"] == 12 and len(result["segments"]) == 1
+    env.close()
+
+
+def test_success_summary():
+    rows = [{"first_success": 10, "final_px": 1.0}, {"first_success": None, "final_px": 9.0},
+            {"first_success": 30, "final_px": 2.0}]  # fmt: skip
+    summary = success_summary(rows)
+    assert summary == {
+        "episodes": 3,
+        "success_rate": 2 / 3,
+        "median_first_success": 20.0,
+        "median_final_px": 2.0,
+    }
