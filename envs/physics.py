@@ -49,9 +49,9 @@ def asset_path(name: str) -> str:
 def _cheap_texture_filtering(renderer: mujoco.Renderer) -> None:
     """Sample textures bilinearly from the nearest mip level instead of trilinearly.
 
-    Still mipmapped (no aliasing on the far floor), and ~1 ms a 320x240 frame cheaper on
-    Mesa's CPU rasteriser, a quarter of the frame. MuJoCo exposes no setting for this, so it
-    is set on the context's GL textures directly.
+    Still mipmapped (no aliasing on the far floor), and a large share of a frame cheaper on
+    Mesa's CPU rasteriser (docs/performance.md). MuJoCo exposes no setting for this, so it is
+    set on the context's GL textures directly.
     """
     from OpenGL import GL
 

@@ -29,7 +29,7 @@ class VacuumEnv(ServoEnv):
     so gravity keeps its head on the floor wherever the hand goes; the head pitches freely
     on the stick and rides on four wheels that turn about its lateral axis. It rolls forwards
     and backwards and has to slide, against friction 1, to move sideways: the ratio of the
-    two resistances is measured by `dije-gym bench vacuum-resistance` (README). Joints that
+    two resistances is measured by `dije-gym bench vacuum-resistance` (docs/tools.md). Joints that
     are not active are locked at the task posture, as in Reach.
 
     Because the swivel, the head and the wheels move passively, the image motion of the head

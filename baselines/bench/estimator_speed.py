@@ -114,7 +114,7 @@ VARIANTS = (
 
 
 def bench_transports(repeats: int = 30, reference_repeats: int = 3, runs: int = 3) -> list[dict]:
-    """One row per transport mode at 320x240, Nj = 4 (the issue's reference configuration),
+    """One row per transport mode at 320x240, Nj = 4 (the reference configuration of docs/performance.md),
     then the ``VARIANTS``."""
     cv2.setNumThreads(1)
     rng = np.random.default_rng(0)

@@ -1,5 +1,6 @@
 """``dije-gym bench vacuum-resistance``: how much more the vacuum cleaner resists moving
-sideways than forwards (issue: wheels or anisotropic friction, measured).
+sideways than forwards: the wheels (or an anisotropic friction) must make rolling the easy
+direction, and this measures by how much.
 
 The cleaner alone on the floor: its grip on a carriage that slides freely in x and y at the
 height and orientation the left hand holds it in DIJE/Vacuum-v0 after reset. A constant

@@ -14,9 +14,8 @@ Observation sets (``OBS_SETS``), all scaled to about [-1, 1]:
 The arm's own state is the joint angles, their last displacement (``joint_delta``) and the
 servo lead (servo target minus angle), both in units of ``max_dq``: a position servo lags its
 target by ~2 increments, so without the last two the observation is not Markov. They are the
-robot's proprioception and its own commands, not privileged. Measured on Reach (SAC,
-privileged, 20,000 steps, README): without them the deterministic policy held no target and
-ended 21 px off on 10 evaluation episodes; with them it held all ten, 1-2 px off.
+robot's proprioception and its own commands (``obs["joint_target"]``), not privileged;
+docs/rl.md has the measurement behind this choice.
 """
 
 from __future__ import annotations
@@ -33,9 +32,7 @@ J_SCALE = 400.0
 MAP_STRIDE = 16
 # The tasks' reward is -d / D per frame (d the pixel error, D the image diagonal) plus 1 within
 # success_px. At weight 1 the distance term is ~0.01 a frame near the target, small beside the
-# critics' noise; at 10 SAC on privileged Reach first reached 80 % evaluation success after
-# 6,000 steps, against 12,000 at weight 1 (seed 0; both held every target at 20,000 steps,
-# README "Reinforcement learning").
+# critics' noise; weight 10 halved the steps SAC needed on privileged Reach (docs/rl.md).
 TASK_KWARGS: dict[str, Any] = {"distance_reward_weight": 10.0}
 MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry huge noisy J
 

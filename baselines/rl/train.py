@@ -9,7 +9,7 @@ evaluation that reports the servo benchmark's columns.
 The defaults are SB3's and RL Zoo's usual ones for small continuous-control tasks, with
 short episodes (200 frames), a replay buffer sized for the map observations and Gaussian
 action noise 0.1 for TD3 (SB3's TD3 has none by default: it would not explore). Two choices
-around them were measured on Reach (README, "Reinforcement learning"): the observation's
+around them were measured on Reach (docs/rl.md): the observation's
 arm state (``rl.RLObservation``) and the distance-reward weight (``rl.TASK_KWARGS``).
 """
 
@@ -36,10 +36,9 @@ HYPERPARAMS: dict[str, dict[str, Any]] = {
         "noise_std": 0.1,
     },
 }
-# A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry. With batches
-# of 256 through the CNNs (actor, critic, target) SAC trained at 1.5 steps/s (four runs
-# sharing two cores), 20,000 steps in over 3 hours: batches of 64 here (38 ms a gradient step
-# with the smaller extractor, same load).
+# A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry. Batches of
+# 256 through the CNNs (actor, critic, target) made SAC on maps several times slower than on
+# vectors; batches of 64 keep a run within hours on a CPU.
 MAP_OVERRIDES: dict[str, dict[str, Any]] = {
     "sac": {"buffer_size": 30_000, "batch_size": 64},
     "td3": {"buffer_size": 30_000, "batch_size": 64},
