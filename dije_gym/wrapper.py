@@ -18,6 +18,7 @@ from gymnasium.utils import EzPickle
 
 from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.seeding import child_seed
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
 from dije_gym.tracking import SelfPointTracker, sample
 from dije_gym.validation import check_count
@@ -167,7 +168,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         obs, info = self.env.reset(seed=seed, options=options or None)
         if not keep:
             self.estimator.reset()
-            self.recognizer.reset(seed=self._child_seed())
+            self.recognizer.reset(seed=child_seed(self.env.unwrapped.np_random))
         self.tracker.reset(obs["self_point"], obs["image"])
         self._self_point = np.array(obs["self_point"])
         self._image = obs["image"]
@@ -177,15 +178,6 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             self.gate.reset()
         info["tracker_accepted"] = False
         return self._augment(obs), info
-
-    def _child_seed(self) -> int:
-        """A k-means seed from the env's generator, without drawing from its stream (so the
-        wrapped env's own random draws stay what they would be unwrapped)."""
-        bit_generator = self.env.unwrapped.np_random.bit_generator
-        seed_seq = getattr(bit_generator, "seed_seq", None)
-        if seed_seq is None:  # a generator not built from a SeedSequence: draw instead
-            return int(self.env.unwrapped.np_random.integers(2**32))
-        return int(seed_seq.spawn(1)[0].generate_state(1)[0])
 
     def step(self, action):
         if self._image is None:

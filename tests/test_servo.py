@@ -175,3 +175,20 @@ def test_servo_episode_reports_every_metric():
     assert 30 <= result["explored_frames"] <= 150  # explore_min..explore_max
     assert result["track_error_px"] < 20.0
     assert result["trace"] is None and result["redefined_at"] in (None, *range(30, 41))
+
+
+def test_one_env_seed_reproduces_a_tool_episode():
+    """No controller seed: the exploration takes one from the env's seed, so a second run of
+    the same env seed is the same episode, bit for bit, and another env seed differs."""
+    from dije_gym.baselines.runner import run_episode
+
+    def episode(seed):
+        env = dije_gym.DIJEWrapper(gym.make("DIJE/Vacuum-v0", distractor="walk"), flow="dis")
+        trace = []
+        run_episode(env, DIJEServo(env), seed, 40, lambda k, obs, info: trace.append(obs["joint_pos"]))
+        env.close()
+        return np.array(trace)
+
+    first = episode(5)
+    np.testing.assert_array_equal(first, episode(5))
+    assert not np.array_equal(first, episode(6))

@@ -10,13 +10,16 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from dije_gym.seeding import policy_rng
+
 
 class MotorBabbling:
     """Drive the active joints towards random targets (``reset()`` / ``act(obs)``).
 
     Args:
         env: the (possibly wrapped) task; its ``max_dq`` scales the actions.
-        seed: seed of the policy's own generator (the env's randomness stays the env's).
+        seed: seed of the policy's own generator (None: one from the env's seed, see
+            ``dije_gym.seeding``; the env's randomness stays the env's).
         period: frames between target draws (15 = 0.5 s at 30 fps).
         spread: half-width (rad) of the uniform target box around the start angles.
         speed: the largest action, as a fraction of ``max_dq`` per frame.
@@ -33,11 +36,11 @@ class MotorBabbling:
         self.speed = float(speed)
         self.max_dq = float(env.unwrapped.max_dq)
         self.action_space = env.action_space
-        self.period, self.spread, self._seed = period, spread, seed
+        self.env, self.period, self.spread, self._seed = env, period, spread, seed
         self.reset()
 
     def reset(self) -> None:
-        self.rng = np.random.default_rng(self._seed)
+        self.rng = policy_rng(self.env, self._seed)
         self._center: np.ndarray | None = None
         self._frame = 0
 

@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 from dije_gym.baselines.controllers.babble import MotorBabbling
+from dije_gym.seeding import policy_rng
 from dije_gym.validation import check_count, check_number
 
 
@@ -74,7 +75,7 @@ class SineMotion:
         self.reset()
 
     def reset(self) -> None:
-        self.rng = np.random.default_rng(self._seed)
+        self.rng = policy_rng(self.env, self._seed)
         self._start: np.ndarray | None = None
         self._frame = 0
 
@@ -126,7 +127,7 @@ class OUMotion:
         self.reset()
 
     def reset(self) -> None:
-        self.rng = np.random.default_rng(self._seed)
+        self.rng = policy_rng(self.env, self._seed)
         self._start: np.ndarray | None = None
 
     def act(self, obs: dict) -> np.ndarray:

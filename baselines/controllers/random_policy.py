@@ -5,17 +5,19 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from dije_gym.seeding import policy_rng
+
 
 class RandomPolicy:
     """Samples actions uniformly from ``env.action_space`` with its own seeded generator."""
 
     def __init__(self, env: gym.Env, seed: int | None = None) -> None:
-        self.action_space = env.action_space
+        self.env, self.action_space = env, env.action_space
         self._seed = seed
         self.reset()
 
     def reset(self) -> None:
-        self.rng = np.random.default_rng(self._seed)
+        self.rng = policy_rng(self.env, self._seed)
 
     def act(self, obs: dict) -> np.ndarray:
         low, high = self.action_space.low, self.action_space.high

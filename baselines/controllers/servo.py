@@ -52,7 +52,8 @@ class ImageJacobianServo:
         explore_min, explore_max: bounds of the exploration, frames.
         explore_spread, explore_speed: babbling box half-width (rad) and speed (of max_dq).
         max_speed: the largest servo action, as a fraction of max_dq per frame.
-        seed: seed of the exploration's generator.
+        seed: seed of the exploration's generator (None: one from the env's seed, so that the
+            env seed alone reproduces an episode).
     """
 
     learns = True
