@@ -44,7 +44,8 @@ def run_episode(
     - ``segments``: one per target (the target moves every ``retarget_every`` frames of
       the task): ``reached`` (success at any frame of it) and ``final_px`` (the error at
       its last frame);
-    - ``final_px``: the pixel error at the last frame;
+    - ``start_px``, ``final_px``: the pixel error at the reset and at the last frame;
+      ``final_in_view``: whether the point was in the image at the last frame;
     - ``redefined_at``, ``back_after_redefine``: the frame p_self moved to a new site and
       the frames until it was first within success_px again (None where it did not happen);
     - ``track_error_px``: the median |p_self_est - p_self| over the frames p_self was in
@@ -55,6 +56,7 @@ def run_episode(
     if hasattr(policy, "reset"):
         policy.reset()
     retarget_every = env.unwrapped.retarget_every
+    start_px = float(info["distance_px"])
     first_success = back = redefined_at = None
     reached = False
     initial_site = info["self_site"]
@@ -92,7 +94,9 @@ def run_episode(
         "frames": k,
         "first_success": first_success,
         "segments": segments,
+        "start_px": start_px,
         "final_px": float(info["distance_px"]),
+        "final_in_view": bool(info["self_in_view"]),
         "explored_frames": explored,
         "redefined_at": redefined_at,
         "back_after_redefine": back,

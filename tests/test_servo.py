@@ -192,3 +192,23 @@ def test_one_env_seed_reproduces_a_tool_episode():
     first = episode(5)
     np.testing.assert_array_equal(first, episode(5))
     assert not np.array_equal(first, episode(6))
+
+
+def test_servo_summary_counts_successes_worst_seed_and_runaways():
+    from dije_gym.baselines.bench.servo import format_summary, summarize
+
+    def run(seed, reached, start, final, in_view=True):
+        return {
+            **{"task": "t", "controller": "c", "distractor": "d", "seed": seed, "track_error_px": 1.0},
+            **{"explored_frames": None, "redefined_at": None, "back_after_redefine": None},
+            "first_success": 5 if reached else None,
+            "segments": [{"reached": reached, "final_px": final}],
+            **{"start_px": start, "final_px": final, "final_in_view": in_view},
+        }
+
+    runs = [run(0, True, 50, 2), run(1, False, 40, 90), run(2, True, 60, 3, in_view=False)]
+    (row,) = summarize(runs)
+    assert row["first_reached"] == 2 and row["seeds"] == 3
+    assert (row["worst_final_px"], row["worst_seed"]) == (90, 1)
+    assert row["runaways"] == 2  # seed 1 ended at more than twice its start, seed 2 out of view
+    assert "| 2/3 (67%) |" in format_summary([row])

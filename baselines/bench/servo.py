@@ -143,16 +143,22 @@ def summarize(results: list[dict]) -> list[dict]:
         explored = [r["explored_frames"] for r in runs if r["explored_frames"] is not None]
         backs = [r["back_after_redefine"] for r in runs if r["redefined_at"] is not None]
         backs_ok = [b for b in backs if b is not None]
+        worst = max(runs, key=lambda r: r["final_px"])
         rows.append(
             {
                 "task": t,
                 "controller": c,
                 "distractor": d,
                 "seeds": len(runs),
+                "first_reached": int(np.sum(first_target)),
                 "success_rate": float(np.mean(first_target)),
                 "median_first_success": float(np.median(firsts)) if firsts else float("nan"),
                 "targets_reached": float(np.mean([s["reached"] for s in segments])),
                 "final_px": float(np.median([s["final_px"] for s in segments])),
+                "worst_final_px": worst["final_px"],
+                "worst_seed": worst["seed"],
+                # Episodes that ended out of view or further than twice their start from the target.
+                "runaways": sum(not r["final_in_view"] or r["final_px"] > 2 * r["start_px"] for r in runs),
                 "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
                 "explored": float(np.median(explored)) if explored else float("nan"),
                 "redefined": len(backs),
@@ -171,17 +177,19 @@ def format_summary(rows: list[dict]) -> str:
     lines = [
         "| task | controller | distractor | seeds | median frames explored | first target reached | "
         "median frames to first success | "
-        "targets reached | median final error px | median tracking error px | "
+        "targets reached | median final error px | worst episode's final error px (seed) | runaways | "
+        "median tracking error px | "
         "back within success_px after redefinition (episodes redefined) | median frames back |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['task']} | {r['controller']} | {r['distractor']} | {r['seeds']} | "
             f"{_cell(r['explored'], '.0f')} | "
-            f"{r['success_rate']:.0%} | "
+            f"{r['first_reached']}/{r['seeds']} ({r['success_rate']:.0%}) | "
             f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
-            f"{r['final_px']:.1f} | {_cell(r['track_px'], '.1f')} | "
+            f"{r['final_px']:.1f} | {r['worst_final_px']:.0f} ({r['worst_seed']}) | {r['runaways']} | "
+            f"{_cell(r['track_px'], '.1f')} | "
             f"{_cell(100 * r['back_rate'], '.0f')} % ({r['redefined']}) | "
             f"{_cell(r['median_back'], '.0f')} |"
         )
