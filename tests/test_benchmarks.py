@@ -7,7 +7,6 @@ import pytest
 
 from dije_gym.baselines.bench.estimator import estimator_episode, format_summary, summarize
 from dije_gym.baselines.bench.estimator_speed import _setup, _time_setups
-from dije_gym.baselines.cli import main
 
 
 def test_estimator_episode_measures_against_ground_truth(tmp_path):
@@ -35,14 +34,10 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
     json.dumps(result)  # what bench_estimator writes
 
 
-def test_estimator_bench_rejects_unknown_names(capsys):
+def test_estimator_bench_rejects_unknown_names():
+    # the command's half of this test is in test_cli.py
     with pytest.raises(ValueError, match="unknown configurations"):
         estimator_episode(0, "none", configs=("nosuch",))
-    for flag, value in (("--motions", "nosuch"), ("--configs", "nosuch")):
-        with pytest.raises(SystemExit) as exit_:
-            main(["bench", "estimator", flag, value])
-        assert exit_.value.code == 2
-        assert "nosuch" in capsys.readouterr().err
 
 
 def test_estimator_speed_rows():
@@ -55,10 +50,3 @@ def test_estimator_speed_rows():
     assert plain["fast_ms"] > 0 and plain["speedup"] > 1
     assert plain["transport"] == "predicted" and plain["size"] == "32x24" and plain["nj"] == 2
     assert variant["transport"] == "fixed_point, 3 iterations"
-
-
-def test_cli_rejects_a_non_positive_count(capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["bench", "env", "--steps", "0"])
-    assert exit_.value.code == 2
-    assert "positive integer" in capsys.readouterr().err

@@ -1,4 +1,5 @@
-"""Packaging: the one namespace, assets from the installed package, registration, CLI."""
+"""Packaging: the one namespace, assets from the installed package, registration (the CLI's
+tests are in test_cli.py)."""
 
 import os
 import subprocess
@@ -107,10 +108,3 @@ def test_dije_core_is_reachable_from_the_package():
     assert dije_gym.SelfRecognizer and dije_gym.make_flow("dis").name == "dis"
     with pytest.raises(AttributeError):
         dije_gym.NoSuchThing  # noqa: B018
-
-
-def test_cli_help_lists_demo():
-    out = subprocess.run(
-        [sys.executable, "-m", "dije_gym", "--help"], capture_output=True, text=True, check=True
-    )
-    assert "demo" in out.stdout and "bench" in out.stdout

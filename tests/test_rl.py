@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import torch
 
-from dije_gym.baselines.cli import main
 from dije_gym.baselines.rl.observations import OBS_SETS, make_rl_env, map_extractor_class
 from dije_gym.baselines.rl.train import (
     ALGOS,
@@ -117,35 +116,6 @@ def test_subproc_vec_env_trains_with_the_wrapped_env(tmp_path):
     steps, success = learning_curve(path.parent)
     # 2 envs x 32 steps in 16-frame episodes: 4 episodes, steps counted across both envs
     assert len(steps) == 4 and steps[-1] == 64 and np.all((0 <= success) & (success <= 1))
-
-
-def test_train_and_eval_commands(tmp_path, capsys):
-    main(
-        [
-            "train",
-            "--algo",
-            "td3",
-            "--obs",
-            "privileged",
-            "--steps",
-            "64",
-            "--out",
-            str(tmp_path),
-            "--hyperparams",
-            '{"learning_starts": 32, "batch_size": 16, "buffer_size": 200}',
-        ]
-    )
-    model = tmp_path / "reach_td3_privileged_s0" / "model.zip"
-    assert model.is_file()
-    main(["eval", str(model), "--episodes", "1", "--frames", "10"])
-    assert "| reach | td3 on privileged (seed 0) | 64 |" in capsys.readouterr().out
-    main(["eval", "--scripted", "oracle", "--task", "reach", "--episodes", "1", "--frames", "10"])
-    assert "| reach | scripted oracle servo | 0 |" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="either MODEL or --scripted"):
-        main(["eval"])
-    png = tmp_path / "curves.png"
-    main(["curves", str(model.parent), "--out", str(png), "--reference", "DIJE servo=0.9"])
-    assert png.stat().st_size > 1000
 
 
 def test_the_scripted_oracle_reaches_its_target_under_the_evaluation_protocol():
