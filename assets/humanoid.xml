@@ -12,7 +12,9 @@
   Position actuators (named after their joints) model the paper's joint-angle controllers;
   gravity compensation on the arms models their gravity feed-forward, so a held target is held.
   Sites (group 4, not rendered): {l,r}_elbow, {l,r}_wrist, {l,r}_hand (palm centre) and
-  {l,r}_grip (tool attachment frame: z along the fingers, x forward out of the palm).
+  {l,r}_grip: the tool attachment frames (Menagerie's attachment_site): origin 1 cm below the
+  palm centre, z out of the fist along the fingers (the approach direction), x towards the
+  thumb, y through the palm; a tool file's "grip" site lands on it.
 -->
 <mujoco model="dije_humanoid">
   <compiler angle="radian" autolimits="true"/>
@@ -115,7 +117,7 @@
                             fromto="0.04 0 -0.04 0.055 0 -0.085"/>
                       <geom name="l_hand_collision" class="collision" type="box" size="0.045 0.02 0.065" pos="0 0 -0.07"/>
                       <site name="l_hand" pos="0 0 -0.07"/>
-                      <site name="l_grip" pos="0 0 -0.08"/>
+                      <site name="l_grip" pos="0 0 -0.08" quat="0 1 0 0"/>
                     </body>
                   </body>
                 </body>
@@ -158,7 +160,7 @@
                             fromto="0.04 0 -0.04 0.055 0 -0.085"/>
                       <geom name="r_hand_collision" class="collision" type="box" size="0.045 0.02 0.065" pos="0 0 -0.07"/>
                       <site name="r_hand" pos="0 0 -0.07"/>
-                      <site name="r_grip" pos="0 0 -0.08"/>
+                      <site name="r_grip" pos="0 0 -0.08" quat="0 1 0 0"/>
                     </body>
                   </body>
                 </body>

@@ -97,6 +97,7 @@ class HumanoidPhysics:
         multisample: 4x multisample anti-aliasing and trilinear texture filtering of the colour
             image (by default: neither, see ``_cheap_texture_filtering``).
         tool, tool_hand: a tool file (``tools.attach_tool``) and the hand that holds it.
+        tool_texture: give the tool's material-less geoms the project's surface texture.
         keyframe: the MJCF keyframe (``humanoid.xml``) whose joint angles are the task posture
             (``posture``, by joint name).
         edit: called with the ``mujoco.MjSpec`` and ``posture`` before the spec is compiled
@@ -114,13 +115,14 @@ class HumanoidPhysics:
         tool_hand: str = "left",
         edit: Callable[[mujoco.MjSpec, dict[str, float]], None] | None = None,
         keyframe: str = "home",
+        tool_texture: bool = True,
     ) -> None:
         spec = mujoco.MjSpec.from_file(asset_path(scene))
         self.posture = self._read_posture(spec, keyframe)
         if tool is not None:
             for key in list(spec.keys):  # a tool's joints enter qpos mid-tree: the keys no longer fit
                 spec.delete(key)
-            attach_tool(spec, tool, tool_hand)
+            attach_tool(spec, tool, tool_hand, texture=tool_texture)
         if edit is not None:
             edit(spec, self.posture)
         self.model = spec.compile()

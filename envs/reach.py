@@ -40,6 +40,7 @@ class ReachEnv(ServoEnv):
     | `image` | (H, W, 3) | uint8 | head-camera RGB frame | - |
     | `joint_pos` | (Nj,) | float32 | measured angles of the active joints | rad |
     | `joint_delta` | (Nj,) | float32 | measured joint displacement since the previous frame (zero after reset) | rad / frame |
+    | `joint_target` | (Nj,) | float32 | position targets of the active joints' servos: the sum of the agent's increments (the robot's own commands) | rad |
     | `target` | (2,) | float32 | target pixel p_target (u column, v row) | px |
     | `self_point` | (2,) | float32 | pixel of the tracked point at reset (the paper's mouse click); updated when the point is redefined | px |
 
@@ -48,8 +49,9 @@ class ReachEnv(ServoEnv):
     that surface is not the limb around it (hidden or out of view).
 
     Privileged values in `info`: `p_self` (true pixel of the tracked point every frame),
-    `p_target`, `distance_px`, `within_success_px`, `success` / `is_success`, `self_site`,
-    `self_in_view`, `reward_dist`, `reward_success`, `frame`.
+    `p_target`, `distance_px`, `within_success_px`, `success`, `self_site`,
+    `self_in_view`, `reward_dist`, `reward_success`, `frame`. Nothing else is privileged:
+    observation sets that claim to be non-privileged read the observation alone.
 
     ## Rewards
     With d the pixel distance between the true p_self and p_target and D the image diagonal:
@@ -92,9 +94,16 @@ class ReachEnv(ServoEnv):
     | `retarget_every` | None | draw a new target every N frames |
     | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N (or the first later frame where that site is in view) the tracked point becomes that site, with a new target for it (the paper's wrist-to-elbow click) |
     | `shadows`, `multisample` | False, False | costlier rendering of the colour image (ground truth is unaffected) |
-    | `tool`, `tool_hand` | None, `"left"` | an MJCF tool file (a body with `grip` and `tip` sites) held in that hand; its tip becomes the self point (`dije_gym.envs.tools`) |
+    | `tool`, `tool_hand` | None, `"left"` | an MJCF tool file (a body with `grip` and `tip` sites) held in that hand; its tip becomes the self point (`dije_gym.envs.tools`); the grip site lands on the hand's attachment frame, z out of the fist |
+    | `tool_texture` | True | give the tool's material-less geoms the robot's speckled texture (dense flow needs texture inside a tool); False keeps their flat colours |
+
+    Every argument is a field of `env.unwrapped.config` (`TaskConfig`), checked before the
+    model is built; the task's own fields (keyframe, tool limits) come from the class.
 
     ## Version History
+    - v0 (0.2.0): observation key `joint_target`; `info["is_success"]` moved to the RL
+      wrapper; `tool_texture`; the hands' attachment frames turned z out of the fist (shipped
+      tools compensate in their files: same placement, bit for bit).
     - v0: initial release.
     """
 

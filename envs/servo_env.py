@@ -25,10 +25,11 @@ from dije_gym.envs.distractor import Distractor
 from dije_gym.envs.ground_truth import GroundTruth, GroundTruthCamera
 from dije_gym.envs.gt_cache import DepthCache
 from dije_gym.envs.physics import ROBOT_JOINTS, FramePoses, HumanoidPhysics
+from dije_gym.envs.posture import fit_posture
 from dije_gym.envs.self_point import SelfPoint
 from dije_gym.envs.targets import in_margin, joint_space_target
 from dije_gym.envs.task_config import RENDER_MODES, TaskConfig
-from dije_gym.envs.tools import robot_contacts, tool_path
+from dije_gym.envs.tools import describe_direction, robot_contacts, tool_path
 from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
 from dije_gym.viz import draw_markers
 
@@ -97,10 +98,12 @@ class ServoEnv(gym.Env, EzPickle):
             tool_hand=self.tool_hand,
             edit=self._edit_spec,
             keyframe=config.keyframe,
+            tool_texture=config.tool_texture,
         )
         try:
             self._bind()
             self._check_tool_clear()
+            self._fit_posture()
         except Exception:
             self.physics.close()  # free the GL context of an env that will never exist
             raise
@@ -193,13 +196,59 @@ class ServoEnv(gym.Env, EzPickle):
         self._set_posture(data)
         mujoco.mj_forward(self.model, data)
         labels = self.physics.body_labels
-        pairs = robot_contacts(self.model, data, labels == LABEL_TOOL, labels == LABEL_ROBOT)
-        if pairs:
-            raise ValueError(
-                f"tool {str(self.tool)!r} in the {self.tool_hand} hand collides with the robot at reset "
-                f"(tool geom, robot geom): {pairs}; move its geoms away from the body or give them "
-                "contype=0 conaffinity=0"
+        contacts = robot_contacts(self.model, data, labels == LABEL_TOOL, labels == LABEL_ROBOT)
+        if contacts:
+            where = "; ".join(
+                f"tool geom {mine!r} touches robot geom {other!r}: move it along {describe_direction(way)}"
+                for mine, other, way in contacts
             )
+            raise ValueError(
+                f"tool {str(self.tool)!r} in the {self.tool_hand} hand collides with the robot in the "
+                f"task posture: {where} (directions in the tool file's frame, whose grip site lands "
+                "on the hand's attachment frame, z out of the fist); or give those geoms contype=0 "
+                "conaffinity=0"
+            )
+
+    def _fit_posture(self) -> None:
+        """At reset the tracked point must be in view, inside the target margin. Where the
+        keyframe does not show it (a user's tool pointing out of the image), the active joints
+        take the nearest posture in their range that does, with the tool clear of the body."""
+        active = [ROBOT_JOINTS.index(j) for j in self.active_joints]
+        site = self.config.self_site
+
+        def pose(q: np.ndarray) -> mujoco.MjData:
+            data = self._scratch
+            mujoco.mj_resetData(self.model, data)
+            posture = self._posture.copy()
+            posture[active] = q
+            data.qpos[self._all_qpos], data.ctrl[self._all_act] = posture, posture
+            return data
+
+        def shows(q: np.ndarray) -> bool:
+            data = pose(q)
+            mujoco.mj_kinematics(self.model, data)
+            mujoco.mj_camlight(self.model, data)
+            return self._in_margin(self.project_site(site, data))
+
+        def accept(q: np.ndarray) -> bool:
+            data = pose(q)
+            if self.config.settle_frames:  # passive joints: where the point comes to rest
+                mujoco.mj_step(self.model, data, nstep=self.config.settle_frames * N_SUBSTEPS)
+            mujoco.mj_forward(self.model, data)
+            labels = self.physics.body_labels
+            clear = not robot_contacts(self.model, data, labels == LABEL_TOOL, labels == LABEL_ROBOT)
+            return clear and self._in_margin(self.project_site(site, data))
+
+        q = fit_posture(self._posture[active], self._range, shows, accept)
+        if q is None:
+            raise ValueError(
+                f"the tracked point {site!r} is not in view inside a {self.config.target_margin:.0%} "
+                f"image margin in the task posture, nor in any posture of the active joints "
+                f"{list(self.active_joints)} within their range that keeps the tool clear of the body: "
+                "point the tool out of the fist (+z of the hand's attachment frame), choose other "
+                "active_joints or self_site, or lower target_margin"
+            )
+        self._posture[active] = q
 
     # -- read-only views of the episode ---------------------------------------------------
     @property

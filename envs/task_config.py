@@ -82,6 +82,7 @@ class TaskConfig:
     redefine_self_at: int | None = None
     shadows: bool = False
     multisample: bool = False
+    tool_texture: bool = True
 
     def __post_init__(self) -> None:
         checked: dict[str, Any] = {
@@ -183,6 +184,7 @@ MAKE_KWARGS = (
     "multisample",
     "tool",
     "tool_hand",
+    "tool_texture",
 )
 # Keyword arguments whose None is a value (off), not "the task's default".
 NONE_MEANS_OFF = ("render_mode", "retarget_every", "redefine_self_at")

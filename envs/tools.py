@@ -2,8 +2,14 @@
 
 A tool file is an MJCF model whose worldbody holds one body (the tool), with a site named
 ``grip`` on that body (where the hand holds it: the tool is placed so that this site's frame
-coincides with the hand's ``l_grip`` / ``r_grip`` site) and a site named ``tip`` anywhere in
-the tool (the point the tasks servo). Its elements are renamed with the prefix ``tool_``
+coincides with the hand's ``l_grip`` / ``r_grip`` attachment site) and a site named ``tip``
+anywhere in the tool (the point the tasks servo). The hand's attachment frame has z out of
+the fist along the fingers (the approach direction), x towards the thumb and y through the
+palm, so a stick along +z of its ``grip`` site points out of the hand.
+
+Dense optical flow needs texture inside a tool, not only at its edges: geoms without a
+material get the robot's speckled shell texture, tinted by their ``rgba``
+(``texture=False`` keeps their flat colours). Its elements are renamed with the prefix ``tool_``
 (bodies ``tool_<name>``, the sites ``tool_grip`` and ``tool_tip``), which is also what labels
 its pixels ``LABEL_TOOL`` in the ground truth. The tool may have joints of its own (a vacuum
 cleaner's swivel and wheels): they are passive. Angles follow the tool file's own
@@ -22,6 +28,7 @@ import numpy as np
 TOOL_HANDS = ("left", "right")
 TOOL_PREFIX = "tool_"
 GRIP_SITE, TIP_SITE = "grip", "tip"
+SURFACE = "dije_surface"  # the material given to a tool's untextured geoms
 
 
 def tool_path(tool: str | Path) -> Path:
@@ -47,8 +54,24 @@ def hand_site(hand: str) -> str:
     return f"{hand[0]}_grip"
 
 
-def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str) -> None:
-    """Attach the tool file ``tool`` to ``hand`` of the robot in ``spec`` (edited in place)."""
+def _texture_plain_geoms(child: mujoco.MjSpec) -> None:
+    """Give the geoms without a material the project's speckled surface."""
+    plain = [g for g in child.geoms if not g.material]
+    if not plain:
+        return
+    from dije_gym.envs.physics import asset_path
+
+    texture = child.add_texture(name=SURFACE, type=mujoco.mjtTexture.mjTEXTURE_CUBE)
+    texture.file = asset_path("textures/robot_shell.png")
+    material = child.add_material(name=SURFACE, texuniform=True, texrepeat=[6, 6], specular=0.2)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = SURFACE
+    for geom in plain:
+        geom.material = SURFACE
+
+
+def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str, texture: bool = True) -> None:
+    """Attach the tool file ``tool`` to ``hand`` of the robot in ``spec`` (edited in place);
+    ``texture``: give its material-less geoms the project's surface texture."""
     site = hand_site(hand)
     path = tool_path(tool)
     try:
@@ -83,20 +106,36 @@ def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str) -> None:
     mujoco.mju_rotVecQuat(pos, -compiled.site_pos[grip_id], inverse)
     top.pos, top.quat = pos, inverse
     top.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+    if texture:
+        _texture_plain_geoms(child)
     spec.attach(child, prefix=TOOL_PREFIX, site=site)
 
 
 def robot_contacts(
     model: mujoco.MjModel, data: mujoco.MjData, tool_bodies: np.ndarray, robot_bodies: np.ndarray
-) -> list[tuple[str, str]]:
-    """Names of the (tool geom, robot geom) pairs in contact in ``data``; the masks are per body."""
+) -> list[tuple[str, str, np.ndarray]]:
+    """The (tool geom, robot geom, way out) triples in contact in ``data`` (the masks are per
+    body). A geom is named as in the tool file (without the ``tool_`` prefix), or by its index
+    in the tool file's geoms where it has no name; the way out is the unit direction (3,), in
+    the frame of the tool file's top body, that moves the tool geom out of the robot geom."""
+    tool_geoms = [g for g in range(model.ngeom) if tool_bodies[model.geom_bodyid[g]]]
+    top = min(model.geom_bodyid[g] for g in tool_geoms) if tool_geoms else 0
 
-    def name(geom: int) -> str:
-        return model.geom(geom).name or f"geom {geom}"
+    def tool_name(geom: int) -> str:
+        name = model.geom(geom).name
+        return name[len(TOOL_PREFIX) :] if name else f"geom {tool_geoms.index(geom)} (unnamed)"
 
-    pairs = []
+    triples = []
     for c in data.contact[: data.ncon]:
-        for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+        normal = np.asarray(c.frame[:3])  # MuJoCo's contact normal points from geom1 to geom2
+        for mine, other, out in ((c.geom1, c.geom2, -normal), (c.geom2, c.geom1, normal)):
             if tool_bodies[model.geom_bodyid[mine]] and robot_bodies[model.geom_bodyid[other]]:
-                pairs.append((name(mine), name(other)))
-    return pairs
+                way = data.xmat[top].reshape(3, 3).T @ out
+                triples.append((tool_name(mine), model.geom(other).name or f"geom {other}", way))
+    return triples
+
+
+def describe_direction(v: np.ndarray) -> str:
+    """``(0.1, -0.9, 0.4)`` -> ``"-y (0.10, -0.90, 0.40)"``: the dominant axis and the vector."""
+    axis = int(np.argmax(np.abs(v)))
+    return f"{'+-'[int(v[axis] < 0)]}{'xyz'[axis]} ({v[0]:.2f}, {v[1]:.2f}, {v[2]:.2f})"

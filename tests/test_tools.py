@@ -12,18 +12,18 @@ from conftest import rollout
 from dije_gym import LABEL_TOOL
 
 # A hook the project does not ship: its grip frame is turned and off the body's origin, and
-# its tip sits on a second, nested body.
+# its tip sits on a second, nested body. The shaft runs along +z of the grip: out of the fist.
 HOOK = """
 <mujoco model="hook">
   <compiler angle="degree"/>
   <worldbody>
     <body name="hook" pos="1 2 3" euler="10 20 30">
-      <geom type="capsule" size="0.012" fromto="0 0 0.02 0 0 -0.2" rgba="0.9 0.5 0.1 1"
+      <geom type="capsule" size="0.012" fromto="0 0 -0.02 0 0 0.2" rgba="0.9 0.5 0.1 1"
             contype="0" conaffinity="0"/>
-      <site name="grip" pos="0 0 0.01" euler="0 0 90"/>
-      <body name="bend" pos="0 0 -0.2" euler="0 60 0">
-        <geom type="capsule" size="0.012" fromto="0 0 0 0 0 -0.12" contype="0" conaffinity="0"/>
-        <site name="tip" pos="0 0 -0.12"/>
+      <site name="grip" pos="0 0 -0.01" euler="0 0 90"/>
+      <body name="bend" pos="0 0 0.2" euler="0 60 0">
+        <geom type="capsule" size="0.012" fromto="0 0 0 0 0 0.12" contype="0" conaffinity="0"/>
+        <site name="tip" pos="0 0 0.12"/>
       </body>
     </body>
   </worldbody>
@@ -39,11 +39,13 @@ def write(tmp_path, text, name="tool.xml"):
 
 @pytest.mark.parametrize("hand", ["left", "right"])
 def test_a_user_tool_is_held_at_the_grip_and_its_tip_is_the_self_point(tmp_path, hand):
-    env = gym.make("DIJE/Reach-v0", tool=write(tmp_path, HOOK), tool_hand=hand)
+    # Reach's camera looks at the left arm: a right-hand tool is in view only where the right
+    # arm moves it there, so it drives the right arm.
+    joints = ["r_shoulder_p", "r_shoulder_r", "r_shoulder_y", "r_elbow_p"] if hand == "right" else None
+    env = gym.make("DIJE/Reach-v0", tool=write(tmp_path, HOOK), tool_hand=hand, active_joints=joints)
     u = env.unwrapped
-    # Reach's camera looks at the left arm: a right-hand tool is out of view, so no target
-    # could be drawn for it; give one.
-    obs, info = env.reset(seed=0, options={"target": (160.0, 120.0)})
+    obs, info = env.reset(seed=0)
+    assert info["self_in_view"]
     assert info["self_site"] == "tool_tip"
     side = hand[0]
     np.testing.assert_allclose(u.data.site("tool_grip").xpos, u.data.site(f"{side}_grip").xpos, atol=1e-9)
@@ -81,7 +83,7 @@ def test_a_user_tool_moves_with_the_hand_and_is_labelled_tool(tmp_path):
             "exactly one body",
         ),
         (
-            HOOK.replace('<site name="grip" pos="0 0 0.01" euler="0 0 90"/>', "").replace(
+            HOOK.replace('<site name="grip" pos="0 0 -0.01" euler="0 0 90"/>', "").replace(
                 '<site name="tip"', '<site name="grip"/><site name="tip"'
             ),
             "must be on the tool's body",
@@ -104,11 +106,13 @@ def test_missing_tool_file_and_unknown_hand_raise(tmp_path):
 def test_a_tool_that_collides_with_the_robot_at_reset_raises(tmp_path):
     # A ball round the hand, big enough to take in the forearm and the head.
     bar = HOOK.replace(
-        '<geom type="capsule" size="0.012" fromto="0 0 0.02 0 0 -0.2" rgba="0.9 0.5 0.1 1"\n'
+        '<geom type="capsule" size="0.012" fromto="0 0 -0.02 0 0 0.2" rgba="0.9 0.5 0.1 1"\n'
         '            contype="0" conaffinity="0"/>',
         '<geom name="ball" type="sphere" size="0.5"/>',
     )
-    with pytest.raises(ValueError, match="collides with the robot at reset"):
+    with pytest.raises(
+        ValueError, match="collides with the robot in the task posture: tool geom 'ball' touches"
+    ):
         gym.make("DIJE/Reach-v0", tool=write(tmp_path, bar))
 
 
@@ -259,3 +263,66 @@ def test_the_rake_is_held_in_both_hands_and_the_left_hand_slides(rake):
 def test_the_rake_task_needs_a_hold_site_on_the_tool(tmp_path):
     with pytest.raises(ValueError, match="has no 'hold' site"):
         gym.make("DIJE/Rake-v0", tool=write(tmp_path, HOOK))
+
+
+# A straight stick with a blade, along +z of its grip: out of the fist, the tool frame's
+# approach direction. No material: it gets the project's texture.
+STICK = """
+<mujoco model="stick"><worldbody><body name="stick">
+  <site name="grip"/>
+  <geom name="rod" type="capsule" size="0.012" fromto="0 0 0.02 0 0 0.5" density="300"/>
+  <geom name="blade" type="box" size="0.06 0.01 0.04" pos="0 0 0.52"/>
+  <site name="tip" pos="0 0 0.56"/>
+</body></worldbody></mujoco>
+"""
+
+
+@pytest.mark.parametrize("side", ["l", "r"])
+def test_the_attachment_frame_points_z_out_of_the_fist_and_x_to_the_thumb(side):
+    env = gym.make("DIJE/Reach-v0")
+    env.reset(seed=0)
+    data = env.unwrapped.data
+    grip = data.site(f"{side}_grip")
+    axes = grip.xmat.reshape(3, 3)  # columns: the frame's x, y, z in world coordinates
+    out_of_fist = data.geom(f"{side}_fingers_visual").xpos - data.site(f"{side}_hand").xpos
+    assert axes[:, 2] @ out_of_fist / np.linalg.norm(out_of_fist) > 0.99
+    assert axes[:, 2] @ (grip.xpos - data.site(f"{side}_wrist").xpos) > 0  # away from the forearm
+    thumb = data.geom(f"{side}_thumb_visual").xpos - grip.xpos
+    assert axes[:, 0] @ thumb > 0.03  # m: the thumb lies on +x
+    env.close()
+
+
+def test_a_stick_out_of_the_fist_is_held_textured_with_its_tip_in_view(tmp_path):
+    env = gym.make("DIJE/Reach-v0", tool=write(tmp_path, STICK))
+    u = env.unwrapped
+    _, info = env.reset(seed=0)
+    assert info["self_site"] == "tool_tip" and info["self_in_view"]
+    margin = u.config.target_margin
+    assert margin * u.width <= info["p_self"][0] <= (1 - margin) * u.width
+    # The keyframe put the tip above the image: the arm starts in a nearer posture that shows
+    # it (the reset noise is at most reset_noise_scale = 0.05 rad).
+    keyframe = np.array([u.physics.posture[j] for j in u.active_joints])
+    assert np.abs(env.reset(seed=0)[0]["joint_pos"] - keyframe).max() > 0.06
+    tool_geoms = [g for g in range(u.model.ngeom) if u.model.geom(g).name.startswith("tool_")]
+    names = {u.model.material(u.model.geom_matid[g]).name for g in tool_geoms}
+    assert names == {"tool_dije_surface"}
+    flat = gym.make("DIJE/Reach-v0", tool=write(tmp_path, STICK), tool_texture=False).unwrapped
+    assert all(flat.model.geom_matid[g] == -1 for g in tool_geoms)
+    env.close()
+    flat.close()
+
+
+def test_a_tool_no_posture_can_show_raises(tmp_path):
+    with pytest.raises(ValueError, match="not in view inside a 10% image margin in the task posture, nor"):
+        gym.make("DIJE/Reach-v0", tool=write(tmp_path, STICK), active_joints=["l_wrist_r"])
+    with pytest.raises(
+        ValueError, match="choose other active_joints"
+    ):  # the left arm cannot show the right hand
+        gym.make("DIJE/Reach-v0", tool=write(tmp_path, STICK), tool_hand="right")
+
+
+def test_the_collision_message_says_which_way_to_move(tmp_path):
+    # The stick turned back along -z, through the forearm, and collidable.
+    back = STICK.replace('fromto="0 0 0.02 0 0 0.5"', 'fromto="0 0 -0.02 0 0 -0.3"')
+    with pytest.raises(ValueError, match=r"tool geom 'rod' touches robot geom '\w+': move it along \+z"):
+        gym.make("DIJE/Reach-v0", tool=write(tmp_path, back))

@@ -1,5 +1,5 @@
 <!--
-  A garden rake (DIJE/Rake-v0). Frame of the body "rake": the right hand's grip frame. The
+  A garden rake (DIJE/Rake-v0). Frame of the body "rake": the right hand's grip frame turned half a turn about x. The
   right hand holds the end of the shaft at a pivot (two passive hinges across the shaft: a
   grip that holds the rake but lets it turn, as the paper's soft hand does); the left hand
   holds the shaft further down at the sleeve, which slides freely along it. The task joins
@@ -25,7 +25,9 @@
   </default>
   <worldbody>
     <body name="rake" childclass="rake">
-      <site name="grip"/>
+      <!-- The body's frame is the hand's frame before the grip convention turned z out of the
+           fist: the grip site, half a turn about x, lands on the hand's attachment frame. -->
+      <site name="grip" quat="0 1 0 0"/>
       <joint name="pivot_a" axis="0.9231 0.3846 -0.0000" range="-0.8 0.8"/>
       <joint name="pivot_b" axis="-0.0971 0.2332 -0.9676" range="-0.8 0.8"/>
       <geom name="shaft" type="capsule" size="0.016" fromto="0 0 0 -0.4279 1.0271 0.2905"/>

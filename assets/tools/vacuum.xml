@@ -1,8 +1,8 @@
 <!--
-  A stick vacuum cleaner (DIJE/Vacuum-v0). Frame of the body "vacuum": the hand's grip frame
-  (x forward and z back along the forearm when the arm hangs down). The stick hangs from a
-  passive swivel at the grip (axis y), so gravity keeps the head on the floor wherever the
-  hand goes; the head pitches freely on the stick and rides on four wheels that turn about
+  A stick vacuum cleaner (DIJE/Vacuum-v0). Frame of the body "vacuum": the hand's grip
+  frame turned half a turn about x (x towards the thumb, z back along the forearm when the
+  arm hangs down). The stick hangs from a passive swivel at the grip (axis y), so gravity
+  keeps the head on the floor wherever the hand goes; the head pitches freely on the stick and rides on four wheels that turn about
   its y axis: it rolls forwards and backwards and must slide (friction 1) to move sideways.
 -->
 <mujoco model="vacuum">
@@ -28,7 +28,8 @@
   <worldbody>
     <body name="vacuum" childclass="vacuum">
       <joint name="swivel" axis="0 1 0" range="-0.6 1.4" damping="0.05"/>
-      <site name="grip"/>
+      <!-- As in rake.xml: the body's frame is the grip frame turned half a turn about x. -->
+      <site name="grip" quat="0 1 0 0"/>
       <geom name="handle" type="capsule" size="0.02" fromto="0 0 0.04 0 0 -0.06" rgba="0.2 0.2 0.2 1"/>
       <geom name="stick" type="capsule" size="0.014" fromto="0 0 -0.06 -0.6 -0.35 -1.0"/>
       <body name="vacuum_head" pos="-0.6 -0.35 -1.0" quat="0.8639303 -0.0360133 0.5019023 0.0205324">
