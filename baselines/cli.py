@@ -468,6 +468,8 @@ def _bench_vacuum(args: argparse.Namespace) -> int:
 def _bench_servo(args: argparse.Namespace) -> int:
     """``dije-gym bench servo``."""
     _check_servo_kwargs(args.controllers, args.servo_kwargs)
+    if args.tools == "family" and tuple(args.tasks) != ("reach",):
+        raise UserError("--tools family holds each generated tool on the reach task: add --tasks reach")
 
     from dije_gym.baselines.bench.report import machine, write_report
     from dije_gym.baselines.bench.servo import bench_servo, format_summary, record_servo, summarize
@@ -482,16 +484,22 @@ def _bench_servo(args: argparse.Namespace) -> int:
         args.frames,
         args.servo_kwargs,
         args.tasks,
+        args.tools,
+        args.n_tools,
+        args.first_seed,
     )
     table = format_summary(summarize(results))
     (args.out / "summary.md").write_text(table + "\n")
     extra = f"; servo_kwargs={args.servo_kwargs}" if args.servo_kwargs else ""
-    setup = f"{args.seeds} seeds, {args.frames} frames, flow={args.flow}{extra}"
+    if args.tools == "family":
+        extra += f"; {args.n_tools} generated tools (dije_gym.envs.tools.tool_family) on reach"
+    seeds = f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
+    setup = f"{seeds}, {args.frames} frames, flow={args.flow}{extra}"
     print(f"machine: {machine()}; {setup}")
     print(table)
     if args.doc:
         write_report(args.doc, "Servo benchmark", f"{_setup(setup)}\n\n{table}", args.argv)
-    if not args.no_video:
+    if not args.no_video and args.tools == "shipped":
         for task in args.tasks:
             video = record_servo(args.out, flow=args.flow, task=task)
             print(f"wrote {video}.mp4, {video}.png")
@@ -739,6 +747,16 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
         help=f"comma-separated: {', '.join(DISTRACTORS)} (default: none,walk,chair)",
     )
     servo.add_argument("--seeds", type=_positive_int, default=10)
+    servo.add_argument(
+        "--first-seed", type=_non_negative_int, default=0, help="seeds run from here (default: 0)"
+    )
+    servo.add_argument(
+        "--tools",
+        choices=("shipped", "family"),
+        default="shipped",
+        help="shipped: each task's own tool; family: reach with --n-tools generated tools (default: shipped)",
+    )
+    servo.add_argument("--n-tools", type=_positive_int, default=20, help="tools of the family (default: 20)")
     servo.add_argument(
         "--flow", choices=names["flows"], default="dis", help="flow of DIJEWrapper (default: dis)"
     )

@@ -139,3 +139,20 @@ def describe_direction(v: np.ndarray) -> str:
     """``(0.1, -0.9, 0.4)`` -> ``"-y (0.10, -0.90, 0.40)"``: the dominant axis and the vector."""
     axis = int(np.argmax(np.abs(v)))
     return f"{'+-'[int(v[axis] < 0)]}{'xyz'[axis]} ({v[0]:.2f}, {v[1]:.2f}, {v[2]:.2f})"
+
+
+# The generated family lives in its own module; it is part of this module's interface.
+from dije_gym.envs.tool_family import KINDS, ToolSpec, generate_tool, tool_family  # noqa: E402
+
+__all__ = [
+    "KINDS",
+    "TOOL_HANDS",
+    "ToolSpec",
+    "attach_tool",
+    "describe_direction",
+    "generate_tool",
+    "hand_site",
+    "robot_contacts",
+    "tool_family",
+    "tool_path",
+]

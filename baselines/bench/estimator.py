@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from dije_gym.baselines.bench.jobs import run_jobs
+from dije_gym.baselines.metrics import iou, j_error, moving_mask
 
 # Named configurations: transport, estimator and recognizer arguments, and the motion gate.
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -90,7 +91,7 @@ def estimator_episode(
     import gymnasium as gym
 
     import dije_gym
-    from dije_gym import LABEL_DISTRACTOR, LABEL_ROBOT
+    from dije_gym import LABEL_DISTRACTOR
     from dije_gym.baselines.controllers.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
     from dije_gym.flow import make_flow
@@ -134,13 +135,13 @@ def estimator_episode(
         measure = k % every == 0 or k in (moving_frames, frames)
         if measure:
             gt = u.ground_truth()
-            moving = (gt.labels == LABEL_ROBOT) & (np.linalg.norm(gt.jacobian, axis=(-2, -1)) > 1.0)
+            moving = moving_mask(gt)
             person = gt.labels == LABEL_DISTRACTOR
         for name, backend in backends.items():
             flow = backend(previous, obs["image"])
             if measure:
                 baseline[name]["frame"].append(k)
-                baseline[name]["iou"].append(_iou(motion_magnitude_label(flow).astype(bool), moving))
+                baseline[name]["iou"].append(iou(motion_magnitude_label(flow).astype(bool), moving))
             for config in configs:
                 key = (name, config)
                 est = estimators[key]
@@ -152,8 +153,8 @@ def estimator_episode(
                 if measure:
                     s = series[f"{name}/{config}"]
                     s["frame"].append(k)
-                    s["j_error"].append(_j_error(J, gt.jacobian, moving))
-                    s["iou"].append(_iou(label, moving))
+                    s["j_error"].append(j_error(J, gt.jacobian, moving))
+                    s["iou"].append(iou(label, moving))
                     s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
                 if record is not None and key == keys[0]:
                     writer = _record_frame(
@@ -195,18 +196,6 @@ def _record_frame(record: Path, writer, image, flow, J, recognizer, label, evide
     if k == frames:
         imageio.imwrite(record.with_suffix(".png"), frame)
     return writer
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    union = (a | b).sum()
-    return float((a & b).sum() / union) if union else float("nan")
-
-
-def _j_error(J: np.ndarray, J_gt: np.ndarray, mask: np.ndarray) -> float:
-    if not mask.any():
-        return float("nan")
-    gt = J_gt[mask]
-    return float(np.median(np.linalg.norm(J[mask] - gt, axis=(1, 2)) / np.linalg.norm(gt, axis=(1, 2))))
 
 
 def bench_estimator(

@@ -15,7 +15,13 @@ scene; the learning ones start from J = 0 in every episode. Per episode:
 - frames from the redefinition until p_self is first within success_px (episodes where the
   new site never came into view have no redefinition and count in neither direction);
 - the tracker's error: median |p_self_est - p_self| over the frames p_self is in view;
+- the self label's IoU against the moving robot-and-tool mask (``metrics.moving_self_mask``),
+  median over every ``LABEL_EVERY``-th frame from ``LABEL_FROM`` on;
 - the frames a learning controller explored before its first servo command.
+
+``tools="family"`` runs Reach with each of ``n_tools`` generated tools
+(``dije_gym.envs.tools.tool_family``) in the left hand, its tip the point: no tool was tuned
+for; the tools with a passive hinge get their own rows.
 """
 
 from __future__ import annotations
@@ -26,10 +32,14 @@ import numpy as np
 
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.controllers import CONTROLLERS, make_controller
+from dije_gym.baselines.metrics import iou, moving_self_mask
 from dije_gym.baselines.runner import run_episode
 from dije_gym.tasks import TASKS, task_id
 
 DISTRACTORS = ("none", "walk", "chair")
+TOOL_SETS = ("shipped", "family")
+LABEL_EVERY = 30  # frames between label measurements (each computes the exact ground truth)
+LABEL_FROM = 60  # frames: the label is measured once the learners have explored a little
 
 
 def run_servo_episode(
@@ -43,8 +53,11 @@ def run_servo_episode(
     redefine_at: int | None = 400,
     record: Path | None = None,
     controller_kwargs: dict | None = None,
+    tool: str | None = None,
+    tool_group: str = "shipped",
 ) -> dict:
-    """One episode; with ``record`` also an MP4 (+ at p_self_est, x at p_target) and traces."""
+    """One episode; with ``record`` also an MP4 (+ at p_self_est, x at p_target) and traces.
+    ``tool``: a tool file for the task's hand (the task's own tool where None)."""
     import cv2
     import gymnasium as gym
 
@@ -59,12 +72,14 @@ def run_servo_episode(
             retarget_every=retarget_every,
             redefine_self_at=redefine_at,
             max_episode_steps=None,
+            tool=tool,
         ),
         flow=flow,
     )
     policy = make_controller(controller, env, seed, **(controller_kwargs or {}))
     fps = env.unwrapped.metadata["render_fps"]
     trace: list[list[float]] = []
+    label_iou: list[float] = []
     writer = None
     if record is not None:
         import imageio.v2 as imageio
@@ -73,6 +88,10 @@ def run_servo_episode(
 
     def on_frame(k: int, obs: dict, info: dict) -> None:
         trace.append([k, *info["p_self"], *obs["p_self_est"], *info["p_target"]])
+        if k >= LABEL_FROM and k % LABEL_EVERY == 0:
+            label_iou.append(
+                iou(obs["self_label"].astype(bool), moving_self_mask(env.unwrapped.ground_truth()))
+            )
         if writer is not None:
             frame = overlay_labels(obs["image"], obs["self_label"], alpha=0.35)
             frame = draw_markers(frame, obs["p_self_est"], obs["target"])
@@ -90,8 +109,11 @@ def run_servo_episode(
         "controller": controller,
         "distractor": distractor,
         "task": task,
+        "tool": tool,
+        "tool_group": tool_group,
         "fps": fps,
         **result,
+        "label_iou": _median(label_iou),
         "trace": trace if record is not None else None,
     }
 
@@ -106,14 +128,30 @@ def bench_servo(
     frames: int = 600,
     servo_kwargs: dict | None = None,
     tasks: tuple[str, ...] = tuple(TASKS),
+    tools: str = "shipped",
+    n_tools: int = 20,
+    first_seed: int = 0,
 ) -> list[dict]:
     """All tasks x controllers x distractors x seeds in parallel processes; results.json in
     out_dir. ``servo_kwargs`` go to every ``ImageJacobianServo`` (gain, period, ...), not to
-    random."""
+    random. ``tools="family"``: Reach with each of ``n_tools`` generated tools (written to
+    ``out_dir/tools``) instead of the tasks' own; seeds from ``first_seed``."""
     for name in controllers:
         if name not in CONTROLLERS:
             raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+    if tools not in TOOL_SETS:
+        raise ValueError(f"unknown tool set {tools!r}; valid: {', '.join(TOOL_SETS)}")
     ids = [task_id(t) for t in tasks]
+    held: list[tuple[str | None, str]] = [(None, "shipped")]
+    if tools == "family":
+        from dije_gym.envs.tool_family import tool_family
+
+        if ids != [TASKS["reach"]]:
+            raise ValueError("tools='family' runs on the reach task only (tasks=('reach',))")
+        family = tool_family(n_tools)
+        held = [
+            (str(t.write(Path(out_dir) / "tools")), "family, hinge" if t.hinge else "family") for t in family
+        ]
     jobs = [
         {
             "task": t,
@@ -123,20 +161,27 @@ def bench_servo(
             "flow": flow,
             "frames": frames,
             "controller_kwargs": None if c == "random" else servo_kwargs,
+            "tool": tool,
+            "tool_group": group,
         }
         for t in ids
+        for tool, group in held
         for c in controllers
         for d in distractors
-        for s in range(seeds)
+        for s in range(first_seed, first_seed + seeds)
     ]
     return run_jobs(run_servo_episode, jobs, workers, out_dir, "bench servo")
 
 
 def summarize(results: list[dict]) -> list[dict]:
     rows = []
-    groups = dict.fromkeys((r["task"], r["controller"], r["distractor"]) for r in results)
-    for t, c, d in groups:
-        runs = [r for r in results if (r["task"], r["controller"], r["distractor"]) == (t, c, d)]
+
+    def key(r: dict) -> tuple:
+        return r["task"], r.get("tool_group", "shipped"), r["controller"], r["distractor"]
+
+    for group in dict.fromkeys(map(key, results)):
+        t, tools, c, d = group
+        runs = [r for r in results if key(r) == group]
         firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
         first_target = [r["segments"][0]["reached"] for r in runs]
         segments = [s for r in runs for s in r["segments"]]
@@ -147,6 +192,7 @@ def summarize(results: list[dict]) -> list[dict]:
         rows.append(
             {
                 "task": t,
+                "tools": tools,
                 "controller": c,
                 "distractor": d,
                 "seeds": len(runs),
@@ -159,7 +205,8 @@ def summarize(results: list[dict]) -> list[dict]:
                 "worst_seed": worst["seed"],
                 # Episodes that ended out of view or further than twice their start from the target.
                 "runaways": sum(not r["final_in_view"] or r["final_px"] > 2 * r["start_px"] for r in runs),
-                "track_px": float(np.nanmedian([r["track_error_px"] for r in runs])),
+                "track_px": _median([r["track_error_px"] for r in runs]),
+                "label_iou": _median([r.get("label_iou", np.nan) for r in runs]),
                 "explored": float(np.median(explored)) if explored else float("nan"),
                 "redefined": len(backs),
                 "back_rate": float(np.mean([b is not None for b in backs])) if backs else float("nan"),
@@ -169,27 +216,33 @@ def summarize(results: list[dict]) -> list[dict]:
     return rows
 
 
+def _median(values: list[float]) -> float:
+    """The median of the values that are not NaN (NaN where none is)."""
+    kept = [v for v in values if not np.isnan(v)]
+    return float(np.median(kept)) if kept else float("nan")
+
+
 def _cell(value: float, fmt: str) -> str:
     return "-" if np.isnan(value) else format(value, fmt)
 
 
 def format_summary(rows: list[dict]) -> str:
     lines = [
-        "| task | controller | distractor | seeds | median frames explored | first target reached | "
-        "median frames to first success | "
+        "| task | tools | controller | distractor | episodes | median frames explored | "
+        "first target reached | median frames to first success | "
         "targets reached | median final error px | worst episode's final error px (seed) | runaways | "
-        "median tracking error px | "
+        "median tracking error px | median self-label IoU (robot + tool) | "
         "back within success_px after redefinition (episodes redefined) | median frames back |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['task']} | {r['controller']} | {r['distractor']} | {r['seeds']} | "
+            f"| {r['task']} | {r['tools']} | {r['controller']} | {r['distractor']} | {r['seeds']} | "
             f"{_cell(r['explored'], '.0f')} | "
             f"{r['first_reached']}/{r['seeds']} ({r['success_rate']:.0%}) | "
             f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
             f"{r['final_px']:.1f} | {r['worst_final_px']:.0f} ({r['worst_seed']}) | {r['runaways']} | "
-            f"{_cell(r['track_px'], '.1f')} | "
+            f"{_cell(r['track_px'], '.1f')} | {_cell(r['label_iou'], '.2f')} | "
             f"{_cell(100 * r['back_rate'], '.0f')} % ({r['redefined']}) | "
             f"{_cell(r['median_back'], '.0f')} |"
         )

@@ -1,0 +1,34 @@
+"""Measures against the simulator's exact ground truth, shared by the benchmarks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
+
+# px/rad: a pixel whose exact |J|_F is below this does not move with the active joints.
+MOVING_J = 1.0
+
+
+def moving_mask(gt, labels: tuple[int, ...] = (LABEL_ROBOT,)) -> np.ndarray:
+    """(H, W) bool: pixels of ``labels`` that the active joints move (|J_gt|_F > ``MOVING_J``)."""
+    return np.isin(gt.labels, labels) & (np.linalg.norm(gt.jacobian, axis=(-2, -1)) > MOVING_J)
+
+
+def moving_self_mask(gt) -> np.ndarray:
+    """The robot's and its tool's moving pixels: what the self label should cover."""
+    return moving_mask(gt, (LABEL_ROBOT, LABEL_TOOL))
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (NaN where both are empty)."""
+    union = (a | b).sum()
+    return float((a & b).sum() / union) if union else float("nan")
+
+
+def j_error(J: np.ndarray, J_gt: np.ndarray, mask: np.ndarray) -> float:
+    """Median relative error |J - J_gt|_F / |J_gt|_F over ``mask`` (NaN on an empty mask)."""
+    if not mask.any():
+        return float("nan")
+    gt = J_gt[mask]
+    return float(np.median(np.linalg.norm(J[mask] - gt, axis=(1, 2)) / np.linalg.norm(gt, axis=(1, 2))))
