@@ -55,7 +55,7 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
     """Rows: name, steps/s, ratio to Reacher-v5, and for the DIJE rows ground-truth ms."""
     if one_core and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    import dije_gym  # noqa: F401  (registers; picks the GL backend)
+    import dije_gym.envs  # noqa: F401  (registers; picks the GL backend, Reacher-v5 renders with it too)
 
     reacher = gym.make("Reacher-v5", render_mode="rgb_array", width=width, height=height)
     rows = [
