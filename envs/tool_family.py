@@ -14,6 +14,9 @@ its grip, out of the fist; the ``tip`` is its far end, where a user would click.
 | `bent` | a rod bent 20-70 deg halfway |
 | `offset` | a rod whose tip sits on a short spur to one side of its end |
 
+Every tool ends in a head at its tip, a box 4-10 cm across (the working end: a blade, a
+brush), and its rods are 3-5 cm thick: what the head camera must see to follow a point at
+320x240, where a 2 cm rod end is about 4 px wide, narrower than the 8 px patches of DIS flow.
 Masses are 0.1-1.5 kg in all, spread over the geoms by length; a fifth of the tools (drawn)
 have the hinge.
 """
@@ -29,7 +32,8 @@ KINDS = ("stick", "L", "T", "Y", "bent", "offset")
 LENGTH = (0.2, 0.8)  # m, the rod from the grip
 MASS = (0.1, 1.5)  # kg, the whole tool
 HINGE_SHARE = 0.2  # of the tools have a damped passive hinge
-RADIUS = 0.012  # m, the rod's
+RADIUS = (0.015, 0.025)  # m, the rods'
+HEAD = (0.02, 0.05)  # m, the head's half-size across
 GRIP_CLEARANCE = 0.03  # m: the rod starts this far out of the fist, clear of the fingers
 
 
@@ -58,9 +62,13 @@ def _across(rng: np.random.Generator) -> np.ndarray:
     return np.array([np.cos(a), np.sin(a), 0.0])
 
 
-def _capsule(name: str, a: np.ndarray, b: np.ndarray, mass: float) -> str:
-    ends = " ".join(f"{x:.4f}" for x in (*a, *b))
-    return f'<geom name="{name}" type="capsule" size="{RADIUS}" fromto="{ends}" mass="{mass:.4f}"/>'
+def _text(v: np.ndarray) -> str:
+    return " ".join(f"{x:.4f}" for x in v)
+
+
+def _capsule(name: str, a: np.ndarray, b: np.ndarray, mass: float, radius: float) -> str:
+    ends = _text([*a, *b])
+    return f'<geom name="{name}" type="capsule" size="{radius:.4f}" fromto="{ends}" mass="{mass:.4f}"/>'
 
 
 def _segments(kind: str, length: float, rng: np.random.Generator) -> tuple[list[tuple], np.ndarray]:
@@ -102,36 +110,40 @@ def generate_tool(seed: int, kind: str | None = None, hinge: bool | None = None)
     hinge = drawn_hinge if hinge is None else bool(hinge)
     length = float(rng.uniform(*LENGTH))
     mass = float(rng.uniform(*MASS))
+    radius = float(rng.uniform(*RADIUS))
+    head = rng.uniform(*HEAD, size=3)
     segments, tip = _segments(kind, length, rng)
-    rod_end = np.array([0.0, 0.0, length / 2 if kind == "bent" else length])  # a bent rod ends at the bend
     start = np.array([0.0, 0.0, GRIP_CLEARANCE])
+    rod_end = np.array([0.0, 0.0, length / 2 if kind == "bent" else length])  # a bent rod ends at the bend
     pieces = [(start, rod_end), *segments]
     lengths = np.array([np.linalg.norm(b - a) for a, b in pieces])
-    masses = mass * lengths / lengths.sum()
-    name = f"tool_{seed}_{kind}{'_hinge' if hinge else ''}"
-    tip_text = " ".join(f"{x:.4f}" for x in tip)
-    parts = [
-        _capsule(f"part_{i}", a, b, m) for i, ((a, b), m) in enumerate(zip(segments, masses[1:], strict=True))
-    ]
-    if hinge:
-        # The hinge sits at a quarter of the rod, across it; everything beyond it swings.
+    # The head takes a fifth of the mass, the rods the rest by length.
+    masses = 0.8 * mass * lengths / lengths.sum()
+    if hinge:  # a quarter of the way out the rod swings on a hinge across it
         pivot = start + (rod_end - start) * 0.25
-        axis = " ".join(f"{x:.4f}" for x in _across(rng))
-        pivot_text = " ".join(f"{x:.4f}" for x in pivot)
-        handle = _capsule("handle", start, pivot, masses[0] * 0.25)
-        rest = [_capsule("rod", pivot, rod_end, masses[0] * 0.75)]
-        rest += parts
-        body = (
-            f'{handle}\n      <body name="swing">\n'
-            f'        <joint name="hinge" type="hinge" pos="{pivot_text}" axis="{axis}" '
-            'damping="0.5" range="-0.5 0.5" limited="true"/>\n        '
-            + "\n        ".join(rest)
-            + f'\n        <site name="tip" pos="{tip_text}"/>\n      </body>'
-        )
+        fixed = [_capsule("handle", start, pivot, masses[0] * 0.25, radius)]
+        pieces[0] = (pivot, rod_end)
+        masses[0] *= 0.75
     else:
-        geoms = [_capsule("rod", start, rod_end, masses[0])]
-        geoms += parts
-        body = "\n      ".join(geoms) + f'\n      <site name="tip" pos="{tip_text}"/>'
+        fixed = []
+    swinging = [
+        _capsule(f"part_{i}", a, b, m, radius)
+        for i, ((a, b), m) in enumerate(zip(pieces, masses, strict=True))
+    ]
+    swinging.append(
+        f'<geom name="head" type="box" size="{_text(head)}" pos="{_text(tip)}" mass="{0.2 * mass:.4f}"/>'
+    )
+    swinging.append(f'<site name="tip" pos="{_text(tip)}"/>')
+    if hinge:
+        joint = (
+            f'<joint name="hinge" type="hinge" pos="{_text(pivot)}" axis="{_text(_across(rng))}" '
+            'damping="0.5" range="-0.5 0.5" limited="true"/>'
+        )
+        inner = "\n        ".join([joint, *swinging])
+        body = "\n      ".join([*fixed, f'<body name="swing">\n        {inner}\n      </body>'])
+    else:
+        body = "\n      ".join(swinging)
+    name = f"tool_{seed}_{kind}{'_hinge' if hinge else ''}"
     about = f"{kind}, {length:.2f} m, {mass:.2f} kg{', hinge' if hinge else ''}"
     xml = f"""<!-- dije_gym.envs.tools.generate_tool({seed}): {about} -->
 <mujoco model="{name}">

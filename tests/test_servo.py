@@ -30,6 +30,7 @@ def _obs(J, var, p, target):
         "target": np.asarray(target, np.float32),
         "joint_pos": np.zeros(3, np.float32),
         "joint_delta": np.zeros(3, np.float32),
+        "joint_target": np.zeros(3, np.float32),
     }
 
 
@@ -212,3 +213,29 @@ def test_servo_summary_counts_successes_worst_seed_and_runaways():
     assert (row["worst_final_px"], row["worst_seed"]) == (90, 1)
     assert row["runaways"] == 2  # seed 1 ended at more than twice its start, seed 2 out of view
     assert "| 2/3 (67%) |" in format_summary([row])
+
+
+def test_the_gain_follows_the_measured_lag(wrapped):
+    """A servo whose joints trail their targets by 8 frames holds k_p d to LAG_MARGIN."""
+    from dije_gym.baselines.controllers.servo import LAG_MARGIN
+
+    J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=0)
+    lagging = _obs(J, [1.0] * 3, (10.0, 10.0), (12.0, 9.0))
+    lagging["joint_delta"] = np.array([0.01, 0.0, 0.0], np.float32)
+    lagging["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # 8 frames of motion ahead
+    for _ in range(80):
+        action = servo.act(lagging)
+    assert servo.lag == pytest.approx(8.0, rel=0.01)
+    expected = LAG_MARGIN / 8.0 * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
+    np.testing.assert_allclose(action, expected, rtol=1e-3)
+
+
+def test_the_image_speed_is_capped(wrapped):
+    from dije_gym.baselines.controllers.servo import MAX_IMAGE_SPEED
+
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=0)
+    action = servo.act(_obs(J, [1.0] * 3, (10.0, 10.0), (210.0, 10.0)))  # 200 px to go
+    speed = np.linalg.norm(J @ (action * servo.max_dq))
+    assert speed == pytest.approx(MAX_IMAGE_SPEED * 320, rel=1e-3)  # px a frame at 320 wide

@@ -29,6 +29,20 @@ import numpy as np
 from dije_gym.baselines.controllers.babble import MotorBabbling
 from dije_gym.validation import check_count, check_number
 
+# The servo adapts to what it measures instead of constants per tool:
+# - the lag: a position servo follows its target |lead| / |dq| frames late (lead = joint_target
+#   - joint_pos, dq the measured motion); an integrating command loop with gain g and lag d
+#   oscillates once g d is large, so the gain is held to g d <= LAG_MARGIN;
+# - the speed: the image motion stays below MAX_IMAGE_SPEED of the image width per frame,
+#   where flow and tracker keep hold of the point. The command's motion is predicted with J
+#   and corrected by how fast the point was seen to move for the motion commanded (a J
+#   estimated low makes the point move faster than J predicts).
+LAG_MARGIN = 0.6
+MAX_IMAGE_SPEED = 0.02  # of the image width per frame
+LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
+MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
+MAX_LAG = 30.0  # frames
+
 
 def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
     """J^T (J J^T + (damping sigma_max)^2 I)^-1 for a 2 x Nj J; zero for J = 0."""
@@ -92,6 +106,7 @@ class ImageJacobianServo:
                 "dije_gym.DIJEWrapper"
             )
         self.env = env
+        self.max_image_speed = MAX_IMAGE_SPEED * env.observation_space["image"].shape[1]
         self.max_dq = float(env.unwrapped.max_dq)
         self.action_space = env.action_space
         self.n_joints = int(env.action_space.shape[0])
@@ -103,6 +118,10 @@ class ImageJacobianServo:
         self._self_point: np.ndarray | None = None
         self._rate = np.zeros(self.n_joints)
         self._frame = 0
+        self.lag = 1.0  # frames: the running estimate of the servos' lag
+        self.speed_ratio = 1.0  # measured / predicted image speed of the point, running
+        self._last_point: np.ndarray | None = None
+        self._predicted_speed = 0.0
         self._start_exploring()
 
     def _start_exploring(self) -> None:
@@ -123,12 +142,27 @@ class ImageJacobianServo:
         """Learn from the frame (sparse estimators update their J here)."""
 
     # -- the loop --------------------------------------------------------------------------
+    def _measure(self, obs: dict, J: np.ndarray) -> None:
+        """Update the lag and speed-ratio estimates from the frame just seen."""
+        dq = np.asarray(obs["joint_delta"], np.float64)
+        if np.linalg.norm(dq) > MOVING_DQ:
+            lead = np.linalg.norm(np.asarray(obs["joint_target"], np.float64) - obs["joint_pos"])
+            self.lag += LAG_SMOOTHING * (min(lead / np.linalg.norm(dq), MAX_LAG) - self.lag)
+            point = self.point(obs)
+            predicted = float(np.linalg.norm(J @ dq))
+            if self._last_point is not None and predicted > 0.5:  # px: enough motion to compare
+                seen = float(np.linalg.norm(point - self._last_point))
+                ratio = np.clip(seen / predicted, 0.5, 4.0)
+                self.speed_ratio += LAG_SMOOTHING * (ratio - self.speed_ratio)
+        self._last_point = self.point(obs)
+
     def act(self, obs: dict) -> np.ndarray:
         self_point = np.asarray(obs["self_point"])
         redefined = self._self_point is not None and not np.array_equal(self_point, self._self_point)
         self._self_point = self_point.copy()
         self.observe(obs, redefined)
         J, variance = self.jacobian(obs)
+        self._measure(obs, J)
         if self.exploring:
             informative = variance is None or float(np.max(variance)) < self.explore_var
             done = self.explored_frames >= self.explore_min and informative
@@ -140,7 +174,11 @@ class ImageJacobianServo:
                 return self._babble.act(obs)
         if self._frame % self.period == 0:
             error = np.asarray(obs["target"], np.float64) - self.point(obs)
-            self._rate = self.gain * damped_pinv(J, self.damping) @ error / self.period
+            gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9))
+            self._rate = gain * damped_pinv(J, self.damping) @ error / self.period
+            image_speed = float(np.linalg.norm(J @ self._rate)) * self.speed_ratio
+            if image_speed > self.max_image_speed:
+                self._rate *= self.max_image_speed / image_speed
         self._frame += 1
         limit = self.max_speed
         return np.clip(self._rate / self.max_dq, -limit, limit).astype(self.action_space.dtype)
