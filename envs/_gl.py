@@ -64,12 +64,30 @@ def _set_backend(backend: str) -> None:
         importlib.reload(module)
 
 
+# The process that opened an OpenGL context. A child forked from it cannot open one of its
+# own: Mesa's EGL blocks for ever in the child (vector envs hung so).
+_CONTEXT_PID: int | None = None
+
+FORK_HELP = (
+    "this process was forked from one that had already rendered with OpenGL, and a forked child "
+    "cannot open a GL context of its own (EGL hangs). Start the workers with spawn or forkserver: "
+    'gym.vector.AsyncVectorEnv(fns, context="spawn"), SubprocVecEnv(fns, start_method="spawn"), '
+    'or multiprocessing.set_start_method("spawn"); or build and render envs only in the workers'
+)
+
+
 def make_renderer(model, height: int, width: int):
-    """A ``mujoco.Renderer``, or a RuntimeError that names the fix when no GL backend works."""
+    """A ``mujoco.Renderer``, or a RuntimeError that names the fix when no GL backend works
+    or when this process was forked after its parent had rendered."""
+    global _CONTEXT_PID
     import mujoco
 
+    if _CONTEXT_PID not in (None, os.getpid()) and os.environ.get("MUJOCO_GL") == "egl":
+        raise RuntimeError(FORK_HELP)
     try:
-        return mujoco.Renderer(model, height, width)
+        renderer = mujoco.Renderer(model, height, width)
     except Exception as err:  # noqa: BLE001 - GL failures come as several exception types
         backend = os.environ.get("MUJOCO_GL", "")
         raise RuntimeError(f"MUJOCO_GL={backend!r} failed ({err}). {HEADLESS_HELP}") from err
+    _CONTEXT_PID = os.getpid()
+    return renderer

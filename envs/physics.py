@@ -133,19 +133,28 @@ class HumanoidPhysics:
         self.body_labels = self._label_bodies()
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
-        # Ground-truth renders must not blend ids or depths across edges: no multisampling, so
-        # a multisampled colour image needs a second GL context (switching costs time).
         self.model.vis.quality.offsamples = 0
-        self._gt_renderer = make_renderer(self.model, height, width)
-        if multisample:
+        # The GL contexts open on the first render, not here: a process that only builds envs
+        # (a vector env's parent, reading the spaces) can still fork workers that render.
+        self._multisample = bool(multisample)
+        self._renderer: mujoco.Renderer | None = None
+        self._gt_renderer: mujoco.Renderer | None = None
+        self._shadows = bool(shadows)
+        self._scene_option = mujoco.MjvOption()
+
+    def _open_renderers(self) -> None:
+        """Ground-truth renders must not blend ids or depths across edges: no multisampling,
+        so a multisampled colour image needs a second GL context (switching costs time)."""
+        if self._gt_renderer is not None:
+            return
+        self._gt_renderer = make_renderer(self.model, self.height, self.width)
+        if self._multisample:
             self.model.vis.quality.offsamples = 4
-            self._renderer = make_renderer(self.model, height, width)
+            self._renderer = make_renderer(self.model, self.height, self.width)
             self.model.vis.quality.offsamples = 0
         else:
             self._renderer = self._gt_renderer
             _cheap_texture_filtering(self._renderer)
-        self._shadows = bool(shadows)
-        self._scene_option = mujoco.MjvOption()
 
     @staticmethod
     def _read_posture(spec: mujoco.MjSpec, keyframe: str) -> dict[str, float]:
@@ -216,6 +225,7 @@ class HumanoidPhysics:
 
     # -- rendering -------------------------------------------------------------------------
     def render_rgb(self) -> np.ndarray:
+        self._open_renderers()
         self._renderer.update_scene(self.data, self.camera_id, self._scene_option)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self._shadows
         return self._renderer.render()
@@ -231,6 +241,7 @@ class HumanoidPhysics:
         current = FramePoses.capture(self.data) if poses is not None else None
         if poses is not None:
             poses.apply(self.data)
+        self._open_renderers()
         r = self._gt_renderer
         try:
             r.update_scene(self.data, self.camera_id, self._scene_option)
