@@ -42,8 +42,8 @@ def run_episode(
 
     - ``first_success``: the frame ``info["success"]`` first held (None: never);
     - ``segments``: one per target (the target moves every ``retarget_every`` frames of
-      the task): ``reached`` (success at any frame of it) and ``final_px`` (the error at
-      its last frame);
+      the task): ``reached`` (success at any frame of it), ``start_px`` and ``final_px`` (the
+      error at its first and last frame);
     - ``start_px``, ``final_px``: the pixel error at the reset and at the last frame;
       ``final_in_view``: whether the point was in the image at the last frame;
     - ``redefined_at``, ``back_after_redefine``: the frame p_self moved to a new site and
@@ -56,7 +56,7 @@ def run_episode(
     if hasattr(policy, "reset"):
         policy.reset()
     retarget_every = env.unwrapped.retarget_every
-    start_px = float(info["distance_px"])
+    start_px = segment_start = float(info["distance_px"])
     first_success = back = redefined_at = None
     reached = False
     initial_site = info["self_site"]
@@ -72,8 +72,10 @@ def run_episode(
         obs, _, terminated, truncated, info = env.step(action)
         if retarget_every is not None and k % retarget_every == 0:
             # The target just moved: the segment ended on the frame before.
-            segments.append({"reached": reached, "final_px": before["distance_px"]})
-            reached = False
+            segments.append(
+                {"reached": reached, "start_px": segment_start, "final_px": before["distance_px"]}
+            )
+            reached, segment_start = False, float(info["distance_px"])
         reached = reached or info["success"]
         if info["success"] and first_success is None:
             first_success = k
@@ -88,7 +90,7 @@ def run_episode(
         if terminated or truncated:
             break
     if retarget_every is None or k % retarget_every != 0:
-        segments.append({"reached": reached, "final_px": info["distance_px"]})
+        segments.append({"reached": reached, "start_px": segment_start, "final_px": info["distance_px"]})
     return {
         "seed": seed,
         "frames": k,

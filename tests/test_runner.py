@@ -26,6 +26,9 @@ def test_metrics_match_the_frames_they_summarise():
         any(info["success"] for k, info in seen if lo < k <= hi) for lo, hi in ((0, 39), (39, 79), (79, 100))
     ]
     assert [s["reached"] for s in result["segments"]] == reached
+    assert [s["start_px"] for s in result["segments"][1:]] == [
+        seen[k - 1][1]["distance_px"] for k in (40, 80)
+    ]
     assert result["final_px"] == seen[-1][1]["distance_px"]
     assert np.isnan(result["track_error_px"])  # no tracker without DIJEWrapper
     env.close()

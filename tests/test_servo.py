@@ -203,7 +203,7 @@ def test_servo_summary_counts_successes_worst_seed_and_runaways():
             **{"task": "t", "controller": "c", "distractor": "d", "seed": seed, "track_error_px": 1.0},
             **{"explored_frames": None, "redefined_at": None, "back_after_redefine": None},
             "first_success": 5 if reached else None,
-            "segments": [{"reached": reached, "final_px": final}],
+            "segments": [{"reached": reached, "start_px": start, "final_px": final}],
             **{"start_px": start, "final_px": final, "final_in_view": in_view},
         }
 

@@ -203,8 +203,11 @@ def summarize(results: list[dict]) -> list[dict]:
                 "final_px": float(np.median([s["final_px"] for s in segments])),
                 "worst_final_px": worst["final_px"],
                 "worst_seed": worst["seed"],
-                # Episodes that ended out of view or further than twice their start from the target.
-                "runaways": sum(not r["final_in_view"] or r["final_px"] > 2 * r["start_px"] for r in runs),
+                # Episodes that ended out of view or further from the target than twice the start
+                # of the last target's segment.
+                "runaways": sum(
+                    not r["final_in_view"] or r["final_px"] > 2 * r["segments"][-1]["start_px"] for r in runs
+                ),
                 "track_px": _median([r["track_error_px"] for r in runs]),
                 "label_iou": _median([r.get("label_iou", np.nan) for r in runs]),
                 "explored": float(np.median(explored)) if explored else float("nan"),
