@@ -77,44 +77,25 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
 
 
-def _positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    value = _integer(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def _checked(
+    parse: Callable[[str], Any], ok: Callable[[Any], bool], requirement: str
+) -> Callable[[str], Any]:
+    """An argparse type: ``parse(text)``, refused unless ``ok`` ("must be <requirement>")."""
+
+    def convert(text: str) -> Any:
+        value = parse(text)
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {requirement}, got {text}")
+        return value
+
+    return convert
 
 
-def _non_negative_int(text: str) -> int:
-    """argparse type: an integer >= 0 (a seed)."""
-    value = _integer(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    value = _number(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
-    return value
-
-
-def _non_negative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    value = _number(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative finite number, got {text}")
-    return value
-
-
-def _fraction(text: str) -> float:
-    """argparse type: a number in (0, 1]."""
-    value = _number(text)
-    if not 0 < value <= 1:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
-    return value
+_positive_int = _checked(_integer, lambda v: v >= 1, "a positive integer")
+_non_negative_int = _checked(_integer, lambda v: v >= 0, "a non-negative integer")  # a seed
+_positive_float = _checked(_number, lambda v: v > 0, "a positive finite number")
+_non_negative_float = _checked(_number, lambda v: v >= 0, "a non-negative finite number")
+_fraction = _checked(_number, lambda v: 0 < v <= 1, "in (0, 1]")
 
 
 def _json_object(text: str) -> dict[str, Any]:

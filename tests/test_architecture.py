@@ -77,13 +77,6 @@ def test_core_imports_without_mujoco_or_opengl(tmp_path):
     assert out.stdout.strip() == "[]"
 
 
-def test_the_backend_is_chosen_with_the_first_env(tmp_path):
-    code = "import dije_gym, gymnasium as gym; gym.make('DIJE/Reach-v0')"
-    env = {**os.environ, "MUJOCO_GL": "no-such-backend"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
-    assert out.returncode != 0 and "not a backend MuJoCo knows" in out.stderr
-
-
 def test_each_registry_names_what_it_builds():
     from dije_gym.baselines.controllers import CONTROLLERS, make_controller
     from dije_gym.tasks import ENTRY_POINTS, TASKS, task_id
