@@ -68,6 +68,12 @@ def test_sb3_subproc_vec_env(method, tmp_path):
 
 
 def test_a_fork_after_a_render_names_spawn(tmp_path):
+    import os
+
+    import dije_gym.envs  # noqa: F401  (chooses the backend)
+
+    if os.environ.get("MUJOCO_GL") != "egl":
+        pytest.skip("the fork guard is for EGL, whose forked children hang")
     code = (
         "import multiprocessing as mp\n"
         "make().reset(seed=0)  # the parent renders\n"
