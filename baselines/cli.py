@@ -756,7 +756,7 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
         "--runs",
         type=_run_list,
         default=None,
-        help="comma-separated task/algo/obs/steps[/seeds] (default: the README's grid)",
+        help="comma-separated task/algo/obs/steps[/seeds] (default: DEFAULT_RUNS, docs/rl.md)",
     )
     rl.add_argument("--seeds", type=_positive_int, default=1)
     rl.add_argument(
@@ -805,7 +805,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--height", type=_positive_int, default=240)
     demo.set_defaults(handler=_demo)
 
-    bench = sub.add_parser("bench", help="benchmarks; print Markdown tables for the README")
+    bench = sub.add_parser("bench", help="benchmarks; print Markdown tables (--doc writes them into docs/)")
     _add_bench_parsers(bench.add_subparsers(dest="bench", required=True, metavar="BENCHMARK"), names)
 
     train = sub.add_parser("train", help="train an SB3 agent (PPO, SAC, TD3) on a task and observation set")

@@ -21,7 +21,7 @@ Units (docs/conventions.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 
 (px/rad)^2 and r is px^2. The paper's p0 = 1 presumes units it does not state: with |J| of
 100-1000 px/rad here it would take hundreds of frames to grow; defaults are measured
 (docs/estimator_history.md: q = 100 follows J as the babbling arm changes configuration better
-than the prototype's 10).
+than q = 10).
 """
 
 from __future__ import annotations

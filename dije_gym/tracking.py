@@ -2,7 +2,7 @@
 
 Adding the observed flow at the point each frame drifts away for good as soon as the flow
 there is wrong once: a person passing in front, a limb moving faster than the flow method
-can match, the image border (the feasibility prototype lost the wrist by > 200 px in 2 of 3
+can match, the image border (a tracker on flow alone lost the wrist by > 200 px in 2 of 3
 episodes that way). Adding only the predicted flow J dq drifts with J's error instead. The
 tracker fuses the two as a one-step Kalman filter on the displacement s of the point:
 

@@ -1,4 +1,4 @@
-"""The benchmark commands run end to end on tiny budgets (their numbers go in the README)."""
+"""The benchmark commands run end to end on tiny budgets (their numbers go in docs/)."""
 
 import json
 

@@ -49,7 +49,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "gate": True,
     },
     "fixed_point_evidence": {"transport": "fixed_point", "estimator": {}, "recognizer": {}, "gate": True},
-    # the paper: eq. (10), the feasibility prototype's slow filter, Algorithms 1 and 2 alone
+    # the paper: eq. (10) with a slow filter (q = 10, r = 1), Algorithms 1 and 2 alone
     "paper": {
         "transport": "predicted",
         "estimator": {"q": 10.0, "r": 1.0},

@@ -2,7 +2,7 @@
 
 The paper's robot learns its Jacobian while moving; babbling is that motion without a goal.
 Targets are drawn within ``spread`` rad of the joint angles at reset, so the limb stays near
-where it started, and in view (a lesson of the feasibility prototype).
+where it started, and in view (wider babbling swings the wrist out of the image).
 """
 
 from __future__ import annotations
