@@ -211,8 +211,8 @@ class HumanoidPhysics:
 
     def forward(self) -> None:
         # After mj_step the kinematics lag qpos by one substep; render and ground truth need them
-        # current (the one-substep lag alone gives ground-truth J a 0.39 median error against
-        # finite differences).
+        # current (in an early measurement the one-substep lag alone gave ground-truth J a 0.39
+        # median error against finite differences).
         mujoco.mj_forward(self.model, self.data)
 
     def warnings(self) -> dict[str, int]:
