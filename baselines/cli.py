@@ -320,6 +320,20 @@ def _bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_scaling(args: argparse.Namespace) -> int:
+    """``dije-gym bench scaling``."""
+    from dije_gym.baselines.bench.report import machine, write_report
+    from dije_gym.baselines.bench.scaling import bench_scaling, format_rows
+
+    table = format_rows(bench_scaling(args.steps, args.width, args.height))
+    setup = f"{args.steps} vector steps a setting, {args.width}x{args.height}, random actions"
+    print(f"machine: {machine()}; {setup}")
+    print(table)
+    if args.doc:
+        write_report(args.doc, "Vector env scaling", f"{_setup(setup)}\n\n{table}", args.argv)
+    return 0
+
+
 def _bench_estimator_speed(args: argparse.Namespace) -> int:
     """``dije-gym bench estimator-speed``."""
     from dije_gym.baselines.bench.estimator_speed import (
@@ -616,6 +630,13 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     env.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     _add_doc(env)
     env.set_defaults(handler=_bench_env)
+
+    scaling = sub.add_parser("scaling", help="vector env steps/s (sync, async) against the number of envs")
+    scaling.add_argument("--steps", type=_positive_int, default=200)
+    scaling.add_argument("--width", type=_positive_int, default=320)
+    scaling.add_argument("--height", type=_positive_int, default=240)
+    _add_doc(scaling)
+    scaling.set_defaults(handler=_bench_scaling)
 
     speed = sub.add_parser(
         "estimator-speed", help="estimator step vs the numpy reference over sizes and joint counts"
