@@ -46,6 +46,8 @@ def run_episode(
       error at its first and last frame);
     - ``start_px``, ``final_px``: the pixel error at the reset and at the last frame;
       ``final_in_view``: whether the point was in the image at the last frame;
+      ``runaway``: the episode ended with the point out of view, or further from its target
+      than twice the start of the last target's segment (at least twice ``success_px``);
     - ``redefined_at``, ``back_after_redefine``: the frame p_self moved to a new site and
       the frames until it was first within success_px again (None where it did not happen);
     - ``track_error_px``: the median |p_self_est - p_self| over the frames p_self was in
@@ -99,6 +101,8 @@ def run_episode(
         "start_px": start_px,
         "final_px": float(info["distance_px"]),
         "final_in_view": bool(info["self_in_view"]),
+        "runaway": not info["self_in_view"]
+        or info["distance_px"] > 2 * max(segments[-1]["start_px"], env.unwrapped.success_px),
         "explored_frames": explored,
         "redefined_at": redefined_at,
         "back_after_redefine": back,

@@ -51,3 +51,19 @@ def test_success_summary():
         "median_first_success": 20.0,
         "median_final_px": 2.0,
     }
+
+
+def test_a_point_held_still_far_from_its_target_is_no_runaway_but_one_lost_is():
+    class Hold:
+        def act(self, obs):
+            return np.zeros(4, np.float32)
+
+    class Away:
+        def act(self, obs):
+            return np.array([-1.0, -1.0, 0.0, 0.0], np.float32)  # lower and swing the arm out
+
+    env = gym.make("DIJE/Reach-v0", max_episode_steps=None)
+    assert not run_episode(env, Hold(), seed=1, frames=20)["runaway"]
+    lost = run_episode(env, Away(), seed=1, frames=150)
+    assert lost["runaway"] and (not lost["final_in_view"] or lost["final_px"] > 2 * lost["start_px"])
+    env.close()

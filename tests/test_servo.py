@@ -205,6 +205,7 @@ def test_servo_summary_counts_successes_worst_seed_and_runaways():
             "first_success": 5 if reached else None,
             "segments": [{"reached": reached, "start_px": start, "final_px": final}],
             **{"start_px": start, "final_px": final, "final_in_view": in_view},
+            "runaway": not in_view or final > 2 * max(start, 6.0),
         }
 
     runs = [run(0, True, 50, 2), run(1, False, 40, 90), run(2, True, 60, 3, in_view=False)]

@@ -182,7 +182,9 @@ def summarize(results: list[dict]) -> list[dict]:
     for group in dict.fromkeys(map(key, results)):
         t, tools, c, d = group
         runs = [r for r in results if key(r) == group]
-        firsts = [r["first_success"] for r in runs if r["first_success"] is not None]
+        # Frames to the first success, among the episodes whose first target was reached (a
+        # success on a later target, or after the redefinition, is not the first target's).
+        firsts = [r["first_success"] for r in runs if r["segments"][0]["reached"]]
         first_target = [r["segments"][0]["reached"] for r in runs]
         segments = [s for r in runs for s in r["segments"]]
         explored = [r["explored_frames"] for r in runs if r["explored_frames"] is not None]
@@ -203,11 +205,7 @@ def summarize(results: list[dict]) -> list[dict]:
                 "final_px": float(np.median([s["final_px"] for s in segments])),
                 "worst_final_px": worst["final_px"],
                 "worst_seed": worst["seed"],
-                # Episodes that ended out of view or further from the target than twice the start
-                # of the last target's segment.
-                "runaways": sum(
-                    not r["final_in_view"] or r["final_px"] > 2 * r["segments"][-1]["start_px"] for r in runs
-                ),
+                "runaways": sum(r["runaway"] for r in runs),
                 "track_px": _median([r["track_error_px"] for r in runs]),
                 "label_iou": _median([r.get("label_iou", np.nan) for r in runs]),
                 "explored": float(np.median(explored)) if explored else float("nan"),
