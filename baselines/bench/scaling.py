@@ -28,7 +28,12 @@ def _make(wrapped: bool, width: int, height: int) -> gym.Env:
 def vector_steps_per_second(n: int, mode: str, wrapped: bool, steps: int, width: int, height: int) -> float:
     """Env steps per second (all envs together) over ``steps`` vector steps after a warm-up."""
     fns = [partial(_make, wrapped, width, height)] * n
-    vec = gym.vector.SyncVectorEnv(fns) if mode == "sync" else gym.vector.AsyncVectorEnv(fns)
+    # forkserver: workers fork from a fresh server, never from a process that has rendered
+    vec = (
+        gym.vector.SyncVectorEnv(fns)
+        if mode == "sync"
+        else gym.vector.AsyncVectorEnv(fns, context="forkserver")
+    )
     try:
         vec.reset(seed=0)
         vec.action_space.seed(0)
