@@ -47,7 +47,8 @@ def run_episode(
     - ``start_px``, ``final_px``: the pixel error at the reset and at the last frame;
       ``final_in_view``: whether the point was in the image at the last frame;
       ``runaway``: the episode ended with the point out of view, or further from its target
-      than twice the start of the last target's segment (at least twice ``success_px``);
+      than twice the error when that target was set (a retarget or a redefinition), and at
+      least twice ``success_px``;
     - ``redefined_at``, ``back_after_redefine``: the frame p_self moved to a new site and
       the frames until it was first within success_px again (None where it did not happen);
     - ``track_error_px``: the median |p_self_est - p_self| over the frames p_self was in
@@ -58,7 +59,7 @@ def run_episode(
     if hasattr(policy, "reset"):
         policy.reset()
     retarget_every = env.unwrapped.retarget_every
-    start_px = segment_start = float(info["distance_px"])
+    start_px = segment_start = target_start = float(info["distance_px"])
     first_success = back = redefined_at = None
     reached = False
     initial_site = info["self_site"]
@@ -72,6 +73,8 @@ def run_episode(
             explored = k  # still in the first exploration
         before = info
         obs, _, terminated, truncated, info = env.step(action)
+        if not np.array_equal(info["p_target"], before["p_target"]):
+            target_start = float(info["distance_px"])
         if retarget_every is not None and k % retarget_every == 0:
             # The target just moved: the segment ended on the frame before.
             segments.append(
@@ -102,7 +105,7 @@ def run_episode(
         "final_px": float(info["distance_px"]),
         "final_in_view": bool(info["self_in_view"]),
         "runaway": not info["self_in_view"]
-        or info["distance_px"] > 2 * max(segments[-1]["start_px"], env.unwrapped.success_px),
+        or info["distance_px"] > 2 * max(target_start, env.unwrapped.success_px),
         "explored_frames": explored,
         "redefined_at": redefined_at,
         "back_after_redefine": back,
