@@ -622,6 +622,19 @@ def _add_doc(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_name_list(
+    parser: argparse.ArgumentParser, flag: str, valid: Iterable[str], what: str, default: str
+) -> None:
+    """A comma-separated option of names from ``valid``, each checked (``name_list``)."""
+    valid = tuple(valid)
+    parser.add_argument(
+        flag,
+        type=name_list(valid, what),
+        default=default,
+        help=f"comma-separated: {', '.join(valid)} (default: {default})",
+    )
+
+
 def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[str, ...]]) -> None:
     env = sub.add_parser("env", help="env steps/s vs Gymnasium's Reacher-v5, ground-truth time")
     env.add_argument("--steps", type=_positive_int, default=1000)
@@ -684,12 +697,7 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
         default=None,
         help='JSON: parameters per motion, e.g. \'{"sines": {"amplitude": 0.3}}\'',
     )
-    est.add_argument(
-        "--distractors",
-        type=name_list(DISTRACTORS, "distractor"),
-        default="walk,chair",
-        help=f"comma-separated: {', '.join(DISTRACTORS)} (default: walk,chair)",
-    )
+    _add_name_list(est, "--distractors", DISTRACTORS, "distractor", "walk,chair")
     est.add_argument(
         "--flows",
         type=name_list(names["flows"], "flow"),
@@ -742,12 +750,7 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
         default="dije,oracle,broyden,sparse_kf,random",
         help=f"comma-separated: {', '.join(names['controllers'])} (default: all)",
     )
-    servo.add_argument(
-        "--distractors",
-        type=name_list(DISTRACTORS, "distractor"),
-        default="none,walk,chair",
-        help=f"comma-separated: {', '.join(DISTRACTORS)} (default: none,walk,chair)",
-    )
+    _add_name_list(servo, "--distractors", DISTRACTORS, "distractor", "none,walk,chair")
     servo.add_argument("--seeds", type=_positive_int, default=10)
     servo.add_argument(
         "--first-seed", type=_non_negative_int, default=0, help="seeds run from here (default: 0)"
