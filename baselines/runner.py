@@ -44,8 +44,9 @@ def run_episode(
     - ``segments``: one per target (the target moves every ``retarget_every`` frames of
       the task): ``reached`` (success at any frame of it), ``start_px`` and ``final_px`` (the
       error at its first and last frame);
-    - ``start_px``, ``final_px``: the pixel error at the reset and at the last frame;
-      ``final_in_view``: whether the point was in the image at the last frame;
+    - ``start_px``, ``final_px``: the pixel error at the reset and at the last frame (the
+      frame before it where the target moved on the last frame: nothing pursued that one);
+      ``final_in_view``: whether the point was in the image then;
       ``runaway``: the episode ended with the point out of view, or further from its target
       than twice the error when that target was set (a retarget or a redefinition), and at
       least twice ``success_px``;
@@ -71,7 +72,7 @@ def run_episode(
         action = policy.act(obs)
         if explored is not None and explored == k - 1 and policy.exploring:
             explored = k  # still in the first exploration
-        before = info
+        before, pursued = info, target_start
         obs, _, terminated, truncated, info = env.step(action)
         if not np.array_equal(info["p_target"], before["p_target"]):
             target_start = float(info["distance_px"])
@@ -94,18 +95,21 @@ def run_episode(
             on_frame(k, obs, info)
         if terminated or truncated:
             break
+    last = info
     if retarget_every is None or k % retarget_every != 0:
         segments.append({"reached": reached, "start_px": segment_start, "final_px": info["distance_px"]})
+    else:  # a target drawn on the last frame was never pursued: the episode ended the frame before
+        last, target_start = before, pursued
     return {
         "seed": seed,
         "frames": k,
         "first_success": first_success,
         "segments": segments,
         "start_px": start_px,
-        "final_px": float(info["distance_px"]),
-        "final_in_view": bool(info["self_in_view"]),
-        "runaway": not info["self_in_view"]
-        or info["distance_px"] > 2 * max(target_start, env.unwrapped.success_px),
+        "final_px": float(last["distance_px"]),
+        "final_in_view": bool(last["self_in_view"]),
+        "runaway": not last["self_in_view"]
+        or last["distance_px"] > 2 * max(target_start, env.unwrapped.success_px),
         "explored_frames": explored,
         "redefined_at": redefined_at,
         "back_after_redefine": back,

@@ -30,7 +30,12 @@ def test_metrics_match_the_frames_they_summarise():
         seen[k - 1][1]["distance_px"] for k in (40, 80)
     ]
     assert result["final_px"] == seen[-1][1]["distance_px"]
-    assert np.isnan(result["track_error_px"])  # no tracker without DIJEWrapper
+    assert np.isnan(result["track_error_px"])
+    # Ending on a retarget (frame 80): the final error is the last pursued target's, frame 79's.
+    again = run_episode(env, OracleServo(env), seed=3, frames=80)
+    assert (
+        again["final_px"] == seen[78][1]["distance_px"] == again["segments"][-1]["final_px"]
+    )  # no tracker without DIJEWrapper
     env.close()
 
 
