@@ -145,16 +145,16 @@ class ImageJacobianServo:
     def _measure(self, obs: dict, J: np.ndarray) -> None:
         """Update the lag and speed-ratio estimates from the frame just seen."""
         dq = np.asarray(obs["joint_delta"], np.float64)
+        point = self.point(obs)
         if np.linalg.norm(dq) > MOVING_DQ:
             lead = np.linalg.norm(np.asarray(obs["joint_target"], np.float64) - obs["joint_pos"])
             self.lag += LAG_SMOOTHING * (min(lead / np.linalg.norm(dq), MAX_LAG) - self.lag)
-            point = self.point(obs)
             predicted = float(np.linalg.norm(J @ dq))
             if self._last_point is not None and predicted > 0.5:  # px: enough motion to compare
                 seen = float(np.linalg.norm(point - self._last_point))
                 ratio = np.clip(seen / predicted, 0.5, 4.0)
                 self.speed_ratio += LAG_SMOOTHING * (ratio - self.speed_ratio)
-        self._last_point = self.point(obs)
+        self._last_point = point
 
     def act(self, obs: dict) -> np.ndarray:
         self_point = np.asarray(obs["self_point"])
