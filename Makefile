@@ -13,7 +13,7 @@ $(BIN)/dije-gym: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip setuptools wheel
 	$(BIN)/pip install $(TORCH_SPEC)
-	$(BIN)/pip install -e ".[rl,dev]"
+	$(BIN)/pip install -e ".[rl,dev,ray]"
 	touch $@
 
 demo: $(BIN)/dije-gym

@@ -15,6 +15,7 @@ its traceback.
 from __future__ import annotations
 
 import argparse
+import functools
 import inspect
 import json
 import math
@@ -168,6 +169,15 @@ def _run_list(text: str) -> tuple[str, ...]:
     return items
 
 
+def _ray_address(text: str) -> str:
+    """argparse type of ``--ray``: ``auto`` or a cluster's ``HOST:PORT`` (``ray://HOST:PORT``
+    through Ray Client)."""
+    host, _, port = text.removeprefix("ray://").rpartition(":")
+    if text != "auto" and not (host and port.isdigit()):
+        raise argparse.ArgumentTypeError(f"must be auto or a Ray cluster's HOST:PORT, got {text!r}")
+    return text
+
+
 def _check_writable(path: Path) -> None:
     """Raise unless ``path`` (a folder that may not exist yet) can be created and written in."""
     ancestor = path
@@ -284,6 +294,25 @@ def _import_rl(*modules: str) -> None:
         importlib.import_module(module)
 
 
+def _on_ray_if_asked(handler: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """A sweep's handler, its jobs on Ray where ``--ray`` asks (``jobs.sweep_backend``); a missing
+    Ray is a user error before anything runs."""
+
+    @functools.wraps(handler)
+    def run(args: argparse.Namespace) -> int:
+        from dije_gym.baselines.bench.jobs import RAY_EXTRA, sweep_backend
+
+        if args.ray is not None:
+            try:
+                import ray  # noqa: F401
+            except ImportError:
+                raise UserError(f"--ray needs the Ray extra: {RAY_EXTRA}") from None
+        with sweep_backend(args.ray):
+            return handler(args)
+
+    return run
+
+
 def _setup(text: str) -> str:
     """A benchmark's setup line in a report, after the stamp."""
     return f"Setup: {text}."
@@ -363,6 +392,7 @@ def _bench_estimator_speed(args: argparse.Namespace) -> int:
     return 0
 
 
+@_on_ray_if_asked
 def _bench_estimator(args: argparse.Namespace) -> int:
     """``dije-gym bench estimator``."""
     if not 0 <= args.measure_from < args.seconds:
@@ -460,6 +490,7 @@ def _bench_vacuum(args: argparse.Namespace) -> int:
     return 0
 
 
+@_on_ray_if_asked
 def _bench_servo(args: argparse.Namespace) -> int:
     """``dije-gym bench servo``."""
     _check_servo_kwargs(args.controllers, args.servo_kwargs)
@@ -501,6 +532,7 @@ def _bench_servo(args: argparse.Namespace) -> int:
     return 0
 
 
+@_on_ray_if_asked
 def _bench_rl(args: argparse.Namespace) -> int:
     """``dije-gym bench rl``."""
     _import_rl("stable_baselines3", "torch", "tensorboard")  # the workers need them all
@@ -622,6 +654,18 @@ def _add_doc(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_ray(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--ray",
+        type=_ray_address,
+        default=None,
+        metavar="auto|ADDRESS",
+        help="run the jobs on Ray: auto (RAY_ADDRESS, else the cluster started on this machine, else a "
+        "new local instance) or a cluster's HOST:PORT (default: --workers local processes); "
+        "docs/performance.md",
+    )
+
+
 def _add_name_list(
     parser: argparse.ArgumentParser, flag: str, valid: Iterable[str], what: str, default: str
 ) -> None:
@@ -727,6 +771,7 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     est.add_argument("--gate-alpha", type=_fraction, default=None, help="MotionGate alpha, in (0, 1]")
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
     est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
+    _add_ray(est)
     _add_doc(est)
     est.set_defaults(handler=_bench_estimator)
 
@@ -772,6 +817,7 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     servo.add_argument(
         "--servo-kwargs", type=_json_object, default=None, help="JSON for the servos, e.g. '{\"period\": 7}'"
     )
+    _add_ray(servo)
     _add_doc(servo)
     servo.set_defaults(handler=_bench_servo)
 
@@ -790,6 +836,7 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     rl.add_argument("--episodes", type=_positive_int, default=10, help="evaluation episodes per model")
     rl.add_argument("--frames", type=_positive_int, default=200, help="frames per evaluation episode")
     rl.add_argument("--distractor", choices=DISTRACTORS, default="walk")
+    _add_ray(rl)
     _add_doc(rl)
     rl.set_defaults(handler=_bench_rl)
 

@@ -143,7 +143,9 @@ def bench_rl(
         if not _trained(s.folder(out, seed), s.steps)
     ]
     if jobs:
-        run_jobs(_train_job, jobs, workers, out / "training", "train")
+        # The saved model is a training job's result and _trained its resume: a record of a
+        # job whose model was since deleted must not stand in for it.
+        run_jobs(_train_job, jobs, workers, out / "training", "train", resume=False)
     protocol = {"episodes": episodes, "distractor": distractor, "frames": frames}
     tasks = list(dict.fromkeys(s.task for s in specs))
     evals = [{**protocol, "task": t, "scripted": c} for t in tasks for c in SCRIPTED]
