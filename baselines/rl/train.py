@@ -7,8 +7,8 @@ overrides per observation set), the environment (``rl.make_rl_env``, vectorised 
 evaluation that reports the servo benchmark's columns.
 
 The defaults are SB3's and RL Zoo's usual ones for small continuous-control tasks, with
-short episodes (200 frames), a replay buffer sized for the map observations and Gaussian
-action noise 0.1 for TD3 (SB3's TD3 has none by default: it would not explore). Two choices
+short episodes (200 frames), a 100,000-entry replay buffer and Gaussian action noise 0.1 for
+TD3 (SB3's TD3 has none by default: it would not explore). Two choices
 around them were measured on Reach (docs/rl.md): the observation's
 arm state (``rl.RLObservation``) and the distance-reward weight (``rl.TASK_KWARGS``).
 """
@@ -36,13 +36,10 @@ HYPERPARAMS: dict[str, dict[str, Any]] = {
         "noise_std": 0.1,
     },
 }
-# A map observation is (2 Nj + 1) x 15 x 20 floats, ~7 KB; two per replay entry. Batches of
-# 256 through the CNNs (actor, critic, target) made SAC on maps several times slower than on
-# vectors; batches of 64 keep a run within hours on a CPU.
-MAP_OVERRIDES: dict[str, dict[str, Any]] = {
-    "sac": {"buffer_size": 30_000, "batch_size": 64},
-    "td3": {"buffer_size": 30_000, "batch_size": 64},
-}
+# Batches of 256 through the map CNNs (actor, critics, targets) take a SAC gradient step 45 ms
+# on a CPU core against 20 ms at 64, longer than an env step; 64 keeps a run within hours. (The
+# 100,000-entry buffer holds ~2 KB transitions: 0.2 GB, ``rl.transition_bytes``.)
+MAP_OVERRIDES: dict[str, dict[str, Any]] = {"sac": {"batch_size": 64}, "td3": {"batch_size": 64}}
 
 
 EVAL_SEED = 10_000  # evaluation episodes use seeds from here: the training never drew them
