@@ -73,6 +73,15 @@ def test_the_key_is_stable_and_covers_the_files_a_job_names(tmp_path):
     assert key != job_key(square_job, {"x": 1, "calls": str(tool)})
 
 
+def test_the_key_covers_the_package_code(monkeypatch):
+    import dije_gym.baselines.bench.jobs as jobs
+
+    key = job_key(square_job, {"x": 1})
+    assert len(jobs.code_fingerprint()) == 64
+    monkeypatch.setattr(jobs, "code_fingerprint", lambda: "0" * 64)  # another version of the code
+    assert job_key(square_job, {"x": 1}) != key
+
+
 def test_a_sweep_resumes_its_finished_jobs(tmp_path):
     calls, out = tmp_path / "calls", tmp_path / "out"
     calls.mkdir()

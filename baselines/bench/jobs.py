@@ -5,12 +5,14 @@ Each job's result is written once, atomically, to ``out_dir/jobs/<key>.json`` th
 finishes; a rerun with the same ``out_dir`` loads the finished jobs instead of running them
 again, so a sweep that died (or was stopped) resumes where it stopped. The key is a hash of
 the episode function's qualified name, the job's keyword arguments and the content of every
-file an argument names (a retrained model, a rewritten tool), so a changed job runs anew; a
-changed episode *code* is not seen: use a fresh ``out_dir`` (or delete ``jobs/``) after one.
+file an argument names (a retrained model, a rewritten tool), and of the package's own code
+(``code_fingerprint``), so a changed job, or a job of changed code, runs anew: a benchmark
+never mixes results of two versions.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import multiprocessing
@@ -44,15 +46,38 @@ def sweep_backend(ray: str | None) -> Iterator[None]:
         _RAY.reset(token)
 
 
+# The installed package's folders (the source layout maps each to its own folder).
+CODE_PACKAGES = ("dije_gym", "dije_gym.envs", "dije_gym.assets", "dije_gym.baselines")
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """SHA-256 of every source and asset file of the installed ``dije_gym`` (the ``.py``,
+    ``.xml`` and ``.png`` files under ``CODE_PACKAGES``' folders, in path order)."""
+    import importlib.util
+
+    digest = hashlib.sha256()
+    for name in CODE_PACKAGES:
+        for folder in importlib.util.find_spec(name).submodule_search_locations:
+            root = Path(folder)
+            for path in sorted(root.rglob("*")):
+                if path.suffix in (".py", ".xml", ".png") and "__pycache__" not in path.parts:
+                    digest.update(str(path.relative_to(root)).encode())
+                    digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def job_key(episode: Callable[..., dict], job: dict) -> str:
     """A stable 16-hex-digit key of ``episode(**job)``: JSON of the function's qualified name,
-    the sorted arguments and the SHA-256 of each argument that names a file."""
+    the sorted arguments, the SHA-256 of each argument that names a file, and the package's
+    ``code_fingerprint``."""
     files = {
         name: hashlib.sha256(Path(value).read_bytes()).hexdigest()
         for name, value in sorted(job.items())
         if isinstance(value, str | Path) and str(value) and os.path.isfile(value)
     }
-    text = json.dumps({"episode": _name(episode), "job": job, "files": files}, sort_keys=True, default=str)
+    key = {"episode": _name(episode), "job": job, "files": files, "code": code_fingerprint()}
+    text = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
