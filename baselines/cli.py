@@ -513,12 +513,16 @@ def _bench_servo(args: argparse.Namespace) -> int:
         args.tools,
         args.n_tools,
         args.first_seed,
+        args.family_seed,
     )
     table = format_summary(summarize(results))
     (args.out / "summary.md").write_text(table + "\n")
     extra = f"; servo_kwargs={args.servo_kwargs}" if args.servo_kwargs else ""
     if args.tools == "family":
-        extra += f"; {args.n_tools} generated tools (dije_gym.envs.tools.tool_family) on reach"
+        extra += (
+            f"; {args.n_tools} generated tools (dije_gym.envs.tools.tool_family, seeds from "
+            f"{args.family_seed}) on reach"
+        )
     seeds = f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
     setup = f"{seeds}, {args.frames} frames, flow={args.flow}{extra}"
     print(f"machine: {machine()}; {setup}")
@@ -807,6 +811,12 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
         help="shipped: each task's own tool; family: reach with --n-tools generated tools (default: shipped)",
     )
     servo.add_argument("--n-tools", type=_positive_int, default=20, help="tools of the family (default: 20)")
+    servo.add_argument(
+        "--family-seed",
+        type=_non_negative_int,
+        default=0,
+        help="the family's tools are generate_tool(seed) from here (default: 0)",
+    )
     servo.add_argument(
         "--flow", choices=names["flows"], default="dis", help="flow of DIJEWrapper (default: dis)"
     )

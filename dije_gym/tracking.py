@@ -30,8 +30,12 @@ correction", Matthews, Ishikawa & Baker 2004): a key patch around the point is m
 which it replaces when the match is good, also on frames whose flow the gate rejected (a
 wrong prediction must not strand the point on the background; a person in front of it does
 not match the key). When the match is poor while the flow was trusted, the appearance has
-changed (the limb turned) and the key is taken anew there, masked to the self label where
-at least half of it is self (the background around a thin tool would drag the match).
+changed (the limb turned) and the key is taken anew, masked to the self label where at least
+half of it is self (the background around a thin tool would drag the match): at the old key's
+best match where that still correlates above ``rekey_score``, else at the flow's estimate.
+Taking it at the match matters on thin tools: DIS lags a tool head's motion by a few percent
+(its regularisation blends the head with the background around it), which keys taken at the
+flow's estimate would add up frame by frame.
 Between key updates the position does not drift.
 """
 
@@ -81,6 +85,8 @@ class SelfPointTracker:
         key_radius: half-size of the key patch, px (0 turns the appearance anchor off).
         key_search: how far from the flow's estimate the key is searched, px.
         key_score: smallest normalised cross-correlation of a good match.
+        rekey_score: smallest correlation of a match that still places the point when the
+            key is taken anew (below it, the new key is taken where the flow says).
     """
 
     def __init__(
@@ -95,6 +101,7 @@ class SelfPointTracker:
         key_radius: int = 6,
         key_search: int = 6,
         key_score: float = 0.9,
+        rekey_score: float = 0.6,
     ) -> None:
         self.width = check_count("width", width, "pixels")
         self.height = check_count("height", height, "pixels")
@@ -108,6 +115,9 @@ class SelfPointTracker:
         self.key_score = check_number("key_score", key_score, "correlation")
         if self.key_score >= 1:
             raise ValueError(f"key_score must be below 1, got {key_score!r}")
+        self.rekey_score = float(rekey_score)
+        if not -1 <= self.rekey_score <= self.key_score:
+            raise ValueError(f"rekey_score must be in [-1, key_score ({key_score})], got {rekey_score!r}")
         self.point = np.zeros(2)
         self.accepted = False
         self._key: np.ndarray | None = None
@@ -196,12 +206,20 @@ class SelfPointTracker:
         region, centre = window
         scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED, mask=self._key_mask)
         iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
-        if not np.isfinite(scores[iy, ix]) or scores[iy, ix] < self.key_score:
-            if rekey:
-                self._take_key(grey, label)  # the appearance changed: a new key where the flow says
+        score = float(scores[iy, ix]) if np.isfinite(scores[iy, ix]) else -np.inf
+        if score < self.key_score and not rekey:
             return
-        offset = np.array([ix + _peak(scores[iy, :], ix), iy + _peak(scores[:, ix], iy)]) - self.key_search
-        self.point = centre + offset + self._key_offset
+        if score >= self.rekey_score:
+            offset = (
+                np.array([ix + _peak(scores[iy, :], ix), iy + _peak(scores[:, ix], iy)]) - self.key_search
+            )
+            self.point = centre + offset + self._key_offset
+        if score < self.key_score:
+            # The appearance changed (the limb turned, the background behind a tool moved): a
+            # new key, where the old one still matches fairly (the flow lags a thin tool's
+            # motion by a few percent, which new keys taken at the flow's estimate would
+            # accumulate), else where the flow says.
+            self._take_key(grey, label)
 
     def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
         s = np.asarray(s_pred, np.float64)

@@ -232,8 +232,8 @@ class ServoEnv(gym.Env, EzPickle):
 
         def accept(q: np.ndarray) -> bool:
             data = pose(q)
-            if self.config.settle_frames:  # passive joints: where the point comes to rest
-                mujoco.mj_step(self.model, data, nstep=self.config.settle_frames * N_SUBSTEPS)
+            if self.config.reset_settle_frames:  # the tool's load, passive joints: where it rests
+                mujoco.mj_step(self.model, data, nstep=self.config.reset_settle_frames * N_SUBSTEPS)
             mujoco.mj_forward(self.model, data)
             labels = self.physics.body_labels
             clear = not robot_contacts(self.model, data, labels == LABEL_TOOL, labels == LABEL_ROBOT)
@@ -387,8 +387,8 @@ class ServoEnv(gym.Env, EzPickle):
         self.distractor.reset(self.np_random)
         self.distractor.apply(self.data, 0.0)
         physics.forward()
-        if config.settle_frames:
-            physics.step(config.settle_frames * N_SUBSTEPS)
+        if config.reset_settle_frames:
+            physics.step(config.reset_settle_frames * N_SUBSTEPS)
             physics.forward()
         self._frame = 0
         self.self_site = self._initial_self_site

@@ -20,6 +20,10 @@ RENDER_MODES = ("rgb_array",)
 TOOL_TIP_SITE = TOOL_PREFIX + TIP_SITE
 # success_px scales with the image: 6 px at 320 wide.
 SUCCESS_PX_PER_WIDTH = 6.0 / 320
+# Frames simulated at reset when a tool is held: its weight bends the arm on its position
+# servos (a 1.5 kg tool at 0.8 m droops the shoulder for about a second) and swings its
+# passive joints; an episode starting mid-droop shows the learner motion it did not command.
+TOOL_SETTLE_FRAMES = 45
 
 
 def _check_size(name: str, value: Any) -> int:
@@ -50,7 +54,8 @@ class TaskConfig:
         max_target_lead: rad a servo target may lead the measured angle (None: no limit);
             where a closed chain or a tool's load stalls a joint, increments would otherwise
             pile up in its target and release later in a jerk.
-        settle_frames: frames simulated at reset for passive joints to come to rest.
+        settle_frames: frames simulated at reset for the arm and passive joints to come to
+            rest (None: ``TOOL_SETTLE_FRAMES`` where a tool is held, else 0).
         simulate_targets: draw targets where the physics takes the point (closed chains,
             passive joints) rather than by kinematics alone.
     """
@@ -66,7 +71,7 @@ class TaskConfig:
     max_dq: float = 0.05
     target_joint_spread: float = 0.5
     max_target_lead: float | None = None
-    settle_frames: int = 0
+    settle_frames: int | None = None
     simulate_targets: bool = False
     distractor: str = "none"
     width: int = 320
@@ -108,8 +113,11 @@ class TaskConfig:
             "redefine_self_at": check_count(
                 "redefine_self_at", self.redefine_self_at, "frames", optional=True
             ),
-            "settle_frames": int(self.settle_frames),
         }
+        if self.settle_frames is not None:
+            checked["settle_frames"] = int(self.settle_frames)
+            if checked["settle_frames"] < 0:
+                raise ValueError(f"settle_frames must be >= 0, got {self.settle_frames!r}")
         if self.success_px is not None:
             checked["success_px"] = check_number("success_px", self.success_px, "px")
         if checked["target_margin"] >= 0.5:
@@ -125,6 +133,14 @@ class TaskConfig:
         hand_site(self.tool_hand)  # a clear error for an unknown hand before building anything
         for name, value in checked.items():
             object.__setattr__(self, name, value)
+
+    @property
+    def reset_settle_frames(self) -> int:
+        """``settle_frames``, or by default ``TOOL_SETTLE_FRAMES`` where a tool is held and 0
+        for bare hands."""
+        if self.settle_frames is not None:
+            return self.settle_frames
+        return TOOL_SETTLE_FRAMES if self.tool is not None else 0
 
     @property
     def success_threshold_px(self) -> float:

@@ -84,8 +84,9 @@ def test_exploration_leaves_a_zero_jacobian_within_a_bounded_number_of_frames():
             obs, *_ = env.step(servo.act(obs))
             frames += 1
             assert frames <= servo.explore_max + 1
-        assert obs["J_self_var"].max() < servo.explore_var
-        assert np.linalg.norm(obs["J_self"]) > 50.0  # px/rad: the arm's J, learnt
+        J = np.linalg.norm(obs["J_self"], 2)
+        assert J > 50.0  # px/rad: the arm's J, learnt
+        assert np.sqrt(obs["J_self_var"].max()) < servo.explore_std * J  # and informative
     finally:
         env.close()
 
@@ -222,10 +223,12 @@ def test_the_gain_follows_the_measured_lag(wrapped):
 
     J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
     servo = DIJEServo(wrapped, explore_min=0)
-    lagging = _obs(J, [1.0] * 3, (10.0, 10.0), (12.0, 9.0))
-    lagging["joint_delta"] = np.array([0.01, 0.0, 0.0], np.float32)
-    lagging["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # 8 frames of motion ahead
-    for _ in range(80):
+    dq = np.array([0.01, 0.0, 0.0])
+    for k in range(80):  # the point moves as J says for the joints' motion; the error stays
+        moved = J @ dq * k
+        lagging = _obs(J, [1.0] * 3, (10.0, 10.0) + moved, (12.0, 9.0) + moved)
+        lagging["joint_delta"] = dq.astype(np.float32)
+        lagging["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # 8 frames of motion ahead
         action = servo.act(lagging)
     assert servo.lag == pytest.approx(8.0, rel=0.01)
     expected = LAG_MARGIN / 8.0 * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
@@ -240,3 +243,87 @@ def test_the_image_speed_is_capped(wrapped):
     action = servo.act(_obs(J, [1.0] * 3, (10.0, 10.0), (210.0, 10.0)))  # 200 px to go
     speed = np.linalg.norm(J @ (action * servo.max_dq))
     assert speed == pytest.approx(MAX_IMAGE_SPEED * 320, rel=1e-3)  # px a frame at 320 wide
+
+
+@pytest.mark.parametrize("gain", [200.0, 2000.0])
+def test_the_babbling_is_sized_from_the_measured_image_gain(wrapped, gain):
+    """The point moves gain |dq| px for a joint motion dq: the babbling's speed and box shrink
+    as the gain grows, so that the point moves explore_image_speed of the image a frame."""
+    servo = DIJEServo(wrapped, explore_min=50)
+    dq = np.array([0.004, -0.002, 0.001])
+    point = np.array([160.0, 120.0])
+    for _ in range(30):
+        obs = _obs(np.zeros((2, 3)), [1e4] * 3, point, (50.0, 50.0))
+        obs["joint_delta"] = dq.astype(np.float32)
+        servo.act(obs)
+        point = point + (gain * np.linalg.norm(dq), 0.0)
+    assert servo.image_gain == pytest.approx(gain, rel=1e-3)
+    per_joint = servo.explore_image_speed * 320 / (gain * np.sqrt(3))  # rad a frame
+    assert servo._babble.speed == pytest.approx(min(servo.explore_speed, per_joint / servo.max_dq), rel=1e-4)
+    spread = min(servo.explore_spread, 0.1 * 320 / (gain * np.sqrt(3)))
+    assert servo._babble.spread == pytest.approx(spread, rel=1e-4)
+
+
+def test_the_babbling_turns_back_near_the_image_border(wrapped):
+    servo = DIJEServo(wrapped, explore_min=50)
+    obs = _obs(np.zeros((2, 3)), [1e4] * 3, (160.0, 120.0), (50.0, 50.0))
+    servo.act(obs)  # the babbling's centre: these joint angles
+    obs["joint_pos"] = np.array([0.1, 0.1, 0.1], np.float32)
+    obs["p_self_est"] = np.array([316.0, 120.0], np.float32)  # 3 px from the right edge
+    action = servo.act(obs)
+    assert np.all(action < 0)  # every joint heads back to where it started
+
+
+def test_a_long_tool_is_explored_slowly_enough_to_keep_its_tip(tmp_path):
+    """A 0.74 m stick moves its tip twice as far as the wrist for the same joint motion; the
+    exploration measures that and keeps the tip slow and tracked."""
+    from dije_gym.envs.tools import generate_tool
+
+    tool = generate_tool(7, kind="stick", hinge=False)  # 0.74 m, 1.2 kg
+    env = dije_gym.DIJEWrapper(
+        gym.make("DIJE/Reach-v0", distractor="none", tool=str(tool.write(tmp_path))), flow="dis"
+    )
+    try:
+        servo = DIJEServo(env, explore_min=40)
+        obs, info = env.reset(seed=0)
+        servo.reset()
+        speeds, errors, before = [], [], info["p_self"]
+        for _ in range(40):
+            obs, _, _, _, info = env.step(servo.act(obs))
+            speeds.append(np.linalg.norm(info["p_self"] - before))
+            errors.append(np.linalg.norm(obs["p_self_est"] - info["p_self"]))
+            before = info["p_self"]
+        assert servo.exploring
+        assert servo.image_gain > 300.0, servo.image_gain  # px/rad: well above the wrist's
+        assert np.percentile(speeds, 90) < 2.5 * servo.explore_image_speed * 320, speeds
+        assert max(errors) < 3.0, errors
+    finally:
+        env.close()
+
+
+def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wrapped):
+    """J says the point moves 4 px a frame for the measured joint motion, the tracked point
+    stands still (the tracker slipped onto the background): the servo stops commanding."""
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=0)
+    obs = _obs(J, [1.0] * 3, (100.0, 100.0), (200.0, 100.0))
+    obs["joint_delta"] = np.array([0.01, 0.0, 0.0], np.float32)
+    assert np.any(servo.act(obs) != 0) and not servo.lost
+    for _ in range(40):
+        action = servo.act(obs)
+    assert servo.lost and servo.response < 0.1
+    np.testing.assert_array_equal(action, 0.0)
+    obs["self_point"] = np.array([5.0, 5.0], np.float32)  # the user gives a new point
+    assert np.any(servo.act(obs) != 0) and not servo.lost
+
+
+def test_the_joints_are_held_to_the_image_speed_the_measured_gain_allows(wrapped):
+    """A J estimated 100 times too small (the background's) would command the largest
+    increments; the image gain seen while exploring bounds the joint speed."""
+    servo = DIJEServo(wrapped, explore_min=0)
+    servo.image_gain, servo._gain_seen = 400.0, True
+    J = np.array([[4.0, 0.0, 0.0], [0.0, 4.0, 0.0]])
+    action = servo.act(_obs(J, [1e-3] * 3, (100.0, 100.0), (300.0, 100.0)))
+    assert not servo.exploring
+    joint_speed = np.linalg.norm(action * servo.max_dq)
+    assert joint_speed == pytest.approx(servo.max_image_speed / 400.0, rel=1e-3)

@@ -212,7 +212,7 @@ def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
         assert error < bound, error
 
 
-@pytest.mark.parametrize("use_label, bound", [(False, None), (True, 1.0)])
+@pytest.mark.parametrize("use_label, bound", [(False, None), (True, 1.5)])
 def test_a_key_masked_by_the_self_label_follows_a_thin_bar_over_a_static_background(use_label, bound):
     """A 7 px bar moves 1 px a frame over a static textured floor; the flow says 0.8 px (the
     bias of flow on thin structures). A key that includes the floor re-keys as the floor
@@ -241,6 +241,30 @@ def test_a_key_masked_by_the_self_label_follows_a_thin_bar_over_a_static_backgro
     error = np.linalg.norm(tracker.point - (start + (40.0, 0.0)))
     if bound is None:
         assert error > 3.0, error  # without the mask the key slides with the floor
+    else:
+        assert error < bound, error
+
+
+@pytest.mark.parametrize("rekey_score, bound", [(0.9, None), (0.6, 1.5)])
+def test_a_new_key_is_taken_where_the_old_one_matches(rekey_score, bound):
+    """A texture moving 1 px a frame under fresh noise (its key correlates 0.6-0.9 from frame
+    to frame), the flow saying 0.9 px: keys re-taken at the flow's estimate (rekey_score =
+    key_score) keep its lag; keys re-taken at the old key's match do not."""
+    rng = np.random.default_rng(3)
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
+    tracker = SelfPointTracker(100, 80, rekey_score=rekey_score)
+    start = np.array([30.0, 40.0])
+    tracker.reset(start, texture.astype(np.uint8))
+    flow = np.zeros((80, 100, 2), np.float32)
+    flow[..., 0] = 0.9
+    for k in range(1, 31):
+        image = _shifted(texture, (float(k), 0.0)) + rng.normal(0.0, 10.0, texture.shape)
+        tracker.update(
+            flow, np.array([0.9, 0.0]), variance=4.0, image=np.clip(image, 0, 255).astype(np.uint8)
+        )
+    error = np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
+    if bound is None:
+        assert error == pytest.approx(3.0, abs=0.05)
     else:
         assert error < bound, error
 

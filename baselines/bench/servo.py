@@ -131,11 +131,13 @@ def bench_servo(
     tools: str = "shipped",
     n_tools: int = 20,
     first_seed: int = 0,
+    family_seed: int = 0,
 ) -> list[dict]:
     """All tasks x controllers x distractors x seeds in parallel processes; results.json in
     out_dir. ``servo_kwargs`` go to every ``ImageJacobianServo`` (gain, period, ...), not to
     random. ``tools="family"``: Reach with each of ``n_tools`` generated tools (written to
-    ``out_dir/tools``) instead of the tasks' own; seeds from ``first_seed``."""
+    ``out_dir/tools``, ``generate_tool(family_seed)`` on) instead of the tasks' own; episode
+    seeds from ``first_seed``."""
     for name in controllers:
         if name not in CONTROLLERS:
             raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
@@ -148,7 +150,7 @@ def bench_servo(
 
         if ids != [TASKS["reach"]]:
             raise ValueError("tools='family' runs on the reach task only (tasks=('reach',))")
-        family = tool_family(n_tools)
+        family = tool_family(n_tools, seed=family_seed)
         held = [
             (str(t.write(Path(out_dir) / "tools")), "family, hinge" if t.hinge else "family") for t in family
         ]

@@ -44,6 +44,12 @@ class MotorBabbling:
         self._center: np.ndarray | None = None
         self._frame = 0
 
+    def recentre(self) -> None:
+        """Head back to the start angles until the next draw (where a point nears the image
+        border, say)."""
+        if self._center is not None:
+            self._target = self._center.copy()
+
     def act(self, obs: dict) -> np.ndarray:
         q = np.asarray(obs["joint_pos"], np.float64)
         if self._center is None:

@@ -14,9 +14,15 @@ increments. They differ only in where J and p_self come from:
   at the tracked point only.
 
 A learning controller starts knowing nothing: J = 0 gives dq = 0. It first explores, with
-gentle motor babbling (small and slow, so that the point stays in view and the tracker can
-follow it), until its J at the point is informative: the largest variance of its J columns
-below ``explore_var`` (after at least ``explore_min`` and at most ``explore_max`` frames).
+gentle motor babbling, until its J at the point is informative: the largest standard
+deviation of its J columns below ``explore_std`` of J's norm (after at least ``explore_min``
+and at most ``explore_max`` frames; relative, because a long tool's J and the spread of its
+estimate are both larger than the wrist's). How gentle is measured, not set per tool: the
+same joint motion moves a long tool's tip several times as far in the image as the wrist,
+out of the view and faster than flow and tracker can follow. So the babbling starts slow,
+and its speed and box are sized from the image gain seen so far (how far the point moved per
+radian of measured joint motion) so that the point moves about ``explore_image_speed`` and
+strays about ``explore_reach`` of the image width.
 When the user redefines p_self (``obs["self_point"]`` changes), the dense estimate already
 holds J there; a sparse one must start again.
 """
@@ -37,8 +43,20 @@ from dije_gym.validation import check_count, check_number
 #   where flow and tracker keep hold of the point. The command's motion is predicted with J
 #   and corrected by how fast the point was seen to move for the motion commanded (a J
 #   estimated low makes the point move faster than J predicts).
+# - a lost point: where the point stops following the joints (it moves less than a tenth of
+#   what J predicts for the measured joint motion, on average), the tracker has slipped onto
+#   the background, and servoing it would only drive the arm away: the controller holds still
+#   (``lost``) until the user gives a new self point. And the joints never move faster than
+#   the image gain measured while exploring allows for the image speed, whatever J says: a J
+#   estimated near zero (the background's) would otherwise command the largest increments.
 LAG_MARGIN = 0.6
 MAX_IMAGE_SPEED = 0.02  # of the image width per frame
+LOST_RESPONSE = 0.1  # seen / predicted image motion of the point below which it is lost
+# px/rad assumed before any motion is seen: above the |J| of the hands and tools here, so
+# that the first babbling frames are slow whatever the tool; the measured gain then takes
+# over within a few frames. The gain is measured on slower motion than the lag (GAIN_DQ).
+PRIOR_IMAGE_GAIN = 1000.0
+GAIN_DQ = 2e-4  # rad/frame
 LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
@@ -61,11 +79,19 @@ class ImageJacobianServo:
         gain: k_p, the fraction of the pixel error one command corrects.
         period: frames between commands (the paper: 21, one every 0.7 s at 30 fps).
         damping: lambda of the damped pseudo-inverse, relative to sigma_max(J).
-        explore_var: J is informative once its largest column variance is below this,
-            (px/rad)^2.
+        explore_std: J is informative once its largest column standard deviation is below
+            this fraction of sigma_max(J).
+        explore_var: instead of ``explore_std``, an absolute bound on the largest column
+            variance, (px/rad)^2 (None: ``explore_std``).
         explore_min, explore_max: bounds of the exploration, frames.
-        explore_spread, explore_speed: babbling box half-width (rad) and speed (of max_dq).
+        explore_spread, explore_speed: the babbling box's largest half-width (rad) and
+            speed (of max_dq).
+        explore_image_speed, explore_reach: the babbling's image speed of the point (of the
+            image width per frame) and how far it strays (of the image width), which size it
+            below those largest values.
         max_speed: the largest servo action, as a fraction of max_dq per frame.
+        max_image_speed: the largest image speed of the point the servo commands, as a
+            fraction of the image width per frame.
         seed: seed of the exploration's generator (None: one from the env's seed, so that the
             env seed alone reproduces an episode).
     """
@@ -80,20 +106,33 @@ class ImageJacobianServo:
         gain: float = 0.3,
         period: int = 1,
         damping: float = 0.05,
-        explore_var: float = 2000.0,
+        explore_std: float = 0.2,
+        explore_var: float | None = None,
         explore_min: int = 30,
         explore_max: int = 150,
         explore_spread: float = 0.15,
         explore_speed: float = 0.3,
+        explore_image_speed: float = 0.006,
+        explore_reach: float = 0.1,
         max_speed: float = 1.0,
+        max_image_speed: float = MAX_IMAGE_SPEED,
         seed: int | None = None,
     ) -> None:
         self.gain = check_number("gain", gain, "fraction of the error per command")
         self.period = check_count("period", period, "frames")
         self.damping = check_number("damping", damping, "relative to sigma_max", allow_low=True)
-        self.explore_var = check_number("explore_var", explore_var, "(px/rad)^2")
+        self.explore_std = check_number("explore_std", explore_std, "fraction of sigma_max(J)")
+        self.explore_var = (
+            None if explore_var is None else check_number("explore_var", explore_var, "(px/rad)^2")
+        )
         self.explore_min = int(explore_min)
         self.explore_max = check_count("explore_max", explore_max, "frames")
+        self.explore_spread = check_number("explore_spread", explore_spread, "rad")
+        self.explore_speed = check_number("explore_speed", explore_speed, "fraction of max_dq")
+        self.explore_image_speed = check_number(
+            "explore_image_speed", explore_image_speed, "fraction of the image width per frame"
+        )
+        self.explore_reach = check_number("explore_reach", explore_reach, "fraction of the image width")
         self.max_speed = check_number("max_speed", max_speed, "fraction of max_dq")
         if self.max_speed > 1:
             raise ValueError(f"max_speed must be in (0, 1], got {max_speed!r}")
@@ -106,11 +145,15 @@ class ImageJacobianServo:
                 "dije_gym.DIJEWrapper"
             )
         self.env = env
-        self.max_image_speed = MAX_IMAGE_SPEED * env.observation_space["image"].shape[1]
+        self.image_height, self.image_width = env.observation_space["image"].shape[:2]
+        self.max_image_speed = (
+            check_number("max_image_speed", max_image_speed, "fraction of the image width per frame")
+            * self.image_width
+        )
         self.max_dq = float(env.unwrapped.max_dq)
         self.action_space = env.action_space
         self.n_joints = int(env.action_space.shape[0])
-        self._babble = MotorBabbling(env, seed=seed, spread=explore_spread, speed=explore_speed)
+        self._babble = MotorBabbling(env, seed=seed, spread=self.explore_spread, speed=self.explore_speed)
         self.reset()
 
     def reset(self) -> None:
@@ -120,6 +163,10 @@ class ImageJacobianServo:
         self._frame = 0
         self.lag = 1.0  # frames: the running estimate of the servos' lag
         self.speed_ratio = 1.0  # measured / predicted image speed of the point, running
+        self.image_gain = PRIOR_IMAGE_GAIN  # px/rad: the point's measured motion per joint motion
+        self._gain_seen = False
+        self.response = 1.0  # seen / predicted image motion of the point, running, unclipped
+        self.lost = False
         self._last_point: np.ndarray | None = None
         self._predicted_speed = 0.0
         self._start_exploring()
@@ -142,18 +189,49 @@ class ImageJacobianServo:
         """Learn from the frame (sparse estimators update their J here)."""
 
     # -- the loop --------------------------------------------------------------------------
+    def _informative(self, J: np.ndarray, variance: np.ndarray) -> bool:
+        largest = float(np.max(variance))
+        if self.explore_var is not None:
+            return largest < self.explore_var
+        return largest < (self.explore_std * float(np.linalg.norm(J, 2))) ** 2
+
+    def _near_border(self, obs: dict) -> bool:
+        """Whether the point is within ``explore_reach / 2`` of the image border: babbling
+        further out would lose it (no flow measures a point out of view)."""
+        margin = 0.5 * self.explore_reach * self.image_width
+        u, v = self.point(obs)
+        return bool(min(u, v, self.image_width - 1 - u, self.image_height - 1 - v) < margin)
+
+    def _size_babbling(self) -> None:
+        """The babbling's speed and box from the image gain: a joint step of dq moves the
+        point about gain |dq| px, and the babbling moves all joints at once."""
+        gain = max(self.image_gain, 1e-6) * np.sqrt(self.n_joints)
+        speed = self.explore_image_speed * self.image_width / (gain * self.max_dq)
+        self._babble.speed = float(min(self.explore_speed, speed))
+        self._babble.spread = float(min(self.explore_spread, self.explore_reach * self.image_width / gain))
+
     def _measure(self, obs: dict, J: np.ndarray) -> None:
         """Update the lag and speed-ratio estimates from the frame just seen."""
         dq = np.asarray(obs["joint_delta"], np.float64)
         point = self.point(obs)
-        if np.linalg.norm(dq) > MOVING_DQ:
+        moved = float(np.linalg.norm(dq))
+        if moved > MOVING_DQ:
             lead = np.linalg.norm(np.asarray(obs["joint_target"], np.float64) - obs["joint_pos"])
-            self.lag += LAG_SMOOTHING * (min(lead / np.linalg.norm(dq), MAX_LAG) - self.lag)
+            self.lag += LAG_SMOOTHING * (min(lead / moved, MAX_LAG) - self.lag)
             predicted = float(np.linalg.norm(J @ dq))
             if self._last_point is not None and predicted > 0.5:  # px: enough motion to compare
                 seen = float(np.linalg.norm(point - self._last_point))
                 ratio = np.clip(seen / predicted, 0.5, 4.0)
                 self.speed_ratio += LAG_SMOOTHING * (ratio - self.speed_ratio)
+                self.response += LAG_SMOOTHING * (min(seen / predicted, 4.0) - self.response)
+        if self.exploring and moved > GAIN_DQ and self._last_point is not None:
+            gain = float(np.linalg.norm(point - self._last_point)) / moved
+            # The first measurement replaces the prior; after it, a running estimate that rises
+            # faster than it falls: a motion along J's weak direction moves the point less,
+            # and the babbling must be slow enough for the strong one.
+            weight = 1.0 if not self._gain_seen else (0.5 if gain > self.image_gain else 0.05)
+            self.image_gain += weight * (gain - self.image_gain)
+            self._gain_seen = True
         self._last_point = point
 
     def act(self, obs: dict) -> np.ndarray:
@@ -161,16 +239,21 @@ class ImageJacobianServo:
         redefined = self._self_point is not None and not np.array_equal(self_point, self._self_point)
         self._self_point = self_point.copy()
         self.observe(obs, redefined)
+        if redefined:  # a new point, tracked afresh
+            self.response, self.lost = 1.0, False
         J, variance = self.jacobian(obs)
         self._measure(obs, J)
         if self.exploring:
-            informative = variance is None or float(np.max(variance)) < self.explore_var
+            informative = variance is None or self._informative(J, variance)
             done = self.explored_frames >= self.explore_min and informative
             if done or self.explored_frames >= self.explore_max:
                 self.exploring = False
                 self._frame = 0
             else:
                 self.explored_frames += 1
+                self._size_babbling()
+                if self._near_border(obs):
+                    self._babble.recentre()
                 return self._babble.act(obs)
         if self._frame % self.period == 0:
             error = np.asarray(obs["target"], np.float64) - self.point(obs)
@@ -179,6 +262,13 @@ class ImageJacobianServo:
             image_speed = float(np.linalg.norm(J @ self._rate)) * self.speed_ratio
             if image_speed > self.max_image_speed:
                 self._rate *= self.max_image_speed / image_speed
+            if self._gain_seen:
+                joint_speed = float(np.linalg.norm(self._rate)) * self.image_gain
+                if joint_speed > self.max_image_speed:
+                    self._rate *= self.max_image_speed / joint_speed
+            self.lost = self.lost or (self.learns and self.response < LOST_RESPONSE)
+            if self.lost:
+                self._rate = np.zeros(self.n_joints)
         self._frame += 1
         limit = self.max_speed
         return np.clip(self._rate / self.max_dq, -limit, limit).astype(self.action_space.dtype)
