@@ -48,8 +48,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
 
     | Key | Shape | Dtype | Meaning | Unit |
     |-----|-------|-------|---------|------|
-    | `dense_jacobian` | (ceil(H/stride), ceil(W/stride), 2, Nj) | float32 | estimated J, every `stride`-th pixel | px/rad |
-    | `self_label` | (H, W) | uint8 | 1 where the pixel is labelled self | - |
+    | `dense_jacobian` (with `include_dense`) | (ceil(H/stride), ceil(W/stride), 2, Nj) | float32 | estimated J, every `stride`-th pixel | px/rad |
+    | `self_label` (with `include_dense`) | (H, W) | uint8 | 1 where the pixel is labelled self | - |
     | `p_self_est` | (2,) | float32 | tracked self point (u, v), clipped to the image | px |
     | `J_self` | (2, Nj) | float32 | J interpolated at `p_self_est` | px/rad |
     | `J_self_var` | (Nj,) | float32 | the estimator's variance p at `p_self_est` | (px/rad)^2 |
@@ -73,6 +73,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         gate_kwargs: ``MotionGate`` arguments.
         stride: keep every ``stride``-th row and column of ``dense_jacobian`` (for RL).
         include_flow: add the ``flow`` key.
+        include_dense: add the dense keys (``dense_jacobian``, ``self_label``); without them
+            a step copies no image-sized array into the observation (the estimate and the
+            labels are still computed: the tracker and J_self need them).
         keep_estimate: keep J, p and the clusters across episodes (a robot keeps what it
             learnt); ``reset(options={"keep_estimate": ...})`` overrides it per episode.
     """
@@ -90,6 +93,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         stride: int = 1,
         include_flow: bool = False,
         keep_estimate: bool = False,
+        include_dense: bool = True,
     ) -> None:
         gym.Wrapper.__init__(self, env)
         gym.utils.RecordConstructorArgs.__init__(
@@ -104,6 +108,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             stride=stride,
             include_flow=include_flow,
             keep_estimate=keep_estimate,
+            include_dense=include_dense,
         )
         EzPickle.__init__(
             self,
@@ -118,6 +123,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             stride,
             include_flow,
             keep_estimate,
+            include_dense,
         )
         space = env.observation_space
         if not isinstance(space, spaces.Dict) or any(k not in space.spaces for k in REQUIRED_KEYS):
@@ -128,6 +134,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self.n_joints = space["joint_delta"].shape[0]
         self.stride = check_count("stride", stride, "pixels")
         self.include_flow = bool(include_flow)
+        self.include_dense = bool(include_dense)
         self.keep_estimate = bool(keep_estimate)
         self.flow_name = flow
         self._flow = make_flow(flow, lambda: env.unwrapped.ground_truth())
@@ -148,9 +155,13 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
 
         h, w, nj, s = self.height, self.width, self.n_joints, self.stride
         pixel_high = np.array([w - 1, h - 1], np.float32)
-        added = {
-            "dense_jacobian": spaces.Box(-J_BOUND, J_BOUND, (-(-h // s), -(-w // s), 2, nj), np.float32),
-            "self_label": spaces.Box(0, 1, (h, w), np.uint8),
+        added = {}
+        if self.include_dense:
+            added["dense_jacobian"] = spaces.Box(
+                -J_BOUND, J_BOUND, (-(-h // s), -(-w // s), 2, nj), np.float32
+            )
+            added["self_label"] = spaces.Box(0, 1, (h, w), np.uint8)
+        added |= {
             "p_self_est": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
             "J_self": spaces.Box(-J_BOUND, J_BOUND, (2, nj), np.float32),
             "J_self_var": spaces.Box(0.0, np.float32(self.estimator.p_max), (nj,), np.float32),
@@ -205,8 +216,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         est, point = self.estimator, self.tracker.point
         box = self.observation_space["p_self_est"]
         out = dict(obs)
-        out["dense_jacobian"] = np.clip(est.J[:: self.stride, :: self.stride], -J_BOUND, J_BOUND)
-        out["self_label"] = self._labels
+        if self.include_dense:
+            out["dense_jacobian"] = np.clip(est.J[:: self.stride, :: self.stride], -J_BOUND, J_BOUND)
+            out["self_label"] = self._labels
         out["p_self_est"] = np.clip(point, box.low, box.high).astype(np.float32)
         out["J_self"] = np.clip(sample(est.J, point), -J_BOUND, J_BOUND).astype(np.float32)
         out["J_self_var"] = np.clip(sample(est.p, point), 0.0, est.p_max).astype(np.float32)

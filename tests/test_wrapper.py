@@ -52,6 +52,16 @@ def test_keys_dtypes_and_shapes(make_wrapped):
     assert np.abs(obs["dense_jacobian"]).max() > 1.0  # it learnt something from 5 frames
 
 
+def test_without_the_dense_keys_the_rest_is_the_same(make_wrapped):
+    lean = _babble(make_wrapped({"include_dense": False}, distractor="walk"), 3, 8)
+    full = _babble(make_wrapped(distractor="walk"), 3, 8)
+    assert not {"dense_jacobian", "self_label"} & set(lean[-1][0])
+    for (a, _), (b, _) in zip(lean, full, strict=True):
+        assert set(b) - set(a) == {"dense_jacobian", "self_label"}
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key])
+
+
 def test_gymnasium_check_env_passes_on_the_wrapped_env(make_wrapped):
     env = make_wrapped({"stride": 4}, distractor="walk")
     with warnings.catch_warnings():

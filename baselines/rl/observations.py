@@ -177,7 +177,7 @@ def wrap_rl_env(env: gym.Env, obs_set: str = "dije", flow: str = "dis") -> RLObs
 
     _check_obs_set(obs_set)
     if obs_set != "privileged":
-        env = dije_gym.DIJEWrapper(env, flow=flow, stride=MAP_STRIDE)
+        env = dije_gym.DIJEWrapper(env, flow=flow, stride=MAP_STRIDE, include_dense=obs_set == "dije_maps")
     return RLObservation(env, obs_set)
 
 
