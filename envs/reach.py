@@ -89,7 +89,7 @@ class ReachEnv(ServoEnv):
     | `self_site` | `"l_wrist"` | the tracked point: any site, e.g. `l_elbow`, `l_hand` |
     | `success_px`, `success_frames` | 6 * W / 320, 10 | success tolerance (px) and hold (frames) |
     | `distance_reward_weight`, `success_reward_weight` | 1.0, 1.0 | reward weights |
-    | `target_margin`, `target_joint_spread` | 0.1, 0.5 | target sampling: image margin fraction, joint spread (rad) |
+    | `target_margin`, `target_joint_spread`, `min_target_distance` | 0.1, 0.5, 0.0 | target sampling: image margin fraction, joint spread (rad), least distance from the tracked point (image width fraction) |
     | `reset_noise_scale` | 0.05 | rad of start noise on the active joints |
     | `retarget_every` | None | draw a new target every N frames |
     | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N (or the first later frame where that site is in view) the tracked point becomes that site, with a new target for it (the paper's wrist-to-elbow click) |

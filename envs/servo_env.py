@@ -348,6 +348,15 @@ class ServoEnv(gym.Env, EzPickle):
     def _in_margin(self, uv: np.ndarray) -> bool:
         return in_margin(uv, self.width, self.height, self.config.target_margin)
 
+    def _acceptable_target(self, uv: np.ndarray) -> bool:
+        """Inside the margin and at least ``min_target_distance`` (of the image width) from
+        where the tracked point is now."""
+        far = (
+            float(np.linalg.norm(uv - self.self_point_pixel()))
+            >= self.config.min_target_distance * self.width
+        )
+        return far and self._in_margin(uv)
+
     def _sample_target(self) -> np.ndarray:
         """Project the tracked point at a random joint configuration within
         ``target_joint_spread`` of the current one (so that it is reachable), or, where the arm
@@ -365,7 +374,7 @@ class ServoEnv(gym.Env, EzPickle):
         posture = self._posture[[ROBOT_JOINTS.index(j) for j in self.active_joints]]
         centres = (self.data.qpos[self._qpos_idx].copy(), posture)
         uv = joint_space_target(
-            self.np_random, centres, self._range, config.target_joint_spread, project, self._in_margin
+            self.np_random, centres, self._range, config.target_joint_spread, project, self._acceptable_target
         )
         if uv is None:
             raise RuntimeError(

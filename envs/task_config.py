@@ -82,6 +82,7 @@ class TaskConfig:
     distance_reward_weight: float = 1.0
     success_reward_weight: float = 1.0
     target_margin: float = 0.1
+    min_target_distance: float = 0.0
     reset_noise_scale: float = 0.05
     retarget_every: int | None = None
     redefine_self_at: int | None = None
@@ -106,6 +107,9 @@ class TaskConfig:
                 "target_margin", self.target_margin, "image fraction", allow_low=True
             ),
             "target_joint_spread": check_number("target_joint_spread", self.target_joint_spread, "rad"),
+            "min_target_distance": check_number(
+                "min_target_distance", self.min_target_distance, "image width fraction", allow_low=True
+            ),
             "reset_noise_scale": check_number(
                 "reset_noise_scale", self.reset_noise_scale, "rad", allow_low=True
             ),
@@ -192,6 +196,7 @@ MAKE_KWARGS = (
     "success_reward_weight",
     "target_margin",
     "target_joint_spread",
+    "min_target_distance",
     "reset_noise_scale",
     "retarget_every",
     "redefine_self_at",

@@ -106,7 +106,7 @@ class VacuumEnv(ServoEnv):
             TARGET_LINE,
             MIN_TARGET_DISTANCE,
             lambda point: self._gt.project_world(point, self.data)[0],
-            self._in_margin,
+            self._acceptable_target,
         )
         if uv is None:
             raise RuntimeError(

@@ -149,6 +149,18 @@ def test_targets_are_inside_the_margin_and_retarget(make_reach):
     assert len(targets) >= 10  # a new target every 5 frames
 
 
+def test_targets_keep_the_least_distance_from_the_point(make_reach):
+    env = make_reach(retarget_every=5, min_target_distance=0.3)
+    distances = []
+    for seed in range(4):
+        obs, info = env.reset(seed=seed)
+        distances.append(info["distance_px"])
+        for _ in range(5):
+            obs, _, _, _, info = env.step(np.zeros(4, np.float32))
+        distances.append(info["distance_px"])  # the frame's new target, drawn from where it is
+    assert min(distances) >= 0.3 * 320, distances
+
+
 def test_self_point_redefinition_switches_to_the_elbow(make_reach):
     env = make_reach(redefine_self_at=3)
     obs, info = env.reset(seed=0)
@@ -239,6 +251,7 @@ def test_bad_actions_raise_and_leave_state_untouched(make_reach, action, match):
         ({"target_margin": 0.5}, "target_margin must be below 0.5"),
         ({"target_joint_spread": 0}, "target_joint_spread"),
         ({"reset_noise_scale": -1}, "reset_noise_scale"),
+        ({"min_target_distance": -0.1}, "min_target_distance"),
         ({"active_joints": "l_elbow_p"}, "list of joint names"),
         ({"redefine_self_site": "knee"}, "valid sites"),
     ],
