@@ -86,7 +86,8 @@ def test_exploration_leaves_a_zero_jacobian_within_a_bounded_number_of_frames():
             assert frames <= servo.explore_max + 1
         J = np.linalg.norm(obs["J_self"], 2)
         assert J > 50.0  # px/rad: the arm's J, learnt
-        assert np.sqrt(obs["J_self_var"].max()) < servo.explore_std * J  # and informative
+        bound = max(servo.explore_std * J, np.sqrt(servo.explore_var))
+        assert np.sqrt(obs["J_self_var"].max()) < bound  # and informative
     finally:
         env.close()
 

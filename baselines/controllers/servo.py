@@ -15,9 +15,10 @@ increments. They differ only in where J and p_self come from:
 
 A learning controller starts knowing nothing: J = 0 gives dq = 0. It first explores, with
 gentle motor babbling, until its J at the point is informative: the largest standard
-deviation of its J columns below ``explore_std`` of J's norm (after at least ``explore_min``
-and at most ``explore_max`` frames; relative, because a long tool's J and the spread of its
-estimate are both larger than the wrist's). How gentle is measured, not set per tool: the
+deviation of its J columns below ``explore_std`` of J's norm or an absolute bound, whichever
+is larger (after at least ``explore_min`` and at most ``explore_max`` frames; relative where
+J is large, because a long tool's J and the spread of its estimate are both larger than the
+wrist's). How gentle is measured, not set per tool: the
 same joint motion moves a long tool's tip several times as far in the image as the wrist,
 out of the view and faster than flow and tracker can follow. So the babbling starts slow,
 and its speed and box are sized from the image gain seen so far (how far the point moved per
@@ -79,10 +80,9 @@ class ImageJacobianServo:
         gain: k_p, the fraction of the pixel error one command corrects.
         period: frames between commands (the paper: 21, one every 0.7 s at 30 fps).
         damping: lambda of the damped pseudo-inverse, relative to sigma_max(J).
-        explore_std: J is informative once its largest column standard deviation is below
-            this fraction of sigma_max(J).
-        explore_var: instead of ``explore_std``, an absolute bound on the largest column
-            variance, (px/rad)^2 (None: ``explore_std``).
+        explore_std, explore_var: J is informative once its largest column standard
+            deviation is below ``explore_std`` sigma_max(J) or below sqrt(``explore_var``)
+            ((px/rad)^2), whichever is larger.
         explore_min, explore_max: bounds of the exploration, frames.
         explore_spread, explore_speed: the babbling box's largest half-width (rad) and
             speed (of max_dq).
@@ -107,7 +107,7 @@ class ImageJacobianServo:
         period: int = 1,
         damping: float = 0.05,
         explore_std: float = 0.2,
-        explore_var: float | None = None,
+        explore_var: float = 2000.0,
         explore_min: int = 30,
         explore_max: int = 150,
         explore_spread: float = 0.15,
@@ -122,9 +122,7 @@ class ImageJacobianServo:
         self.period = check_count("period", period, "frames")
         self.damping = check_number("damping", damping, "relative to sigma_max", allow_low=True)
         self.explore_std = check_number("explore_std", explore_std, "fraction of sigma_max(J)")
-        self.explore_var = (
-            None if explore_var is None else check_number("explore_var", explore_var, "(px/rad)^2")
-        )
+        self.explore_var = check_number("explore_var", explore_var, "(px/rad)^2")
         self.explore_min = int(explore_min)
         self.explore_max = check_count("explore_max", explore_max, "frames")
         self.explore_spread = check_number("explore_spread", explore_spread, "rad")
@@ -190,10 +188,11 @@ class ImageJacobianServo:
 
     # -- the loop --------------------------------------------------------------------------
     def _informative(self, J: np.ndarray, variance: np.ndarray) -> bool:
-        largest = float(np.max(variance))
-        if self.explore_var is not None:
-            return largest < self.explore_var
-        return largest < (self.explore_std * float(np.linalg.norm(J, 2))) ** 2
+        # Relative to J where J is large (a long tool), absolute where it is small (a
+        # vacuum head moving a few px a frame, whose J's 20 % is below what the flow's
+        # noise lets the filter reach in a few seconds).
+        bound = max(self.explore_std * float(np.linalg.norm(J, 2)), np.sqrt(self.explore_var))
+        return float(np.max(variance)) < bound**2
 
     def _near_border(self, obs: dict) -> bool:
         """Whether the point is within ``explore_reach / 2`` of the image border: babbling
