@@ -236,6 +236,17 @@ def test_vacuum_targets_lie_on_the_line_the_head_rolls_on(vacuum):
         assert distance_to_line < 1.0
 
 
+def test_vacuum_targets_keep_the_least_distance_from_the_head():
+    near = {0.0: 0, 0.075: 0}
+    for least in near:
+        env = gym.make("DIJE/Vacuum-v0", distractor="none", min_target_distance=least)
+        for seed in range(6):
+            _, info = env.reset(seed=seed)
+            near[least] += info["distance_px"] < 0.075 * 320
+        env.close()
+    assert near[0.075] == 0 and near[0.0] > 0, near
+
+
 def test_the_vacuum_head_rolls_forwards_and_resists_sideways():
     from dije_gym.baselines.bench.vacuum import measure_resistance
 
