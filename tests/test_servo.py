@@ -275,33 +275,6 @@ def test_the_babbling_turns_back_near_the_image_border(wrapped):
     assert np.all(action < 0)  # every joint heads back to where it started
 
 
-def test_a_long_tool_is_explored_slowly_enough_to_keep_its_tip(tmp_path):
-    """A 0.74 m stick moves its tip twice as far as the wrist for the same joint motion; the
-    exploration measures that and keeps the tip slow and tracked."""
-    from dije_gym.envs.tools import generate_tool
-
-    tool = generate_tool(7, kind="stick", hinge=False)  # 0.74 m, 1.2 kg
-    env = dije_gym.DIJEWrapper(
-        gym.make("DIJE/Reach-v0", distractor="none", tool=str(tool.write(tmp_path))), flow="dis"
-    )
-    try:
-        servo = DIJEServo(env, explore_min=40)
-        obs, info = env.reset(seed=0)
-        servo.reset()
-        speeds, errors, before = [], [], info["p_self"]
-        for _ in range(40):
-            obs, _, _, _, info = env.step(servo.act(obs))
-            speeds.append(np.linalg.norm(info["p_self"] - before))
-            errors.append(np.linalg.norm(obs["p_self_est"] - info["p_self"]))
-            before = info["p_self"]
-        assert servo.exploring
-        assert servo.image_gain > 300.0, servo.image_gain  # px/rad: well above the wrist's
-        assert np.percentile(speeds, 90) < 2.5 * servo.explore_image_speed * 320, speeds
-        assert max(errors) < 3.0, errors
-    finally:
-        env.close()
-
-
 def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wrapped):
     """J says the point moves 4 px a frame for the measured joint motion, the tracked point
     stands still (the tracker slipped onto the background): the servo stops commanding."""

@@ -112,7 +112,7 @@ class ImageJacobianServo:
         explore_max: int = 150,
         explore_spread: float = 0.15,
         explore_speed: float = 0.3,
-        explore_image_speed: float = 0.006,
+        explore_image_speed: float = 0.012,
         explore_reach: float = 0.1,
         max_speed: float = 1.0,
         max_image_speed: float = MAX_IMAGE_SPEED,
