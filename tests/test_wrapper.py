@@ -201,21 +201,28 @@ def _shifted(texture, shift):
     return cv2.warpAffine(texture, m, (texture.shape[1], texture.shape[0]), flags=cv2.INTER_LINEAR)
 
 
-@pytest.mark.parametrize("key_radius, bound", [(0, None), (6, 0.3)])
-def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
-    """A texture moving 1 px a frame, measured by a flow that says 0.9 px: integrating the flow
-    alone falls 0.1 px a frame behind; the key-patch anchor holds the point on the texture."""
-    rng = np.random.default_rng(0)
+def _track_a_texture_under_lagging_flow(tracker, seed, start, noise=0.0):
+    """The tracker's final error after a texture moved 1 px a frame for 30 frames (with fresh
+    pixel noise of ``noise`` grey levels each frame) while the flow said 0.9 px."""
+    rng = np.random.default_rng(seed)
     texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
-    tracker = SelfPointTracker(100, 80, key_radius=key_radius)
-    start = np.array([40.0, 40.0])
+    start = np.asarray(start, np.float64)
     tracker.reset(start, texture.astype(np.uint8))
     flow = np.zeros((80, 100, 2), np.float32)
     flow[..., 0] = 0.9
     for k in range(1, 31):
-        image = _shifted(texture, (k * 1.0, 0.0)).astype(np.uint8)
-        tracker.update(flow, np.array([0.9, 0.0]), variance=4.0, image=image)
-    error = np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
+        image = _shifted(texture, (float(k), 0.0)) + (rng.normal(0.0, noise, texture.shape) if noise else 0.0)
+        tracker.update(
+            flow, np.array([0.9, 0.0]), variance=4.0, image=np.clip(image, 0, 255).astype(np.uint8)
+        )
+    return np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
+
+
+@pytest.mark.parametrize("key_radius, bound", [(0, None), (6, 0.3)])
+def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
+    """A texture moving 1 px a frame, measured by a flow that says 0.9 px: integrating the flow
+    alone falls 0.1 px a frame behind; the key-patch anchor holds the point on the texture."""
+    error = _track_a_texture_under_lagging_flow(SelfPointTracker(100, 80, key_radius=key_radius), 0, (40, 40))
     if bound is None:
         assert error == pytest.approx(3.0, abs=0.05)
     else:
@@ -260,19 +267,8 @@ def test_a_new_key_is_taken_where_the_old_one_matches(rekey_score, bound):
     """A texture moving 1 px a frame under fresh noise (its key correlates 0.6-0.9 from frame
     to frame), the flow saying 0.9 px: keys re-taken at the flow's estimate (rekey_score =
     key_score) keep its lag; keys re-taken at the old key's match do not."""
-    rng = np.random.default_rng(3)
-    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
     tracker = SelfPointTracker(100, 80, rekey_score=rekey_score)
-    start = np.array([30.0, 40.0])
-    tracker.reset(start, texture.astype(np.uint8))
-    flow = np.zeros((80, 100, 2), np.float32)
-    flow[..., 0] = 0.9
-    for k in range(1, 31):
-        image = _shifted(texture, (float(k), 0.0)) + rng.normal(0.0, 10.0, texture.shape)
-        tracker.update(
-            flow, np.array([0.9, 0.0]), variance=4.0, image=np.clip(image, 0, 255).astype(np.uint8)
-        )
-    error = np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
+    error = _track_a_texture_under_lagging_flow(tracker, 3, (30, 40), noise=10.0)
     if bound is None:
         assert error == pytest.approx(3.0, abs=0.05)
     else:
