@@ -18,12 +18,12 @@ gentle motor babbling, until its J at the point is informative: the largest stan
 deviation of its J columns below ``explore_std`` of J's norm or an absolute bound, whichever
 is larger (after at least ``explore_min`` and at most ``explore_max`` frames; relative where
 J is large, because a long tool's J and the spread of its estimate are both larger than the
-wrist's). How gentle is measured, not set per tool: the
-same joint motion moves a long tool's tip several times as far in the image as the wrist,
-out of the view and faster than flow and tracker can follow. So the babbling starts slow,
-and its speed and box are sized from the image gain seen so far (how far the point moved per
-radian of measured joint motion) so that the point moves about ``explore_image_speed`` and
-strays about ``explore_reach`` of the image width.
+wrist's). How gentle is measured, not set per tool: the same joint motion moves a long
+tool's tip several times as far in the image as the wrist, out of the view and faster than
+flow and tracker can follow. So the babbling starts slow, and its speed and box are sized
+from the image gain seen so far (how far the point moved per radian of measured joint
+motion) so that the point moves about ``explore_image_speed`` and strays about
+``explore_reach`` of the image width.
 When the user redefines p_self (``obs["self_point"]`` changes), the dense estimate already
 holds J there; a sparse one must start again.
 """
