@@ -514,10 +514,12 @@ def _bench_servo(args: argparse.Namespace) -> int:
         args.n_tools,
         args.first_seed,
         args.family_seed,
+        args.wrapper_kwargs,
     )
     table = format_summary(summarize(results))
     (args.out / "summary.md").write_text(table + "\n")
     extra = f"; servo_kwargs={args.servo_kwargs}" if args.servo_kwargs else ""
+    extra += f"; wrapper_kwargs={args.wrapper_kwargs}" if args.wrapper_kwargs else ""
     if args.tools == "family":
         extra += (
             f"; {args.n_tools} generated tools (dije_gym.envs.tools.tool_family, seeds from "
@@ -531,7 +533,7 @@ def _bench_servo(args: argparse.Namespace) -> int:
         write_report(args.doc, "Servo benchmark", f"{_setup(setup)}\n\n{table}", args.argv)
     if not args.no_video and args.tools == "shipped":
         for task in args.tasks:
-            video = record_servo(args.out, flow=args.flow, task=task)
+            video = record_servo(args.out, flow=args.flow, task=task, wrapper_kwargs=args.wrapper_kwargs)
             print(f"wrote {video}.mp4, {video}.png")
     return 0
 
@@ -826,6 +828,12 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     servo.add_argument("--no-video", action="store_true", help="skip the recorded DIJE episode")
     servo.add_argument(
         "--servo-kwargs", type=_json_object, default=None, help="JSON for the servos, e.g. '{\"period\": 7}'"
+    )
+    servo.add_argument(
+        "--wrapper-kwargs",
+        type=_json_object,
+        default=None,
+        help="JSON for DIJEWrapper, e.g. '{\"scale\": 2}' (its flow is --flow)",
     )
     _add_ray(servo)
     _add_doc(servo)

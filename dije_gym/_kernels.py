@@ -571,3 +571,34 @@ def nearest_centre_weighted(data, evidence, inv_full, centres, out):
                 best = acc
                 arg = c
         out[i] = arg
+
+
+@_jit
+def motion_gate(
+    flow, innovation, label, motion, predicted, unexplained, alpha, ratio, min_motion, first, out
+):
+    """``self_recognition.MotionGate.update`` in one pass over the pixels (flat views): the
+    energies |u|^2, |u - innovation|^2 and |innovation|^2 folded into their exponential
+    averages (``first``: the averages start at this frame's), then the label with rejected
+    pixels set to 0. Non-finite flow counts as no motion."""
+    for i in range(label.shape[0]):
+        fx = flow[2 * i]
+        fy = flow[2 * i + 1]
+        fx = fx if np.isfinite(fx) else np.float32(0.0)
+        fy = fy if np.isfinite(fy) else np.float32(0.0)
+        ix = innovation[2 * i]
+        iy = innovation[2 * i + 1]
+        ex = fx - ix
+        ey = fy - iy
+        m = fx * fx + fy * fy
+        pr = ex * ex + ey * ey
+        un = ix * ix + iy * iy
+        if not first:
+            m = motion[i] + alpha * (m - motion[i])
+            pr = predicted[i] + alpha * (pr - predicted[i])
+            un = unexplained[i] + alpha * (un - unexplained[i])
+        motion[i] = m
+        predicted[i] = pr
+        unexplained[i] = un
+        energy = m if m > pr else pr
+        out[i] = 0 if (energy > min_motion and un > ratio * energy) else label[i]

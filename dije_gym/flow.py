@@ -10,6 +10,16 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
 - ``farneback``: Gunnar Farneback's method as the paper used it (OpenCV's defaults of the
   Python tutorials: pyramid 0.5, 3 levels, window 15, 3 iterations, poly_n 5, sigma 1.2).
 - ``dis_ultrafast``, ``dis_fast``, ``dis_medium`` (alias ``dis``): OpenCV's DIS presets.
+- ``dis_lean``: DIS medium's pyramid (finest level half the image's resolution) with 8 px
+  patches every 4 px and no variational refinement: about 0.4x medium's time. On the
+  estimator benchmark's motions it costs about 0.01 in median J error and in IoU
+  (docs/performance.md), where ``dis_fast`` and ``dis_ultrafast``, which stop a pyramid level
+  higher, double the J error.
+
+``scale`` (``DIJEWrapper``'s working resolution) says the frames come averaged over s x s
+cells: the DIS backends then stop log2(s) pyramid levels lower, so that they search on the
+same grid as on the camera's frames (the quarter-resolution search that DIS medium does on
+a half-resolution frame doubles the estimator's J error).
 - ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
   ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 """
@@ -21,13 +31,15 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis")
+FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
     "dis_fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
     "dis_medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
     "dis": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+    "dis_lean": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
 }
+_DIS_SETTINGS = {"dis_lean": {"VariationalRefinementIterations": 0, "PatchSize": 8, "PatchStride": 4}}
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
@@ -43,13 +55,19 @@ def to_grey(image: np.ndarray) -> np.ndarray:
 
 
 class OpenCVFlow:
-    """Farneback or DIS flow from OpenCV, in the current frame's pixels (see module doc)."""
+    """Farneback or DIS flow from OpenCV, in the current frame's pixels (see module doc);
+    ``scale``: the frames are the camera's averaged over s x s cells."""
 
-    def __init__(self, name: str = "dis_medium") -> None:
+    def __init__(self, name: str = "dis_medium", scale: int = 1) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
         self.name = name
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in _DIS_PRESETS else None
+        if self._dis is not None:
+            for setting, value in _DIS_SETTINGS.get(name, {}).items():
+                getattr(self._dis, f"set{setting}")(value)
+            levels = int(scale).bit_length() - 1  # pyramid levels the averaging already did
+            self._dis.setFinestScale(max(self._dis.getFinestScale() - levels, 0))
 
     def __call__(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
         prev_grey, grey = to_grey(previous), to_grey(current)
@@ -78,10 +96,11 @@ class GroundTruthFlow:
         return flow
 
 
-def make_flow(name: str, ground_truth: Callable[[], object] | None = None):
-    """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``)."""
+def make_flow(name: str, ground_truth: Callable[[], object] | None = None, scale: int = 1):
+    """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
+    it gives the camera's pixels whatever ``scale``)."""
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
         return GroundTruthFlow(ground_truth)
-    return OpenCVFlow(name)
+    return OpenCVFlow(name, scale)

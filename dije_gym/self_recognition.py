@@ -303,26 +303,34 @@ class MotionGate:
     def update(self, label: np.ndarray, flow: np.ndarray, innovation: np.ndarray) -> np.ndarray:
         """Fold in one frame's flow and innovation (H, W, 2) px; return ``label`` (H, W)
         with the pixels whose motion J does not explain set to 0."""
-        flow = np.nan_to_num(np.asarray(flow, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
-        innovation = np.asarray(innovation, np.float32)
+        flow = np.ascontiguousarray(flow, np.float32)
+        innovation = np.ascontiguousarray(innovation, np.float32)
+        label = np.ascontiguousarray(label)
         if flow.shape != innovation.shape or flow.shape[:2] != label.shape or flow.shape[2:] != (2,):
             raise ValueError(
                 f"flow {flow.shape} and innovation {innovation.shape} must be (H, W, 2) "
                 f"for a label {label.shape}"
             )
-        expected = flow - innovation  # J_{k|k-1} dq
-        motion = np.einsum("hwc,hwc->hw", flow, flow)
-        predicted = np.einsum("hwc,hwc->hw", expected, expected)
-        unexplained = np.einsum("hwc,hwc->hw", innovation, innovation)
-        if self.motion is None or self.motion.shape != motion.shape:
-            self.motion, self.predicted, self.unexplained = motion, predicted, unexplained
-        else:
-            self.motion += self.alpha * (motion - self.motion)
-            self.predicted += self.alpha * (predicted - self.predicted)
-            self.unexplained += self.alpha * (unexplained - self.unexplained)
-        energy = np.maximum(self.motion, self.predicted)
-        rejected = (energy > self.min_motion) & (self.unexplained > self.ratio * energy)
-        return np.where(rejected, 0, label).astype(label.dtype)
+        first = self.motion is None or self.motion.shape != label.shape
+        if first:
+            self.motion, self.predicted, self.unexplained = (
+                np.empty(label.shape, np.float32) for _ in range(3)
+            )
+        out = np.empty_like(label)
+        _kernels.motion_gate(
+            flow.reshape(-1),
+            innovation.reshape(-1),
+            label.reshape(-1),
+            self.motion.reshape(-1),
+            self.predicted.reshape(-1),
+            self.unexplained.reshape(-1),
+            np.float32(self.alpha),
+            np.float32(self.ratio),
+            np.float32(self.min_motion),
+            first,
+            out.reshape(-1),
+        )
+        return out
 
 
 def motion_magnitude_label(flow: np.ndarray, threshold: float = 0.5) -> np.ndarray:

@@ -48,12 +48,16 @@ from dije_gym.flow import to_grey
 from dije_gym.validation import check_count, check_number
 
 
-def sample(field: np.ndarray, point: np.ndarray) -> np.ndarray:
+def sample(field: np.ndarray, point: np.ndarray, scale: int = 1) -> np.ndarray:
     """Bilinear sample of ``field`` (H, W, ...) at the pixel (u, v); the nearest border pixel's
-    neighbourhood outside (a point may sit on or just off the border)."""
+    neighbourhood outside (a point may sit on or just off the border). With ``scale`` s the
+    field lies on a grid s times coarser than the image the point is in (``DIJEWrapper``'s
+    working resolution): its cell (i, j) covers the image pixels s i .. s i + s - 1, centred on
+    s i + (s - 1) / 2. The values are returned as stored (in the grid's units)."""
     height, width = field.shape[:2]
-    u = min(max(float(point[0]), 0.0), width - 1.0)
-    v = min(max(float(point[1]), 0.0), height - 1.0)
+    offset = 0.5 * (scale - 1)
+    u = min(max((float(point[0]) - offset) / scale, 0.0), width - 1.0)
+    v = min(max((float(point[1]) - offset) / scale, 0.0), height - 1.0)
     u0, v0 = min(int(u), max(width - 2, 0)), min(int(v), max(height - 2, 0))
     fu, fv = u - u0, v - v0
     u1, v1 = min(u0 + 1, width - 1), min(v0 + 1, height - 1)
@@ -87,6 +91,9 @@ class SelfPointTracker:
         key_score: smallest normalised cross-correlation of a good match.
         rekey_score: smallest correlation of a match that still places the point when the
             key is taken anew (below it, the new key is taken where the flow says).
+        scale: the fields (J, p, flow, label) come on a grid ``scale`` times coarser than the
+            image (``DIJEWrapper``'s working resolution), in that grid's pixels; the point,
+            the images and every parameter stay in image pixels.
     """
 
     def __init__(
@@ -102,8 +109,10 @@ class SelfPointTracker:
         key_search: int = 6,
         key_score: float = 0.9,
         rekey_score: float = 0.6,
+        scale: int = 1,
     ) -> None:
         self.width = check_count("width", width, "pixels")
+        self.scale = check_count("scale", scale, "pixels")
         self.height = check_count("height", height, "pixels")
         self.gate = check_number("gate", gate, "standard deviations")
         self.rel_std = check_number("rel_std", rel_std, "relative", allow_low=True)
@@ -135,12 +144,19 @@ class SelfPointTracker:
         if image is not None and self.key_radius:
             self._take_key(to_grey(image))
 
+    def field_at(self, field: np.ndarray, point: np.ndarray, power: int = 1) -> np.ndarray:
+        """``field`` (on the ``scale`` grid) sampled at the image pixel ``point``, in image
+        pixels: a quantity in px^power per unit (J and flow 1, a variance of J 2)."""
+        return sample(field, point, self.scale) * float(self.scale) ** power
+
     def predict(self, J: np.ndarray, p: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, float]:
         """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
         estimator's variance p (H, W, Nj) of the frame before, at the current point."""
         dq = np.asarray(dq, np.float64)
-        s_pred = sample(J, self.point) @ dq
-        variance = float(sample(p, self.point) @ (dq * dq)) + (self.rel_std**2) * float(s_pred @ s_pred)
+        s_pred = self.field_at(J, self.point) @ dq
+        variance = float(self.field_at(p, self.point, 2) @ (dq * dq)) + (self.rel_std**2) * float(
+            s_pred @ s_pred
+        )
         return s_pred, variance
 
     def update(
@@ -190,7 +206,11 @@ class SelfPointTracker:
             return
         self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
         if label is not None:
-            mask = self._window(label, self.key_radius)[0]
+            # The key's pixels, read from the label's (possibly coarser) grid.
+            rows, cols = (
+                np.arange(c - self.key_radius, c + self.key_radius + 1) // self.scale for c in window[1][::-1]
+            )
+            mask = label[np.ix_(rows, cols)]
             # Half the key at least must be self: a mask of a few pixels matches anywhere.
             if mask.mean() >= 0.5 and not mask.all():
                 self._key_mask = (mask > 0).astype(np.uint8)
@@ -224,12 +244,12 @@ class SelfPointTracker:
     def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
         s = np.asarray(s_pred, np.float64)
         for _ in range(self.iterations):
-            s = sample(flow, self.point + s)
+            s = self.field_at(flow, self.point + s)
             if not np.all(np.isfinite(s)):
                 return None
         target = self.point + s
         if not (0 <= target[0] <= self.width - 1 and 0 <= target[1] <= self.height - 1):
             return None  # the point left the view: no flow measures it
-        if np.linalg.norm(sample(flow, target) - s) > self.consistency_px:
+        if np.linalg.norm(self.field_at(flow, target) - s) > self.consistency_px:
             return None
         return s

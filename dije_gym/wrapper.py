@@ -18,9 +18,10 @@ from gymnasium.utils import EzPickle
 
 from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.resolution import check_scale, downsample_flow, downsample_image, grid_kwargs, upsample
 from dije_gym.seeding import child_seed
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
-from dije_gym.tracking import SelfPointTracker, sample
+from dije_gym.tracking import SelfPointTracker
 from dije_gym.validation import check_count
 
 REQUIRED_KEYS = ("image", "joint_delta", "self_point")
@@ -48,7 +49,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
 
     | Key | Shape | Dtype | Meaning | Unit |
     |-----|-------|-------|---------|------|
-    | `dense_jacobian` (with `include_dense`) | (ceil(H/stride), ceil(W/stride), 2, Nj) | float32 | estimated J, every `stride`-th pixel | px/rad |
+    | `dense_jacobian` (with `include_dense`) | (ceil(H/stride), ceil(W/stride), 2, Nj) | float32 | estimated J, every `stride`-th pixel (every `stride / scale`-th grid cell) | px/rad |
     | `self_label` (with `include_dense`) | (H, W) | uint8 | 1 where the pixel is labelled self | - |
     | `p_self_est` | (2,) | float32 | tracked self point (u, v), clipped to the image | px |
     | `J_self` | (2, Nj) | float32 | J interpolated at `p_self_est` | px/rad |
@@ -57,6 +58,17 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
 
     J is clipped to +-1e6 px/rad in the observation (far beyond any real value) so that the
     spaces are finite.
+
+    **Working resolution.** With ``scale`` s > 1 the flow, the estimator, the labels and the
+    motion gate run on the camera image averaged over s x s cells (``dije_gym.resolution``):
+    s^2 times fewer pixels, so about s^2 times cheaper. The observation stays in image pixels:
+    J and J_self in image px/rad, J_self_var in (image px/rad)^2, ``self_label`` and ``flow``
+    with each cell's value over its s x s pixels. The tracker keeps the full image for its
+    appearance anchor, so p_self_est is not quantised to cells. ``estimator_kwargs`` are in
+    image pixels (``dije_gym.resolution.grid_kwargs`` converts the filter's
+    variances, which keeps its gains, and k-means samples the same share of the image); the state on ``wrapper.estimator`` is in grid pixels.
+    What the coarser grid costs in J error, IoU and servo success is measured in
+    docs/performance.md.
 
     ``info["tracker_accepted"]`` says whether the tracker used the observed flow this frame
     (False when it fell back to the prediction J dq).
@@ -71,7 +83,10 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         motion_gate: drop self labels where the estimator's prediction misses most of the
             flow (``MotionGate``); off, ``self_label`` is the paper's Algorithm 2 alone.
         gate_kwargs: ``MotionGate`` arguments.
-        stride: keep every ``stride``-th row and column of ``dense_jacobian`` (for RL).
+        stride: keep every ``stride``-th row and column of ``dense_jacobian`` (for RL); a
+            multiple of ``scale``; None: ``scale`` (every cell of the working grid).
+        scale: the working resolution's cell size, px (1: the camera's pixels); it must
+            divide the image's width and height.
         include_flow: add the ``flow`` key.
         include_dense: add the dense keys (``dense_jacobian``, ``self_label``); without them
             a step copies no image-sized array into the observation (the estimate and the
@@ -90,10 +105,11 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         tracker_kwargs: dict[str, Any] | None = None,
         motion_gate: bool = True,
         gate_kwargs: dict[str, Any] | None = None,
-        stride: int = 1,
+        stride: int | None = None,
         include_flow: bool = False,
         keep_estimate: bool = False,
         include_dense: bool = True,
+        scale: int = 1,
     ) -> None:
         gym.Wrapper.__init__(self, env)
         gym.utils.RecordConstructorArgs.__init__(
@@ -109,6 +125,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             include_flow=include_flow,
             keep_estimate=keep_estimate,
             include_dense=include_dense,
+            scale=scale,
         )
         EzPickle.__init__(
             self,
@@ -124,6 +141,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             include_flow,
             keep_estimate,
             include_dense,
+            scale,
         )
         space = env.observation_space
         if not isinstance(space, spaces.Dict) or any(k not in space.spaces for k in REQUIRED_KEYS):
@@ -132,25 +150,36 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             raise ValueError(f"unknown flow backend {flow!r}; valid: 'gt', {', '.join(FLOW_BACKENDS)}")
         self.height, self.width = space["image"].shape[:2]
         self.n_joints = space["joint_delta"].shape[0]
-        self.stride = check_count("stride", stride, "pixels")
+        self.scale = check_scale(scale, self.height, self.width)
+        self.stride = self.scale if stride is None else check_count("stride", stride, "pixels")
+        if self.stride % self.scale:
+            raise ValueError(f"stride ({stride}) must be a multiple of scale ({scale})")
+        grid_height, grid_width = self.height // self.scale, self.width // self.scale
         self.include_flow = bool(include_flow)
         self.include_dense = bool(include_dense)
         self.keep_estimate = bool(keep_estimate)
         self.flow_name = flow
-        self._flow = make_flow(flow, lambda: env.unwrapped.ground_truth())
+        self._flow = make_flow(flow, lambda: env.unwrapped.ground_truth(), self.scale)
         self.estimator = _build(
             DenseJacobianEstimator,
             "estimator_kwargs",
-            estimator_kwargs,
-            height=self.height,
-            width=self.width,
+            grid_kwargs(DenseJacobianEstimator, estimator_kwargs, self.scale),
+            height=grid_height,
+            width=grid_width,
             n_joints=self.n_joints,
             transport=transport,
         )
-        self.recognizer = _build(SelfRecognizer, "recognizer_kwargs", recognizer_kwargs)
+        self.recognizer = _build(
+            SelfRecognizer, "recognizer_kwargs", grid_kwargs(SelfRecognizer, recognizer_kwargs, self.scale)
+        )
         self.gate = _build(MotionGate, "gate_kwargs", gate_kwargs) if motion_gate else None
         self.tracker = _build(
-            SelfPointTracker, "tracker_kwargs", tracker_kwargs, width=self.width, height=self.height
+            SelfPointTracker,
+            "tracker_kwargs",
+            tracker_kwargs,
+            width=self.width,
+            height=self.height,
+            scale=self.scale,
         )
 
         h, w, nj, s = self.height, self.width, self.n_joints, self.stride
@@ -164,10 +193,12 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         added |= {
             "p_self_est": spaces.Box(np.zeros(2, np.float32), pixel_high, dtype=np.float32),
             "J_self": spaces.Box(-J_BOUND, J_BOUND, (2, nj), np.float32),
-            "J_self_var": spaces.Box(0.0, np.float32(self.estimator.p_max), (nj,), np.float32),
+            "J_self_var": spaces.Box(
+                0.0, np.float32(self.estimator.p_max * self.scale**2), (nj,), np.float32
+            ),
         }
         if self.include_flow:
-            max_flow = np.float32(self.estimator.max_flow)
+            max_flow = np.float32(self.estimator.max_flow * self.scale)
             added["flow"] = spaces.Box(-max_flow, max_flow, (h, w, 2), np.float32)
         self.observation_space = spaces.Dict({**space.spaces, **added})
         self._image: np.ndarray | None = None
@@ -182,8 +213,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             self.recognizer.reset(seed=child_seed(self.env.unwrapped.np_random))
         self.tracker.reset(obs["self_point"], obs["image"])
         self._self_point = np.array(obs["self_point"])
-        self._image = obs["image"]
-        self._flow_now = np.zeros((self.height, self.width, 2), np.float32)
+        self._image = downsample_image(obs["image"], self.scale)
+        self._flow_now = np.zeros((*self.estimator.J.shape[:2], 2), np.float32)
         self._labels = self.recognizer.assign(self.estimator.J, self.estimator.evidence)
         if self.gate is not None:
             self.gate.reset()
@@ -194,7 +225,10 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         if self._image is None:
             raise RuntimeError("call reset() before step()")
         obs, reward, terminated, truncated, info = self.env.step(action)
-        flow = self._flow(self._image, obs["image"])
+        image = downsample_image(obs["image"], self.scale)
+        flow = self._flow(self._image, image)
+        if self.flow_name == "gt":  # the exact flow comes at the camera's pixels
+            flow = downsample_flow(flow, self.scale)
         dq = obs["joint_delta"]
         redefined = not np.array_equal(obs["self_point"], self._self_point)
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
@@ -207,24 +241,29 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             self._self_point = np.array(obs["self_point"])
         else:
             self.tracker.update(flow, s_pred, variance, obs["image"], self._labels)
-        self._image = obs["image"]
+        self._image = image
         self._flow_now = flow
         info["tracker_accepted"] = self.tracker.accepted
         return self._augment(obs), reward, terminated, truncated, info
 
     def _augment(self, obs: dict) -> dict:
-        est, point = self.estimator, self.tracker.point
+        est, point, s, tracker = self.estimator, self.tracker.point, self.scale, self.tracker
         box = self.observation_space["p_self_est"]
         out = dict(obs)
         if self.include_dense:
-            out["dense_jacobian"] = np.clip(est.J[:: self.stride, :: self.stride], -J_BOUND, J_BOUND)
-            out["self_label"] = self._labels
+            step = self.stride // s
+            J = est.J[::step, ::step]
+            out["dense_jacobian"] = np.clip(J if s == 1 else J * np.float32(s), -J_BOUND, J_BOUND)
+            out["self_label"] = upsample(self._labels, s)
         out["p_self_est"] = np.clip(point, box.low, box.high).astype(np.float32)
-        out["J_self"] = np.clip(sample(est.J, point), -J_BOUND, J_BOUND).astype(np.float32)
-        out["J_self_var"] = np.clip(sample(est.p, point), 0.0, est.p_max).astype(np.float32)
+        out["J_self"] = np.clip(tracker.field_at(est.J, point), -J_BOUND, J_BOUND).astype(np.float32)
+        out["J_self_var"] = np.clip(tracker.field_at(est.p, point, 2), 0.0, est.p_max * s**2).astype(
+            np.float32
+        )
         if self.include_flow:
             limit = est.max_flow
-            out["flow"] = np.clip(np.nan_to_num(self._flow_now, nan=0.0), -limit, limit).astype(np.float32)
+            flow = np.clip(np.nan_to_num(self._flow_now, nan=0.0), -limit, limit)
+            out["flow"] = upsample(flow * np.float32(s), s).astype(np.float32, copy=False)
         return out
 
     def close(self) -> None:

@@ -7,6 +7,7 @@ from conftest import rollout
 from dije_gym import LABEL_ROBOT
 from dije_gym.estimator import DenseJacobianEstimator
 from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.resolution import downsample_flow, downsample_image
 from dije_gym.self_recognition import (
     MotionGate,
     SelfRecognizer,
@@ -195,7 +196,7 @@ def test_motion_magnitude_label():
     assert label.dtype == np.uint8 and label.sum() == 2 and label[1, 1] and label[3, 3]
 
 
-@pytest.mark.parametrize("name", ["farneback", "dis_fast", "dis_medium"])
+@pytest.mark.parametrize("name", ["farneback", "dis_fast", "dis_medium", "dis_lean"])
 def test_flow_backends_follow_the_current_frame_convention(make_reach, name):
     """Against the exact flow on moving robot pixels; the opposite sign would be ~200 % off."""
     env = make_reach(distractor="none")
@@ -207,6 +208,26 @@ def test_flow_backends_follow_the_current_frame_convention(make_reach, name):
     assert mask.sum() > 500
     rel = np.linalg.norm(flow[mask] - gt.flow[mask], axis=1) / np.linalg.norm(gt.flow[mask], axis=1)
     assert np.median(rel) < 0.25, np.median(rel)
+
+
+def test_dis_on_averaged_frames_searches_on_the_camera_frames_grid(make_reach):
+    """DIS medium stops at half the frame's resolution: on frames averaged over 2 x 2 cells
+    that is a quarter of the camera's, unless ``scale`` tells it to go a level lower."""
+    env = make_reach(distractor="none")
+    frames = rollout(env, seed=0, steps=12)
+    gt = env.unwrapped.ground_truth()
+    previous, current = (downsample_image(f["image"], 2) for f in frames[-2:])
+    truth = downsample_flow(gt.flow, 2)
+    valid = downsample_image(((gt.labels == LABEL_ROBOT) & gt.flow_valid).astype(np.uint8), 2) == 1
+    mask = valid & (np.linalg.norm(truth, axis=-1) > 0.5)
+    assert mask.sum() > 100
+    errors = {}
+    for scale in (1, 2):
+        flow = make_flow("dis_medium", scale=scale)(previous, current)
+        errors[scale] = np.median(
+            np.linalg.norm(flow[mask] - truth[mask], axis=1) / np.linalg.norm(truth[mask], axis=1)
+        )
+    assert errors[2] < 0.25 and errors[2] < 0.7 * errors[1], errors
 
 
 def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):

@@ -1,6 +1,8 @@
 """``dije-gym bench env``: env steps/s with the head-camera image, beside Gymnasium's
 Reacher-v5 rendering rgb_array at the same size in the same process, ground-truth time, and
-the env wrapped in ``DIJEWrapper`` (the whole DIJE pipeline per step).
+the env wrapped in ``DIJEWrapper`` (the whole DIJE pipeline per step) at each of ``WRAPPED``'s
+flows and working resolutions, with DIJE's own cost a step: the wrapped step's time less the
+task's step inside it (flow, estimator, labels, gate, tracker and the observation).
 
 Pinned to one CPU core by default (the renderer's threads included) so that the figure does
 not depend on how many cores the machine has.
@@ -15,16 +17,39 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+# Wrapped rows: flow backend and working-resolution cell size (DIJEWrapper's flow and scale).
+WRAPPED = (("dis", 1), ("dis", 2), ("dis_lean", 2), ("gt", 1))
 
-def _steps_per_second(env: gym.Env, steps: int, render: bool, label: str) -> float:
+
+class _Timed(gym.Wrapper):
+    """Keeps the seconds of each inner step, so that the wrapper above it can be timed apart."""
+
+    seconds: list[float]
+
+    def step(self, action):
+        start = time.perf_counter()
+        out = self.env.step(action)
+        self.seconds.append(time.perf_counter() - start)
+        return out
+
+
+def _steps_per_second(
+    env: gym.Env, steps: int, render: bool, label: str, step_seconds: list[float] | None = None
+) -> float:
+    """Steps/s over ``steps`` random actions; each step's seconds appended to
+    ``step_seconds``."""
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(steps)]
     for a in actions[:20]:  # warm-up: GL context, caches
         env.step(a)
+    seconds = [] if step_seconds is None else step_seconds
+    seconds.clear()
     start = time.perf_counter()
     for a in tqdm(actions, desc=label, unit="step", leave=False):
+        tick = time.perf_counter()
         _, _, terminated, truncated, _ = env.step(a)
+        seconds.append(time.perf_counter() - tick)
         if render:
             env.render()
         if terminated or truncated:
@@ -52,7 +77,8 @@ def _ground_truth_ms(env: gym.Env, frames: int = 300) -> tuple[float, float]:
 
 
 def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: bool = True) -> list[dict]:
-    """Rows: name, steps/s, ratio to Reacher-v5, and for the DIJE rows ground-truth ms."""
+    """Rows: name, steps/s, ratio to Reacher-v5, for the task rows ground-truth ms, for the
+    wrapped rows the ratio to the bare task (walking person) and DIJE's own ms a step."""
     if one_core and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     import dije_gym.envs  # noqa: F401  (registers; picks the GL backend, Reacher-v5 renders with it too)
@@ -78,16 +104,27 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
                 "ground_truth_on_demand_ms": on_demand,
             }
         )
-    for flow in ("dis", "gt"):  # the full DIJE observation: flow, estimator, labels, tracker
-        import cv2
+    import cv2
 
-        cv2.setNumThreads(1)
-        wrapped = dije_gym.DIJEWrapper(
-            gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height), flow=flow
-        )
-        sps = _steps_per_second(wrapped, steps, False, f"DIJEWrapper flow={flow}")
+    cv2.setNumThreads(1)
+    bare = rows[-1]["steps_per_s"]  # the walking person's, as in the wrapped rows
+    for flow, scale in WRAPPED:  # the full DIJE observation: flow, estimator, labels, tracker
+        task = _Timed(gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height))
+        wrapped = dije_gym.DIJEWrapper(task, flow=flow, scale=scale)
+        total: list[float] = []
+        task.seconds = []
+        sps = _steps_per_second(wrapped, steps, False, f"DIJEWrapper flow={flow} scale={scale}", total)
         wrapped.close()
-        rows.append({"env": f"DIJEWrapper(DIJE/Reach-v0, walk), flow={flow}", "steps_per_s": sps})
+        own = 1000 * (np.asarray(total) - np.asarray(task.seconds[-len(total) :]))
+        rows.append(
+            {
+                "env": f"DIJEWrapper(DIJE/Reach-v0, walk), flow={flow}, scale={scale}",
+                "steps_per_s": sps,
+                "to_bare": sps / bare,
+                "dije_ms": float(np.median(own)),
+                "dije_mean_ms": float(np.mean(own)),
+            }
+        )
     base = rows[0]["steps_per_s"]
     for row in rows:
         row["ratio"] = row["steps_per_s"] / base
@@ -96,10 +133,15 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
 
 def format_rows(rows: list[dict]) -> str:
     lines = [
-        "| env | steps/s | ratio to Reacher-v5 | ground_truth() ms, every frame | on demand |",
-        "|---|---|---|---|---|",
+        "| env | steps/s | ratio to Reacher-v5 | ground_truth() ms, every frame | on demand "
+        "| ratio to the bare task | DIJE ms a step, median | mean |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        gt = [f"{r[k]:.1f}" if k in r else "-" for k in ("ground_truth_ms", "ground_truth_on_demand_ms")]
-        lines.append(f"| {r['env']} | {r['steps_per_s']:.0f} | {r['ratio']:.2f}x | {gt[0]} | {gt[1]} |")
+        cells = [f"{r[k]:.1f}" if k in r else "-" for k in ("ground_truth_ms", "ground_truth_on_demand_ms")]
+        cells.append(f"{r['to_bare']:.2f}x" if "to_bare" in r else "-")
+        cells += [f"{r[k]:.1f}" if k in r else "-" for k in ("dije_ms", "dije_mean_ms")]
+        lines.append(
+            f"| {r['env']} | {r['steps_per_s']:.0f} | {r['ratio']:.2f}x | " + " | ".join(cells) + " |"
+        )
     return "\n".join(lines)

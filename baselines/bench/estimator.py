@@ -30,10 +30,13 @@ import numpy as np
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.metrics import iou, j_error, moving_mask
 
-# Named configurations: transport, estimator and recognizer arguments, and the motion gate.
+# Named configurations: transport, estimator and recognizer arguments, the motion gate, and
+# the working resolution's cell size (``scale``, 1 where absent; DIJEWrapper's ``scale``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
+    # the same on 2 x 2 cells (DIJEWrapper(scale=2)): a quarter of the pixels
+    "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
     # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
     "fixed_point": {
         "transport": "fixed_point",
@@ -95,6 +98,7 @@ def estimator_episode(
     from dije_gym.baselines.controllers.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
     from dije_gym.flow import make_flow
+    from dije_gym.resolution import downsample_flow, downsample_image, grid_kwargs, upsample
     from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
 
     unknown = [c for c in configs if c not in CONFIGS]
@@ -110,17 +114,23 @@ def estimator_episode(
     obs, _ = env.reset(seed=seed)
     policy = make_motion(motion, env, seed, **(motion_kwargs or {}))
     policy.reset()
-    backends = {name: make_flow(name, u.ground_truth) for name in flows}
+    cells = sorted({CONFIGS[c].get("scale", 1) for c in configs} | {1})
+    backends = {(name, cell): make_flow(name, u.ground_truth, cell) for name in flows for cell in cells}
     nj = len(u.active_joints)
     keys = [(f, c) for f in flows for c in configs]
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
         config = CONFIGS[key[1]]
-        kwargs = {**config["estimator"], **(estimator_kwargs or {})}
-        estimators[key] = DenseJacobianEstimator(
-            u.height, u.width, nj, transport=config["transport"], **kwargs
+        cell = config.get("scale", 1)
+        kwargs = grid_kwargs(
+            DenseJacobianEstimator, {**config["estimator"], **(estimator_kwargs or {})}, cell
         )
-        recognizers[key] = SelfRecognizer(seed=seed, **config["recognizer"])
+        estimators[key] = DenseJacobianEstimator(
+            u.height // cell, u.width // cell, nj, transport=config["transport"], **kwargs
+        )
+        recognizers[key] = SelfRecognizer(
+            seed=seed, **grid_kwargs(SelfRecognizer, config["recognizer"], cell)
+        )
         gates[key] = MotionGate(**(gate_kwargs or {})) if config["gate"] else None
     series: dict = {f"{f}/{c}": {m: [] for m in ("frame", *METRICS)} for f, c in keys}
     baseline: dict = {f: {"frame": [], "iou": []} for f in flows}
@@ -137,13 +147,23 @@ def estimator_episode(
             gt = u.ground_truth()
             moving = moving_mask(gt)
             person = gt.labels == LABEL_DISTRACTOR
-        for name, backend in backends.items():
-            flow = backend(previous, obs["image"])
+        for name in flows:
+            flows_at = {1: backends[name, 1](previous, obs["image"])}  # by cell size, once each
             if measure:
                 baseline[name]["frame"].append(k)
-                baseline[name]["iou"].append(iou(motion_magnitude_label(flow).astype(bool), moving))
+                baseline[name]["iou"].append(iou(motion_magnitude_label(flows_at[1]).astype(bool), moving))
             for config in configs:
                 key = (name, config)
+                cell = CONFIGS[config].get("scale", 1)
+                if cell not in flows_at:
+                    flows_at[cell] = (
+                        downsample_flow(flows_at[1], cell)
+                        if name == "gt"
+                        else backends[name, cell](
+                            downsample_image(previous, cell), downsample_image(obs["image"], cell)
+                        )
+                    )
+                flow = flows_at[cell]
                 est = estimators[key]
                 J = est.step(flow, obs["joint_delta"])
                 label = recognizers[key].update(J, est.evidence)
@@ -153,7 +173,9 @@ def estimator_episode(
                 if measure:
                     s = series[f"{name}/{config}"]
                     s["frame"].append(k)
-                    s["j_error"].append(j_error(J, gt.jacobian, moving))
+                    # measured at the camera's pixels: a cell's value over its pixels
+                    s["j_error"].append(j_error(upsample(J * np.float32(cell), cell), gt.jacobian, moving))
+                    label = upsample(label, cell)
                     s["iou"].append(iou(label, moving))
                     s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
                 if record is not None and key == keys[0]:
@@ -245,6 +267,8 @@ def record_process_figure(
     seconds: float = 20.0,
 ) -> Path:
     """One episode of one configuration, written as the paper's process figure (PNG + MP4)."""
+    if CONFIGS[config].get("scale", 1) != 1:
+        raise ValueError(f"the process figure shows the camera's pixels; {config!r} works on coarser cells")
     path = Path(out_dir) / f"process_{motion}_{distractor}_{flow}_{config}"
     estimator_episode(seed, distractor, motion, seconds, 0.0, (flow,), (config,), record=path)
     return path

@@ -55,9 +55,11 @@ def run_servo_episode(
     controller_kwargs: dict | None = None,
     tool: str | None = None,
     tool_group: str = "shipped",
+    wrapper_kwargs: dict | None = None,
 ) -> dict:
     """One episode; with ``record`` also an MP4 (+ at p_self_est, x at p_target) and traces.
-    ``tool``: a tool file for the task's hand (the task's own tool where None)."""
+    ``tool``: a tool file for the task's hand (the task's own tool where None);
+    ``wrapper_kwargs``: more ``DIJEWrapper`` arguments (``scale``, ``tracker_kwargs``, ...)."""
     import cv2
     import gymnasium as gym
 
@@ -75,6 +77,7 @@ def run_servo_episode(
             tool=tool,
         ),
         flow=flow,
+        **(wrapper_kwargs or {}),
     )
     policy = make_controller(controller, env, seed, **(controller_kwargs or {}))
     fps = env.unwrapped.metadata["render_fps"]
@@ -132,12 +135,13 @@ def bench_servo(
     n_tools: int = 20,
     first_seed: int = 0,
     family_seed: int = 0,
+    wrapper_kwargs: dict | None = None,
 ) -> list[dict]:
     """All tasks x controllers x distractors x seeds in parallel processes; results.json in
     out_dir. ``servo_kwargs`` go to every ``ImageJacobianServo`` (gain, period, ...), not to
     random. ``tools="family"``: Reach with each of ``n_tools`` generated tools (written to
     ``out_dir/tools``, ``generate_tool(family_seed)`` on) instead of the tasks' own; episode
-    seeds from ``first_seed``."""
+    seeds from ``first_seed``; ``wrapper_kwargs`` go to every episode's ``DIJEWrapper``."""
     for name in controllers:
         if name not in CONTROLLERS:
             raise ValueError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
@@ -165,6 +169,7 @@ def bench_servo(
             "controller_kwargs": None if c == "random" else servo_kwargs,
             "tool": tool,
             "tool_group": group,
+            "wrapper_kwargs": wrapper_kwargs,
         }
         for t in ids
         for tool, group in held
@@ -292,9 +297,18 @@ def record_servo(
     seed: int = 0,
     flow: str = "dis",
     task: str = "reach",
+    wrapper_kwargs: dict | None = None,
 ) -> Path:
     """One recorded episode: MP4 and the p_self vs p_target plot (PNG)."""
     path = Path(out_dir) / f"servo_{task}_{controller}_{distractor}"
-    result = run_servo_episode(controller, distractor, seed, task=task_id(task), flow=flow, record=path)
+    result = run_servo_episode(
+        controller,
+        distractor,
+        seed,
+        task=task_id(task),
+        flow=flow,
+        record=path,
+        wrapper_kwargs=wrapper_kwargs,
+    )
     plot_trace(result, path.with_suffix(".png"))
     return path

@@ -47,6 +47,11 @@ IMAGE_SHAPE = (240, 320)  # the tasks' default camera (height, width)
 # critics' noise; weight 10 halved the steps SAC needed on privileged Reach (docs/rl.md).
 TASK_KWARGS: dict[str, Any] = {"distance_reward_weight": 10.0}
 MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry huge noisy J
+# The DIJE pipeline of the RL envs: DIS without refinement on 2 x 2 cells, about 3x cheaper a
+# step than the reference (dis, scale 1) for the same servo success and about 0.02 more J error
+# (docs/performance.md#the-working-resolution-and-the-lean-flow).
+RL_FLOW = "dis_lean"
+RL_SCALE = 2
 
 
 def _check_obs_set(obs_set: str) -> None:
@@ -170,14 +175,19 @@ class RLObservation(gym.Wrapper):
         return {"vector": vector, "maps": np.clip(maps, -MAP_LIMIT, MAP_LIMIT).astype(MAP_DTYPE)}
 
 
-def wrap_rl_env(env: gym.Env, obs_set: str = "dije", flow: str = "dis") -> RLObservation:
-    """A task from ``gym.make`` as ``obs_set``: ``DIJEWrapper`` (``flow`` its flow backend)
-    for the ``dije`` sets, then ``RLObservation``. RL Zoo's ``env_wrapper`` (``ZOO_CONF``)."""
+def wrap_rl_env(
+    env: gym.Env, obs_set: str = "dije", flow: str = RL_FLOW, scale: int = RL_SCALE
+) -> RLObservation:
+    """A task from ``gym.make`` as ``obs_set``: ``DIJEWrapper`` (``flow`` its flow backend,
+    ``scale`` its working resolution) for the ``dije`` sets, then ``RLObservation``. RL Zoo's
+    ``env_wrapper`` (``ZOO_CONF``)."""
     import dije_gym
 
     _check_obs_set(obs_set)
     if obs_set != "privileged":
-        env = dije_gym.DIJEWrapper(env, flow=flow, stride=MAP_STRIDE, include_dense=obs_set == "dije_maps")
+        env = dije_gym.DIJEWrapper(
+            env, flow=flow, scale=scale, stride=MAP_STRIDE, include_dense=obs_set == "dije_maps"
+        )
     return RLObservation(env, obs_set)
 
 
@@ -185,9 +195,10 @@ def make_rl_env(
     task: str = "reach",
     obs_set: str = "dije",
     distractor: str = "walk",
-    flow: str = "dis",
+    flow: str = RL_FLOW,
     max_episode_steps: int = 200,
     task_kwargs: dict[str, Any] | None = None,
+    scale: int = RL_SCALE,
 ) -> gym.Env:
     """A task (``reach``, ``rake``, ``vacuum``) as an SB3 env: episodes of
     ``max_episode_steps`` frames, ``DIJEWrapper`` for the ``dije`` sets, the observation set,
@@ -197,7 +208,7 @@ def make_rl_env(
     _check_obs_set(obs_set)  # before an env (and its GL context) exists
     kwargs = {**TASK_KWARGS, **(task_kwargs or {})}
     env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps, **kwargs)
-    return wrap_rl_env(env, obs_set, flow)
+    return wrap_rl_env(env, obs_set, flow, scale)
 
 
 def map_extractor_class() -> type:
