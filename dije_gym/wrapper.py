@@ -17,7 +17,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from dije_gym.estimator import DenseJacobianEstimator
-from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.flow import FLOW_BACKENDS, make_flow, to_grey
 from dije_gym.resolution import check_scale, downsample_flow, downsample_image, grid_kwargs, upsample
 from dije_gym.seeding import child_seed
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
@@ -211,9 +211,10 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         if not keep:
             self.estimator.reset()
             self.recognizer.reset(seed=child_seed(self.env.unwrapped.np_random))
-        self.tracker.reset(obs["self_point"], obs["image"])
+        grey = to_grey(obs["image"])  # once a frame, for the tracker and the flow
+        self.tracker.reset(obs["self_point"], grey)
         self._self_point = np.array(obs["self_point"])
-        self._image = downsample_image(obs["image"], self.scale)
+        self._image = downsample_image(grey, self.scale)
         self._flow_now = np.zeros((*self.estimator.J.shape[:2], 2), np.float32)
         self._labels = self.recognizer.assign(self.estimator.J, self.estimator.evidence)
         if self.gate is not None:
@@ -225,7 +226,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         if self._image is None:
             raise RuntimeError("call reset() before step()")
         obs, reward, terminated, truncated, info = self.env.step(action)
-        image = downsample_image(obs["image"], self.scale)
+        grey = to_grey(obs["image"])
+        image = downsample_image(grey, self.scale)
         flow = self._flow(self._image, image)
         if self.flow_name == "gt":  # the exact flow comes at the camera's pixels
             flow = downsample_flow(flow, self.scale)
@@ -237,10 +239,10 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         if self.gate is not None:
             self._labels = self.gate.update(self._labels, flow, self.estimator.innovation)
         if redefined:  # the user clicked a new self point: start there
-            self.tracker.reset(obs["self_point"], obs["image"])
+            self.tracker.reset(obs["self_point"], grey)
             self._self_point = np.array(obs["self_point"])
         else:
-            self.tracker.update(flow, s_pred, variance, obs["image"], self._labels)
+            self.tracker.update(flow, s_pred, variance, grey, self._labels)
         self._image = image
         self._flow_now = flow
         info["tracker_accepted"] = self.tracker.accepted

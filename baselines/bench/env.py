@@ -19,12 +19,15 @@ from tqdm import tqdm
 
 # Wrapped rows: flow backend and working-resolution cell size (DIJEWrapper's flow and scale).
 WRAPPED = (("dis", 1), ("dis", 2), ("dis_lean", 2), ("gt", 1))
+ROUNDS = 5  # turns the interleaved envs take
 
 
 class _Timed(gym.Wrapper):
     """Keeps the seconds of each inner step, so that the wrapper above it can be timed apart."""
 
-    seconds: list[float]
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.seconds: list[float] = []
 
     def step(self, action):
         start = time.perf_counter()
@@ -33,28 +36,58 @@ class _Timed(gym.Wrapper):
         return out
 
 
-def _steps_per_second(
-    env: gym.Env, steps: int, render: bool, label: str, step_seconds: list[float] | None = None
-) -> float:
-    """Steps/s over ``steps`` random actions; each step's seconds appended to
-    ``step_seconds``."""
+def _steps_per_second(env: gym.Env, steps: int, render: bool, label: str) -> float:
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(steps)]
     for a in actions[:20]:  # warm-up: GL context, caches
         env.step(a)
-    seconds = [] if step_seconds is None else step_seconds
-    seconds.clear()
     start = time.perf_counter()
     for a in tqdm(actions, desc=label, unit="step", leave=False):
-        tick = time.perf_counter()
         _, _, terminated, truncated, _ = env.step(a)
-        seconds.append(time.perf_counter() - tick)
         if render:
             env.render()
         if terminated or truncated:
             env.reset()
     return steps / (time.perf_counter() - start)
+
+
+def _interleaved_step_seconds(envs: dict[str, gym.Env], steps: int) -> dict[str, list[float]]:
+    """Each env's seconds per step over ``steps`` random actions, run in ``ROUNDS`` rounds that
+    take turns, so that a change in the machine's speed (a shared machine's moves by 2x within
+    minutes) meets every env alike."""
+    actions = {}
+    for name, env in envs.items():
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        actions[name] = [env.action_space.sample() for _ in range(steps)]
+        for a in actions[name][:20]:  # warm-up: GL context, caches, compilation
+            env.step(a)
+        env.reset(seed=0)
+        timed = _find_timed(env)
+        if timed is not None:
+            timed.seconds.clear()
+    seconds: dict[str, list[float]] = {name: [] for name in envs}
+    chunk = -(-steps // ROUNDS)
+    with tqdm(total=steps * len(envs), desc="bare and wrapped, interleaved", unit="step", leave=False) as bar:
+        for start in range(0, steps, chunk):
+            for name, env in envs.items():
+                for a in actions[name][start : start + chunk]:
+                    tick = time.perf_counter()
+                    _, _, terminated, truncated, _ = env.step(a)
+                    seconds[name].append(time.perf_counter() - tick)
+                    if terminated or truncated:
+                        env.reset()
+                    bar.update()
+    return seconds
+
+
+def _find_timed(env: gym.Env) -> _Timed | None:
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, _Timed):
+            return env
+        env = env.env
+    return None
 
 
 def _ground_truth_ms(env: gym.Env, frames: int = 300) -> tuple[float, float]:
@@ -91,34 +124,31 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
         }
     ]
     reacher.close()
-    for distractor in ("none", "walk"):
-        env = gym.make("DIJE/Reach-v0", distractor=distractor, width=width, height=height)
-        sps = _steps_per_second(env, steps, False, f"DIJE/Reach-v0 {distractor}")
-        every, on_demand = _ground_truth_ms(env)
-        env.close()
-        rows.append(
-            {
-                "env": f"DIJE/Reach-v0 (distractor={distractor}, image {width}x{height})",
-                "steps_per_s": sps,
-                "ground_truth_ms": every,
-                "ground_truth_on_demand_ms": on_demand,
-            }
-        )
+    env = gym.make("DIJE/Reach-v0", distractor="none", width=width, height=height)
+    rows.append(_task_row(env, _steps_per_second(env, steps, False, "DIJE/Reach-v0 none"), width, height))
     import cv2
 
     cv2.setNumThreads(1)
-    bare = rows[-1]["steps_per_s"]  # the walking person's, as in the wrapped rows
-    for flow, scale in WRAPPED:  # the full DIJE observation: flow, estimator, labels, tracker
+    # The bare task with the walking person and the wrapped ones (the full DIJE observation:
+    # flow, estimator, labels, tracker), timed in turns; a _Timed below each wrapper times the
+    # task's own step inside it.
+    envs: dict[str, gym.Env] = {
+        "bare": gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height)
+    }
+    for flow, scale in WRAPPED:
         task = _Timed(gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height))
-        wrapped = dije_gym.DIJEWrapper(task, flow=flow, scale=scale)
-        total: list[float] = []
-        task.seconds = []
-        sps = _steps_per_second(wrapped, steps, False, f"DIJEWrapper flow={flow} scale={scale}", total)
-        wrapped.close()
-        own = 1000 * (np.asarray(total) - np.asarray(task.seconds[-len(total) :]))
+        envs[f"flow={flow}, scale={scale}"] = dije_gym.DIJEWrapper(task, flow=flow, scale=scale)
+    seconds = _interleaved_step_seconds(envs, steps)
+    bare = len(seconds["bare"]) / sum(seconds["bare"])
+    rows.append(_task_row(envs.pop("bare"), bare, width, height))
+    for name, env in envs.items():
+        total = np.asarray(seconds[name])
+        own = 1000 * (total - np.asarray(_find_timed(env).seconds))
+        env.close()
+        sps = len(total) / total.sum()
         rows.append(
             {
-                "env": f"DIJEWrapper(DIJE/Reach-v0, walk), flow={flow}, scale={scale}",
+                "env": f"DIJEWrapper(DIJE/Reach-v0, walk), {name}",
                 "steps_per_s": sps,
                 "to_bare": sps / bare,
                 "dije_ms": float(np.median(own)),
@@ -129,6 +159,19 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
     for row in rows:
         row["ratio"] = row["steps_per_s"] / base
     return rows
+
+
+def _task_row(env: gym.Env, steps_per_s: float, width: int, height: int) -> dict:
+    """A bare task's row, with its ground-truth times; closes ``env``."""
+    every, on_demand = _ground_truth_ms(env)
+    distractor = env.unwrapped.config.distractor
+    env.close()
+    return {
+        "env": f"DIJE/Reach-v0 (distractor={distractor}, image {width}x{height})",
+        "steps_per_s": steps_per_s,
+        "ground_truth_ms": every,
+        "ground_truth_on_demand_ms": on_demand,
+    }
 
 
 def format_rows(rows: list[dict]) -> str:

@@ -97,7 +97,7 @@ def estimator_episode(
     from dije_gym import LABEL_DISTRACTOR
     from dije_gym.baselines.controllers.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
-    from dije_gym.flow import make_flow
+    from dije_gym.flow import make_flow, to_grey
     from dije_gym.resolution import downsample_flow, downsample_image, grid_kwargs, upsample
     from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
 
@@ -159,8 +159,9 @@ def estimator_episode(
                     flows_at[cell] = (
                         downsample_flow(flows_at[1], cell)
                         if name == "gt"
-                        else backends[name, cell](
-                            downsample_image(previous, cell), downsample_image(obs["image"], cell)
+                        else backends[name, cell](  # grey, then averaged: as DIJEWrapper does
+                            downsample_image(to_grey(previous), cell),
+                            downsample_image(to_grey(obs["image"]), cell),
                         )
                     )
                 flow = flows_at[cell]
