@@ -16,6 +16,16 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
   (docs/performance.md), where ``dis_fast`` and ``dis_ultrafast``, which stop a pyramid level
   higher, double the J error.
 
+**The still test** (``still_test``, on by default for the OpenCV backends): where the frames
+do not differ, nothing visible moved. Per pixel, over a ``STILL_BOX`` window, the residual of
+the zero flow |I_k - I_{k-1}| is compared with the flow's |I_k(x) - I_{k-1}(x - u)|, and the
+flow is set to 0 where the zero flow explains the frames at least as well. DIS's patches and
+densification spread a moving limb's motion over the static background around it (a band a
+patch wide along the limb, and the pixels it uncovers), and a wall of arm-like flow there
+gets an arm-like J with positive evidence, then a self label that stays wherever the arm
+stopped. A flat-coloured surface's interior does not change either when it moves: it gets no
+flow, which is one reason the tools get a texture (docs/tools.md).
+
 ``scale`` (``DIJEWrapper``'s working resolution) says the frames come averaged over s x s
 cells: the DIS backends then stop log2(s) pyramid levels lower, so that they search on the
 same grid as on the camera's frames (the quarter-resolution search that DIS medium does on
@@ -31,6 +41,9 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+# The still test's window, px of the camera's frame (a little more than the DIS patches' 8 px at
+# the half resolution they stop at): large enough to hold texture, small beside a limb.
+STILL_BOX = 7
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -56,12 +69,16 @@ def to_grey(image: np.ndarray) -> np.ndarray:
 
 class OpenCVFlow:
     """Farneback or DIS flow from OpenCV, in the current frame's pixels (see module doc);
-    ``scale``: the frames are the camera's averaged over s x s cells."""
+    ``scale``: the frames are the camera's averaged over s x s cells; ``still_test``: zero
+    the flow where the zero flow explains the frames at least as well."""
 
-    def __init__(self, name: str = "dis_medium", scale: int = 1) -> None:
+    def __init__(self, name: str = "dis_medium", scale: int = 1, still_test: bool = True) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
         self.name = name
+        self.still_test = bool(still_test)
+        self._box = max(STILL_BOX // int(scale), 1) | 1  # odd, in the frames' own pixels
+        self._pixels: tuple[np.ndarray, np.ndarray] | None = None
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in _DIS_PRESETS else None
         if self._dis is not None:
             for setting, value in _DIS_SETTINGS.get(name, {}).items():
@@ -77,7 +94,29 @@ class OpenCVFlow:
             backward = self._dis.calc(grey, prev_grey, None)
         else:
             backward = cv2.calcOpticalFlowFarneback(grey, prev_grey, None, 0.5, 3, 15, 3, 5, 1.2, 0)
-        return np.negative(backward, out=backward).astype(np.float32, copy=False)
+        flow = np.negative(backward, out=backward).astype(np.float32, copy=False)
+        if self.still_test:
+            flow[self._still(prev_grey, grey, flow)] = 0.0
+        return flow
+
+    def _still(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
+        """(H, W) bool: where |I_k - I_{k-1}| is at most |I_k(x) - I_{k-1}(x - u)|, both
+        averaged over the box."""
+        if self._pixels is None or self._pixels[0].shape != grey.shape:
+            rows, cols = np.indices(grey.shape, dtype=np.float32)
+            self._pixels = (cols, rows)
+        cols, rows = self._pixels
+        source = cv2.remap(
+            prev_grey,
+            cols - flow[..., 0],
+            rows - flow[..., 1],
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        box = (self._box, self._box)
+        moved = cv2.boxFilter(cv2.absdiff(grey, source), cv2.CV_32F, box)
+        still = cv2.boxFilter(cv2.absdiff(grey, prev_grey), cv2.CV_32F, box)
+        return still <= moved
 
 
 class GroundTruthFlow:
@@ -96,11 +135,13 @@ class GroundTruthFlow:
         return flow
 
 
-def make_flow(name: str, ground_truth: Callable[[], object] | None = None, scale: int = 1):
+def make_flow(
+    name: str, ground_truth: Callable[[], object] | None = None, scale: int = 1, still_test: bool = True
+):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
-    it gives the camera's pixels whatever ``scale``)."""
+    it gives the camera's pixels whatever ``scale``, and takes no still test)."""
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
         return GroundTruthFlow(ground_truth)
-    return OpenCVFlow(name, scale)
+    return OpenCVFlow(name, scale, still_test)

@@ -30,12 +30,12 @@ REQUIRED_KEYS = ("image", "joint_delta", "self_point")
 J_BOUND = 1e6
 
 
-def _build(cls, name: str, kwargs: dict | None, **fixed):
+def _build(cls, argument: str, kwargs: dict | None, **fixed):
     """``cls(**fixed, **kwargs)`` with unknown keyword names reported as ValueError."""
     try:
         return cls(**fixed, **(kwargs or {}))
     except TypeError as err:
-        raise ValueError(f"bad {name} for {cls.__name__}: {err}") from None
+        raise ValueError(f"bad {argument} for {cls.__name__}: {err}") from None
 
 
 # What a copy carries besides the env: the learnt state and the previous frame.
@@ -76,6 +76,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     Args:
         env: a DIJE task (observations with ``image``, ``joint_delta`` and ``self_point``).
         flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
+        flow_kwargs: more ``OpenCVFlow`` arguments (``still_test``, on by default).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).
@@ -110,6 +111,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         keep_estimate: bool = False,
         include_dense: bool = True,
         scale: int = 1,
+        flow_kwargs: dict[str, Any] | None = None,
     ) -> None:
         gym.Wrapper.__init__(self, env)
         gym.utils.RecordConstructorArgs.__init__(
@@ -126,6 +128,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             keep_estimate=keep_estimate,
             include_dense=include_dense,
             scale=scale,
+            flow_kwargs=flow_kwargs,
         )
         EzPickle.__init__(
             self,
@@ -142,6 +145,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             keep_estimate,
             include_dense,
             scale,
+            flow_kwargs,
         )
         space = env.observation_space
         if not isinstance(space, spaces.Dict) or any(k not in space.spaces for k in REQUIRED_KEYS):
@@ -159,7 +163,14 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self.include_dense = bool(include_dense)
         self.keep_estimate = bool(keep_estimate)
         self.flow_name = flow
-        self._flow = make_flow(flow, lambda: env.unwrapped.ground_truth(), self.scale)
+        self._flow = _build(
+            make_flow,
+            "flow_kwargs",
+            flow_kwargs,
+            name=flow,
+            ground_truth=lambda: env.unwrapped.ground_truth(),
+            scale=self.scale,
+        )
         self.estimator = _build(
             DenseJacobianEstimator,
             "estimator_kwargs",

@@ -12,7 +12,8 @@ estimator + self-recognizer per configuration (``CONFIGS``: all see the same fra
   |J_est - J_gt|_F / |J_gt|_F;
 - self IoU: the configuration's self label against the moving-robot mask;
 - person labelled self: the share of the person's pixels labelled self;
-- the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend.
+- the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend (with the still
+  test, as the default pipeline sees it).
 
 The summary averages each metric over the frames from ``measure_from`` s to the end of the
 motion, per seed, then gives the mean and the worst seed; the stillness columns compare the
@@ -30,19 +31,29 @@ import numpy as np
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.metrics import iou, j_error, moving_mask
 
-# Named configurations: transport, estimator and recognizer arguments, the motion gate, and
-# the working resolution's cell size (``scale``, 1 where absent; DIJEWrapper's ``scale``).
+# Named configurations: transport, estimator and recognizer arguments, the motion gate, the
+# working resolution's cell size (``scale``, 1 where absent; DIJEWrapper's ``scale``) and the
+# flow's still test (``still_test``, on where absent; ``dije_gym.flow``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)): a quarter of the pixels
     "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
+    # the defaults without the flow's still test
+    "dije_raw_flow": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {},
+        "gate": True,
+        "still_test": False,
+    },
     # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
     "fixed_point": {
         "transport": "fixed_point",
         "estimator": {},
         "recognizer": {"evaluation": "consistency"},
         "gate": True,
+        "still_test": False,
     },
     # ablations: each of the two changes alone
     "hybrid_consistency": {
@@ -58,6 +69,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "estimator": {"q": 10.0, "r": 1.0},
         "recognizer": {"evaluation": "consistency"},
         "gate": False,
+        "still_test": False,
     },
     # the paper's naive eq. (9), which it shows leaking onto moving background
     "paper_observed": {
@@ -65,6 +77,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "estimator": {"q": 10.0, "r": 1.0},
         "recognizer": {"evaluation": "consistency"},
         "gate": False,
+        "still_test": False,
     },
 }
 DEFAULT_CONFIGS = ("dije", "fixed_point", "paper")
@@ -72,6 +85,11 @@ FLOW_ORDER = ("dis_medium", "gt")
 METRICS = ("j_error", "iou", "leak")
 # The servo family reaches for a new target every 3 s.
 SERVO_RETARGET = 90
+
+
+def _flow_variant(config: str) -> tuple[int, bool]:
+    """(cell size, still test) of a configuration's flow."""
+    return CONFIGS[config].get("scale", 1), CONFIGS[config].get("still_test", True)
 
 
 def estimator_episode(
@@ -114,8 +132,9 @@ def estimator_episode(
     obs, _ = env.reset(seed=seed)
     policy = make_motion(motion, env, seed, **(motion_kwargs or {}))
     policy.reset()
-    cells = sorted({CONFIGS[c].get("scale", 1) for c in configs} | {1})
-    backends = {(name, cell): make_flow(name, u.ground_truth, cell) for name in flows for cell in cells}
+    # One flow backend per flow, cell size and still test the configurations ask for.
+    variants = sorted({_flow_variant(c) for c in configs} | {(1, True)})
+    backends = {(name, v): make_flow(name, u.ground_truth, *v) for name in flows for v in variants}
     nj = len(u.active_joints)
     keys = [(f, c) for f in flows for c in configs]
     estimators, recognizers, gates = {}, {}, {}
@@ -148,23 +167,26 @@ def estimator_episode(
             moving = moving_mask(gt)
             person = gt.labels == LABEL_DISTRACTOR
         for name in flows:
-            flows_at = {1: backends[name, 1](previous, obs["image"])}  # by cell size, once each
+            default = (1, True)  # the camera's pixels, with the still test
+            flows_at = {default: backends[name, default](previous, obs["image"])}  # once each
             if measure:
                 baseline[name]["frame"].append(k)
-                baseline[name]["iou"].append(iou(motion_magnitude_label(flows_at[1]).astype(bool), moving))
+                magnitude = motion_magnitude_label(flows_at[default]).astype(bool)
+                baseline[name]["iou"].append(iou(magnitude, moving))
             for config in configs:
                 key = (name, config)
-                cell = CONFIGS[config].get("scale", 1)
-                if cell not in flows_at:
-                    flows_at[cell] = (
-                        downsample_flow(flows_at[1], cell)
+                variant = _flow_variant(config)
+                cell = variant[0]
+                if variant not in flows_at:
+                    flows_at[variant] = (
+                        downsample_flow(flows_at[default], cell)
                         if name == "gt"
-                        else backends[name, cell](  # grey, then averaged: as DIJEWrapper does
+                        else backends[name, variant](  # grey, then averaged: as DIJEWrapper does
                             downsample_image(to_grey(previous), cell),
                             downsample_image(to_grey(obs["image"]), cell),
                         )
                     )
-                flow = flows_at[cell]
+                flow = flows_at[variant]
                 est = estimators[key]
                 J = est.step(flow, obs["joint_delta"])
                 label = recognizers[key].update(J, est.evidence)
