@@ -230,6 +230,31 @@ def test_dis_on_averaged_frames_searches_on_the_camera_frames_grid(make_reach):
     assert errors[2] < 0.25 and errors[2] < 0.7 * errors[1], errors
 
 
+def test_the_still_test_clears_flow_spread_onto_static_background(make_reach):
+    """A fast arm (full speed on two joints, ~7 px a frame): DIS spreads its motion onto the
+    static background around it; the still test clears most of that and leaves the arm's own
+    flow as it was."""
+    env = make_reach(distractor="none")
+    obs, _ = env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, np.float32)
+    action[0], action[3] = 1.0, -1.0
+    for _ in range(8):
+        previous = obs["image"]
+        obs, *_ = env.step(action)
+    gt = env.unwrapped.ground_truth()
+    speed = np.linalg.norm(gt.flow, axis=-1)
+    static = (gt.labels != LABEL_ROBOT) & gt.flow_valid & (speed < 0.1)
+    robot = (gt.labels == LABEL_ROBOT) & gt.flow_valid & (speed > 1.0)
+    assert static.sum() > 10_000 and robot.sum() > 5_000
+    spread, error = {}, {}
+    for still in (False, True):
+        flow = make_flow("dis_medium", still_test=still)(previous, obs["image"])
+        spread[still] = int((np.linalg.norm(flow[static], axis=-1) > 0.5).sum())
+        error[still] = np.median(np.linalg.norm(flow[robot] - gt.flow[robot], axis=1) / speed[robot])
+    assert spread[False] > 1000 and spread[True] < 0.5 * spread[False], spread
+    assert error[True] < 1.1 * error[False] + 0.005, error
+
+
 def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):
     env = make_reach(distractor="walk")
     rollout(env, seed=0, steps=5)

@@ -168,11 +168,33 @@ def test_wrapped_env_pickles(make_wrapped):
         ({"recognizer_kwargs": {"n_clusters": 1}}, "n_clusters"),
         ({"gate_kwargs": {"ratio": 0.0}}, "ratio must be"),
         ({"gate_kwargs": {"thresh": 1.0}}, "bad gate_kwargs"),
+        ({"flow_kwargs": {"still": True}}, "bad flow_kwargs"),
+        ({"flow_kwargs": {"scale": 2}}, "bad flow_kwargs"),
+        ({"scale": 3}, "scale must divide the 320x240 image"),
+        ({"scale": 2, "stride": 3}, "multiple of scale"),
+        ({"estimator_kwargs": {"q": -1.0}, "scale": 2}, "q must be"),
     ],
 )
 def test_bad_configuration_raises(make_reach, kwargs, match):
     with pytest.raises(ValueError, match=match):
         dije_gym.DIJEWrapper(make_reach(), **kwargs)
+
+
+def test_the_raw_flow_is_kept_on_request(make_wrapped):
+    """flow_kwargs reach the flow backend: without the still test, more of the static
+    background carries DIS's spread of the arm's motion."""
+    moving = {}
+    for still in (True, False):
+        env = make_wrapped({"include_flow": True, "flow_kwargs": {"still_test": still}})
+        obs, _ = env.reset(seed=0)
+        action = np.zeros(env.action_space.shape, np.float32)
+        action[0], action[3] = 1.0, -1.0
+        for _ in range(8):
+            obs, *_ = env.step(action)
+        gt = env.unwrapped.ground_truth()
+        static = (gt.labels != dije_gym.LABEL_ROBOT) & (np.linalg.norm(gt.flow, axis=-1) < 0.1)
+        moving[still] = int((np.linalg.norm(obs["flow"][static], axis=-1) > 0.5).sum())
+    assert moving[True] < 0.5 * moving[False], moving
 
 
 def test_wrapping_an_env_without_the_needed_keys_raises():
