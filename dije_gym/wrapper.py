@@ -64,11 +64,11 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     s^2 times fewer pixels, so about s^2 times cheaper. The observation stays in image pixels:
     J and J_self in image px/rad, J_self_var in (image px/rad)^2, ``self_label`` and ``flow``
     with each cell's value over its s x s pixels. The tracker keeps the full image for its
-    appearance anchor, so p_self_est is not quantised to cells. ``estimator_kwargs`` are in
-    image pixels (``dije_gym.resolution.grid_kwargs`` converts the filter's
-    variances, which keeps its gains, and k-means samples the same share of the image); the state on ``wrapper.estimator`` is in grid pixels.
-    What the coarser grid costs in J error, IoU and servo success is measured in
-    docs/performance.md.
+    appearance anchor, so p_self_est is not quantised to cells. ``estimator_kwargs`` and
+    ``recognizer_kwargs`` are for the camera's pixels (``dije_gym.resolution.grid_kwargs``
+    divides the filter's variances by s^2, which keeps its gains, and k-means samples the
+    same share of the image); the state on ``wrapper.estimator`` is in grid pixels. What the
+    coarser grid costs in J error, IoU and servo success is measured in docs/performance.md.
 
     ``info["tracker_accepted"]`` says whether the tracker used the observed flow this frame
     (False when it fell back to the prediction J dq).
