@@ -11,27 +11,27 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
   Python tutorials: pyramid 0.5, 3 levels, window 15, 3 iterations, poly_n 5, sigma 1.2).
 - ``dis_ultrafast``, ``dis_fast``, ``dis_medium`` (alias ``dis``): OpenCV's DIS presets.
 - ``dis_lean``: DIS medium's pyramid (finest level half the image's resolution) with 8 px
-  patches every 4 px and no variational refinement: about 0.4x medium's time. On the
-  estimator benchmark's motions it costs about 0.01 in median J error and in IoU
-  (docs/performance.md), where ``dis_fast`` and ``dis_ultrafast``, which stop a pyramid level
-  higher, double the J error.
+  patches every 4 px and no variational refinement, the larger part of medium's time. On the
+  estimator benchmark's motions it costs 0.01-0.03 in median J error and about 0.01 in IoU
+  (docs/bench_estimator_resolution.md), where ``dis_fast`` and ``dis_ultrafast``, which stop
+  a pyramid level higher, double the J error.
+- ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
+  ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 
 **The still test** (``still_test``, on by default for the OpenCV backends): where the frames
 do not differ, nothing visible moved. Per pixel, over a ``STILL_BOX`` window, the residual of
 the zero flow |I_k - I_{k-1}| is compared with the flow's |I_k(x) - I_{k-1}(x - u)|, and the
 flow is set to 0 where the zero flow explains the frames at least as well. DIS's patches and
-densification spread a moving limb's motion over the static background around it (a band a
-patch wide along the limb, and the pixels it uncovers), and a wall of arm-like flow there
-gets an arm-like J with positive evidence, then a self label that stays wherever the arm
-stopped. A flat-coloured surface's interior does not change either when it moves: it gets no
-flow, which is one reason the tools get a texture (docs/tools.md).
+densification spread a moving limb's motion over the static background beside it, which
+then gets an arm-like J with positive evidence, and a self label that stays wherever the arm
+stopped. (The strip a limb uncovers in a frame did change, and keeps its flow.) A
+flat-coloured surface's interior does not change either when it moves: it gets no flow,
+which is one reason the tools get a texture (docs/tools.md).
 
 ``scale`` (``DIJEWrapper``'s working resolution) says the frames come averaged over s x s
 cells: the DIS backends then stop log2(s) pyramid levels lower, so that they search on the
 same grid as on the camera's frames (the quarter-resolution search that DIS medium does on
 a half-resolution frame doubles the estimator's J error).
-- ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
-  ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-# The still test's window, px of the camera's frame (a little more than the DIS patches' 8 px at
-# the half resolution they stop at): large enough to hold texture, small beside a limb.
+# The still test's window, px of the camera's frame: large enough to hold texture, small beside
+# a limb.
 STILL_BOX = 7
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
