@@ -21,10 +21,13 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
 **The still test** (``still_test``, on by default for the OpenCV backends): where the frames
 do not differ, nothing visible moved. Per pixel, over a ``STILL_BOX`` window, the residual of
 the zero flow |I_k - I_{k-1}| is compared with the flow's |I_k(x) - I_{k-1}(x - u)|, and the
-flow is set to 0 where the zero flow explains the frames at least as well. DIS's patches and
-densification spread a moving limb's motion over the static background beside it, which
-then gets an arm-like J with positive evidence, and a self label that stays wherever the arm
-stopped. (The strip a limb uncovers in a frame did change, and keeps its flow.) A
+flow is set to 0 where the zero flow explains the frames at least as well, and wherever the
+pixel's 3 x 3 neighbourhood is exactly unchanged (beside a limb the window holds the limb's
+change, which can outweigh the background's; a real camera's noise leaves that rule to the
+window). DIS's patches and densification spread a moving limb's motion over the static
+background beside it, which then gets an arm-like J with positive evidence, and a self label
+that stays wherever the arm stopped. (The strip a limb uncovers in a frame did change, and
+keeps its flow.) A
 flat-coloured surface's interior does not change either when it moves: it gets no flow,
 which is one reason the tools get a texture (docs/tools.md).
 
@@ -114,9 +117,13 @@ class OpenCVFlow:
             borderMode=cv2.BORDER_REPLICATE,
         )
         box = (self._box, self._box)
+        change = cv2.absdiff(grey, prev_grey)
         moved = cv2.boxFilter(cv2.absdiff(grey, source), cv2.CV_32F, box)
-        still = cv2.boxFilter(cv2.absdiff(grey, prev_grey), cv2.CV_32F, box)
-        return still <= moved
+        still = cv2.boxFilter(change, cv2.CV_32F, box)
+        # A pixel whose 3 x 3 neighbourhood is exactly unchanged did not move, whatever the box
+        # beside a limb says.
+        unchanged = cv2.dilate(change, np.ones((3, 3), np.uint8)) == 0
+        return (still <= moved) | unchanged
 
 
 class GroundTruthFlow:

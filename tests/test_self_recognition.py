@@ -6,7 +6,7 @@ import pytest
 from conftest import rollout
 from dije_gym import LABEL_ROBOT
 from dije_gym.estimator import DenseJacobianEstimator
-from dije_gym.flow import FLOW_BACKENDS, make_flow
+from dije_gym.flow import FLOW_BACKENDS, make_flow, to_grey
 from dije_gym.resolution import downsample_flow, downsample_image
 from dije_gym.self_recognition import (
     MotionGate,
@@ -253,6 +253,31 @@ def test_the_still_test_clears_flow_spread_onto_static_background(make_reach):
         error[still] = np.median(np.linalg.norm(flow[robot] - gt.flow[robot], axis=1) / speed[robot])
     assert spread[False] > 1000 and spread[True] < 0.5 * spread[False], spread
     assert error[True] < 1.1 * error[False] + 0.005, error
+
+
+def test_the_still_test_zeroes_every_pixel_whose_neighbourhood_did_not_change(make_reach):
+    """Next to a limb the still test's window holds the limb's change and can keep DIS's
+    spread flow; a pixel whose 3 x 3 neighbourhood is exactly unchanged did not move and gets
+    none. The arm itself (changed pixels) keeps its flow."""
+    env = make_reach(distractor="none")
+    obs, _ = env.reset(seed=1)
+    action = np.zeros(env.action_space.shape, np.float32)
+    action[0], action[3] = 1.0, -1.0
+    for _ in range(8):
+        previous = obs["image"]
+        obs, *_ = env.step(action)
+    grey, prev_grey = to_grey(obs["image"]), to_grey(previous)
+    change = np.abs(grey.astype(int) - prev_grey.astype(int))
+    padded = np.pad(change, 1)
+    neighbourhood = np.max([padded[i : i + 240, j : j + 320] for i in range(3) for j in range(3)], axis=0)
+    unchanged = neighbourhood == 0
+    raw = make_flow("dis_medium", still_test=False)(previous, obs["image"])
+    flow = make_flow("dis_medium")(previous, obs["image"])
+    assert (np.linalg.norm(raw[unchanged], axis=-1) > 0.5).sum() > 500  # DIS spreads the motion
+    np.testing.assert_array_equal(flow[unchanged], 0.0)
+    gt = env.unwrapped.ground_truth()
+    robot = (gt.labels == LABEL_ROBOT) & gt.flow_valid & (np.linalg.norm(gt.flow, axis=-1) > 1.0)
+    assert (np.linalg.norm(flow[robot], axis=-1) > 0.5).mean() > 0.9
 
 
 def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):

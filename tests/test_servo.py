@@ -43,7 +43,7 @@ def test_damped_pseudo_inverse_by_hand():
 
 
 def test_control_law_by_hand(wrapped):
-    servo = DIJEServo(wrapped, gain=0.5, damping=0.0, explore_min=0)
+    servo = DIJEServo(wrapped, gain=0.5, damping=0.0, explore_min=0, excitation=0.0)
     J = [[100.0, 0.0, 0.0], [0.0, 50.0, 0.0]]
     action = servo.act(_obs(J, [1.0] * 3, (10.0, 10.0), (12.0, 9.0)))
     # dq = 0.5 * J^+ (2, -1) = (0.01, -0.01, 0) rad; action = dq / max_dq (0.05)
@@ -52,7 +52,7 @@ def test_control_law_by_hand(wrapped):
 
 
 def test_commands_are_planned_once_a_period_and_spread_over_it(wrapped):
-    servo = DIJEServo(wrapped, gain=0.6, period=3, damping=0.0, explore_min=0)
+    servo = DIJEServo(wrapped, gain=0.6, period=3, damping=0.0, explore_min=0, excitation=0.0)
     J = [[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]]
     first = servo.act(_obs(J, [1.0] * 3, (0.0, 0.0), (5.0, 0.0)))
     np.testing.assert_allclose(first, [0.2, 0, 0], atol=1e-6)  # 0.6 * 0.05 rad / 3 frames / 0.05
@@ -145,6 +145,9 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
         ({"explore_min": 10, "explore_max": 5}, "explore_min must be"),
         ({"explore_var": float("nan")}, "explore_var must be"),
         ({"max_speed": 1.5}, "max_speed must be in"),
+        ({"excitation": -0.01}, "excitation must be"),
+        ({"excitation_period": (2.0, 1.0)}, "excitation_period must be"),
+        ({"excitation_radius": float("inf")}, "excitation_radius must be"),
     ],
 )
 def test_bad_configuration_raises(wrapped, kwargs, match):
@@ -223,7 +226,7 @@ def test_the_gain_follows_the_measured_lag(wrapped):
     from dije_gym.baselines.controllers.servo import LAG_MARGIN
 
     J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=0)
+    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
     dq = np.array([0.01, 0.0, 0.0])
     for k in range(80):  # the point moves as J says for the joints' motion; the error stays
         moved = J @ dq * k
@@ -240,7 +243,7 @@ def test_the_image_speed_is_capped(wrapped):
     from dije_gym.baselines.controllers.servo import MAX_IMAGE_SPEED
 
     J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=0)
+    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
     action = servo.act(_obs(J, [1.0] * 3, (10.0, 10.0), (210.0, 10.0)))  # 200 px to go
     speed = np.linalg.norm(J @ (action * servo.max_dq))
     assert speed == pytest.approx(MAX_IMAGE_SPEED * 320, rel=1e-3)  # px a frame at 320 wide
@@ -279,7 +282,7 @@ def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wra
     """J says the point moves 4 px a frame for the measured joint motion, the tracked point
     stands still (the tracker slipped onto the background): the servo stops commanding."""
     J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=0)
+    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
     obs = _obs(J, [1.0] * 3, (100.0, 100.0), (200.0, 100.0))
     obs["joint_delta"] = np.array([0.01, 0.0, 0.0], np.float32)
     assert np.any(servo.act(obs) != 0) and not servo.lost
@@ -294,10 +297,46 @@ def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wra
 def test_the_joints_are_held_to_the_image_speed_the_measured_gain_allows(wrapped):
     """A J estimated 100 times too small (the background's) would command the largest
     increments; the image gain seen while exploring bounds the joint speed."""
-    servo = DIJEServo(wrapped, explore_min=0)
+    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
     servo.image_gain, servo._gain_seen = 400.0, True
     J = np.array([[4.0, 0.0, 0.0], [0.0, 4.0, 0.0]])
     action = servo.act(_obs(J, [1e-3] * 3, (100.0, 100.0), (300.0, 100.0)))
     assert not servo.exploring
     joint_speed = np.linalg.norm(action * servo.max_dq)
     assert joint_speed == pytest.approx(servo.max_image_speed / 400.0, rel=1e-3)
+
+
+def test_the_dither_excites_every_direction_and_keeps_the_point_on_its_target(make_reach):
+    """After the exploration every joint follows a cosine of its own period: far from the
+    target the dither's directions span the joint space (persistent excitation); on the
+    target it keeps to the null space of the point's J (J times it is zero), which it still
+    spans; its size follows the measured image gain."""
+    env = dije_gym.DIJEWrapper(make_reach())
+    n = env.action_space.shape[0]
+    J = np.zeros((2, n))
+    J[0, 0], J[1, 1], J[0, 2] = 300.0, 200.0, 100.0
+    J_far = J * 1e-4  # so small a J that the command to a far target is negligible beside the dither
+
+    def run(excitation, J, target):
+        servo = DIJEServo(env, explore_min=0, damping=0.0, excitation=excitation, seed=3)
+        servo.image_gain, servo._gain_seen = 400.0, True
+        obs = _obs(J, [1e-3] * n, (100.0, 100.0), target)
+        for key in ("joint_pos", "joint_delta", "joint_target"):
+            obs[key] = np.zeros(n, np.float32)
+        return np.array([servo.act(obs) * servo.max_dq for _ in range(120)])
+
+    on_target = (100.0, 100.0)
+    np.testing.assert_array_equal(run(0.0, J, on_target), 0.0)
+    dither = run(0.004, J, on_target)
+    np.testing.assert_array_equal(dither, run(0.004, J, on_target))  # same seed, same dither
+    np.testing.assert_allclose(dither @ J.T, 0.0, atol=1e-6)
+    full = 0.004 * 320 / 400.0  # rad a frame
+    rms = np.sqrt(np.mean(np.sum(dither**2, axis=1)))
+    assert 0.3 * full < rms < full
+    singular = np.linalg.svd(dither, compute_uv=False)
+    assert singular[n - 3] > 0.2 * singular[0]  # both null-space directions are excited
+    far = run(0.004, J_far, (300.0, 100.0)) - run(0.0, J_far, (300.0, 100.0))
+    assert np.sqrt(np.mean(np.sum(far**2, axis=1))) == pytest.approx(full, rel=0.3)
+    singular = np.linalg.svd(far, compute_uv=False)
+    assert singular[n - 1] > 0.2 * singular[0]  # every direction
+    env.close()

@@ -26,6 +26,15 @@ motion) so that the point moves about ``explore_image_speed`` and strays about
 ``explore_reach`` of the image width.
 When the user redefines p_self (``obs["self_point"]`` changes), the dense estimate already
 holds J there; a sparse one must start again.
+
+After the exploration a learning controller keeps its joint motion *persistently exciting*,
+the condition under which an adaptive estimate converges: a small dither (``excitation``),
+each joint a cosine of its own random period, is added to the command. Reaching alone moves
+the arm along the one direction that brings the point to the target and then holds, so the
+dense estimate learnt the other directions of J only while exploring, and a person walking
+behind the arm during a steady reach fits J = u dq^T / |dq|^2 and is confirmed like the arm
+(docs/estimator.md#what-limits-it). Near the target the dither keeps to the null space of
+the point's J, where it moves the rest of the arm and leaves the point where it is.
 """
 
 from __future__ import annotations
@@ -61,6 +70,9 @@ GAIN_DQ = 2e-4  # rad/frame
 LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
+# The dither's size (``excitation``), in image widths per frame: measured on the estimator's
+# servo family (docs/servo.md#persistent-excitation), where it halves the J error.
+EXCITATION = 0.006
 
 
 def damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
@@ -92,6 +104,16 @@ class ImageJacobianServo:
         max_speed: the largest servo action, as a fraction of max_dq per frame.
         max_image_speed: the largest image speed of the point the servo commands, as a
             fraction of the image width per frame.
+        excitation: size of a dither added to the command after the exploration (0: none),
+            as the image speed, in image widths per frame, that its joint speed gives at the
+            measured image gain (as the babbling is sized). It keeps the joint motion
+            persistently exciting (module doc): each active joint follows a cosine of its own
+            random period and phase, so that dq turns through the joint space.
+        excitation_period: (shortest, longest) period of a joint's dither cosine, s.
+        excitation_radius: distance of the point from its target, in image widths, within
+            which the dither's part that would move the point fades out (it keeps to the
+            null space of the point's J at the target, so that it does not shake the point
+            off it).
         seed: seed of the exploration's generator (None: one from the env's seed, so that the
             env seed alone reproduces an episode).
     """
@@ -116,6 +138,9 @@ class ImageJacobianServo:
         explore_reach: float = 0.1,
         max_speed: float = 1.0,
         max_image_speed: float = MAX_IMAGE_SPEED,
+        excitation: float = EXCITATION,
+        excitation_period: tuple[float, float] = (0.5, 2.0),
+        excitation_radius: float = 0.05,
         seed: int | None = None,
     ) -> None:
         self.gain = check_number("gain", gain, "fraction of the error per command")
@@ -148,6 +173,17 @@ class ImageJacobianServo:
             check_number("max_image_speed", max_image_speed, "fraction of the image width per frame")
             * self.image_width
         )
+        self.excitation = check_number(
+            "excitation", excitation, "fraction of the image width per frame", allow_low=True
+        )
+        self.excitation_radius = check_number(
+            "excitation_radius", excitation_radius, "fraction of the image width", allow_low=True
+        )
+        low, high = (check_number(f"excitation_period[{i}]", t, "s") for i, t in enumerate(excitation_period))
+        if low > high:
+            raise ValueError(f"excitation_period must be (shortest, longest), got {excitation_period!r}")
+        frame_s = 1.0 / float(env.unwrapped.metadata["render_fps"])
+        self._excitation_frames = (low / frame_s, high / frame_s)
         self.max_dq = float(env.unwrapped.max_dq)
         self.action_space = env.action_space
         self.n_joints = int(env.action_space.shape[0])
@@ -168,6 +204,14 @@ class ImageJacobianServo:
         self._last_point: np.ndarray | None = None
         self._predicted_speed = 0.0
         self._start_exploring()
+        # The dither's own stream, a child of the exploration's seed (drawing from the babbling's
+        # stream would change its targets).
+        rng = np.random.default_rng(self._babble.rng.bit_generator.seed_seq.spawn(1)[0])
+        low, high = self._excitation_frames
+        self._dither_omega = 2 * np.pi / np.exp(rng.uniform(np.log(low), np.log(high), self.n_joints))
+        self._dither_phase = rng.uniform(0.0, 2 * np.pi, self.n_joints)
+        self._dither_frame = 0
+        self._distance = np.inf  # px from the target at the last command
 
     def _start_exploring(self) -> None:
         self.exploring = self.learns
@@ -208,6 +252,22 @@ class ImageJacobianServo:
         speed = self.explore_image_speed * self.image_width / (gain * self.max_dq)
         self._babble.speed = float(min(self.explore_speed, speed))
         self._babble.spread = float(min(self.explore_spread, self.explore_reach * self.image_width / gain))
+
+    def _dither(self, J: np.ndarray) -> np.ndarray:
+        """This frame's dither, rad/frame: unit-RMS cosines scaled to ``excitation`` of the
+        image width a frame at the measured image gain; within ``excitation_radius`` of the
+        target its part in the row space of the point's J (J^# J d) fades out."""
+        if self.excitation == 0:
+            return np.zeros(self.n_joints)
+        direction = np.cos(self._dither_omega * self._dither_frame + self._dither_phase) * np.sqrt(
+            2 / self.n_joints
+        )
+        self._dither_frame += 1
+        row = damped_pinv(J, self.damping) @ J
+        radius = self.excitation_radius * self.image_width
+        share = min(1.0, self._distance / radius) if radius > 0 else 1.0
+        direction = direction - (1.0 - share) * (row @ direction)
+        return direction * self.excitation * self.image_width / max(self.image_gain, 1e-6)
 
     def _measure(self, obs: dict, J: np.ndarray) -> None:
         """Update the lag and speed-ratio estimates from the frame just seen."""
@@ -256,6 +316,7 @@ class ImageJacobianServo:
                 return self._babble.act(obs)
         if self._frame % self.period == 0:
             error = np.asarray(obs["target"], np.float64) - self.point(obs)
+            self._distance = float(np.linalg.norm(error))
             gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9))
             self._rate = gain * damped_pinv(J, self.damping) @ error / self.period
             image_speed = float(np.linalg.norm(J @ self._rate)) * self.speed_ratio
@@ -269,8 +330,9 @@ class ImageJacobianServo:
             if self.lost:
                 self._rate = np.zeros(self.n_joints)
         self._frame += 1
+        rate = self._rate if self.lost or not self.learns else self._rate + self._dither(J)
         limit = self.max_speed
-        return np.clip(self._rate / self.max_dq, -limit, limit).astype(self.action_space.dtype)
+        return np.clip(rate / self.max_dq, -limit, limit).astype(self.action_space.dtype)
 
 
 class DIJEServo(ImageJacobianServo):
