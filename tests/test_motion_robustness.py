@@ -150,3 +150,25 @@ def test_a_short_episode_of_each_motion_family(motion):
     assert row["j_error"][0] < max_error
     assert row["iou"][0] > min_iou
     assert row["leak"][0] < 0.2
+
+
+def test_the_servos_dither_lets_the_estimate_learn_every_direction_of_J():
+    """Reaching alone moves the arm along the direction that brings the point to the target;
+    J's other directions keep what the exploration taught while the posture changes. With
+    exact flow (the estimator's own error only), the dither cuts the J error a lot."""
+    errors = {}
+    for excitation in (0.0, None):
+        kwargs = {} if excitation is None else {"excitation": excitation}
+        result = estimator_episode(
+            5,
+            "walk",
+            "servo",
+            seconds=12.0,
+            still_seconds=0.0,
+            flows=("gt",),
+            configs=("dije",),
+            motion_kwargs=kwargs,
+        )
+        (row,) = summarize([result], measure_from=6.0)
+        errors[excitation] = row["j_error"][0]
+    assert errors[None] < 0.2 and errors[None] < 0.6 * errors[0.0], errors
