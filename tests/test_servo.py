@@ -317,12 +317,15 @@ def test_the_dither_excites_every_direction_and_keeps_the_point_on_its_target(ma
     J[0, 0], J[1, 1], J[0, 2] = 300.0, 200.0, 100.0
     J_far = J * 1e-4  # so small a J that the command to a far target is negligible beside the dither
 
-    def run(excitation, J, target):
+    def run(excitation, J, target, redefine=False):
         servo = DIJEServo(env, explore_min=0, damping=0.0, excitation=excitation, seed=3)
         servo.image_gain, servo._gain_seen = 400.0, True
         obs = _obs(J, [1e-3] * n, (100.0, 100.0), target)
         for key in ("joint_pos", "joint_delta", "joint_target"):
             obs[key] = np.zeros(n, np.float32)
+        if redefine:
+            servo.act(obs)
+            obs["self_point"] = np.array([7.0, 7.0], np.float32)
         return np.array([servo.act(obs) * servo.max_dq for _ in range(120)])
 
     on_target = (100.0, 100.0)
@@ -335,6 +338,13 @@ def test_the_dither_excites_every_direction_and_keeps_the_point_on_its_target(ma
     assert 0.3 * full < rms < full
     singular = np.linalg.svd(dither, compute_uv=False)
     assert singular[n - 3] > 0.2 * singular[0]  # both null-space directions are excited
+    # a redefined point that moves further per radian than the explored one (sigma_max(4 J) ~
+    # 1300 px/rad, above the 400 measured): a dither as much smaller
+    strong = run(0.004, 4 * J, on_target, redefine=True)
+    ratio = np.sqrt(np.mean(np.sum(strong**2, axis=1))) / rms
+    assert ratio == pytest.approx(400.0 / np.linalg.norm(4 * J, 2), rel=0.05)
+    np.testing.assert_array_equal(run(0.004, 4 * J, on_target), run(0.004, 4 * J, on_target))
+    assert np.sqrt(np.mean(np.sum(run(0.004, 4 * J, on_target) ** 2, axis=1))) == pytest.approx(rms, rel=0.05)
     far = run(0.004, J_far, (300.0, 100.0)) - run(0.0, J_far, (300.0, 100.0))
     assert np.sqrt(np.mean(np.sum(far**2, axis=1))) == pytest.approx(full, rel=0.3)
     singular = np.linalg.svd(far, compute_uv=False)

@@ -212,6 +212,7 @@ class ImageJacobianServo:
         self._dither_phase = rng.uniform(0.0, 2 * np.pi, self.n_joints)
         self._dither_frame = 0
         self._distance = np.inf  # px from the target at the last command
+        self._redefined = False  # whether the user has redefined the explored point
 
     def _start_exploring(self) -> None:
         self.exploring = self.learns
@@ -255,8 +256,10 @@ class ImageJacobianServo:
 
     def _dither(self, J: np.ndarray) -> np.ndarray:
         """This frame's dither, rad/frame: unit-RMS cosines scaled to ``excitation`` of the
-        image width a frame at the measured image gain; within ``excitation_radius`` of the
-        target its part in the row space of the point's J (J^# J d) fades out."""
+        image width a frame at the measured image gain (after a redefinition, at the larger of
+        it and sigma_max(J)); within
+        ``excitation_radius`` of the target its part in the row space of the point's J (J^# J
+        d) fades out."""
         if self.excitation == 0:
             return np.zeros(self.n_joints)
         direction = np.cos(self._dither_omega * self._dither_frame + self._dither_phase) * np.sqrt(
@@ -267,7 +270,10 @@ class ImageJacobianServo:
         radius = self.excitation_radius * self.image_width
         share = min(1.0, self._distance / radius) if radius > 0 else 1.0
         direction = direction - (1.0 - share) * (row @ direction)
-        return direction * self.excitation * self.image_width / max(self.image_gain, 1e-6)
+        # The image gain is the explored point's: a point the user redefined may move further
+        # per radian (a wrist after a vacuum head), and its own J is then the measure too.
+        gain = max(self.image_gain, float(np.linalg.norm(J, 2)) if self._redefined else 0.0, 1e-6)
+        return direction * self.excitation * self.image_width / gain
 
     def _measure(self, obs: dict, J: np.ndarray) -> None:
         """Update the lag and speed-ratio estimates from the frame just seen."""
@@ -299,7 +305,7 @@ class ImageJacobianServo:
         self._self_point = self_point.copy()
         self.observe(obs, redefined)
         if redefined:  # a new point, tracked afresh
-            self.response, self.lost = 1.0, False
+            self.response, self.lost, self._redefined = 1.0, False, True
         J, variance = self.jacobian(obs)
         self._measure(obs, J)
         if self.exploring:
