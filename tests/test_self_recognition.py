@@ -230,17 +230,23 @@ def test_dis_on_averaged_frames_searches_on_the_camera_frames_grid(make_reach):
     assert errors[2] < 0.25 and errors[2] < 0.7 * errors[1], errors
 
 
-def test_the_still_test_clears_flow_spread_onto_static_background(make_reach):
-    """A fast arm (full speed on two joints, ~7 px a frame): DIS spreads its motion onto the
-    static background around it; the still test clears most of that and leaves the arm's own
-    flow as it was."""
-    env = make_reach(distractor="none")
-    obs, _ = env.reset(seed=0)
+def _fast_arm_frames(env, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The last two frames of 8 at full speed on two joints (~7 px a frame)."""
+    obs, _ = env.reset(seed=seed)
     action = np.zeros(env.action_space.shape, np.float32)
     action[0], action[3] = 1.0, -1.0
     for _ in range(8):
         previous = obs["image"]
         obs, *_ = env.step(action)
+    return previous, obs["image"]
+
+
+def test_the_still_test_clears_flow_spread_onto_static_background(make_reach):
+    """A fast arm (full speed on two joints, ~7 px a frame): DIS spreads its motion onto the
+    static background around it; the still test clears most of that and leaves the arm's own
+    flow as it was."""
+    env = make_reach(distractor="none")
+    previous, current = _fast_arm_frames(env, seed=0)
     gt = env.unwrapped.ground_truth()
     speed = np.linalg.norm(gt.flow, axis=-1)
     static = (gt.labels != LABEL_ROBOT) & gt.flow_valid & (speed < 0.1)
@@ -248,7 +254,7 @@ def test_the_still_test_clears_flow_spread_onto_static_background(make_reach):
     assert static.sum() > 10_000 and robot.sum() > 5_000
     spread, error = {}, {}
     for still in (False, True):
-        flow = make_flow("dis_medium", still_test=still)(previous, obs["image"])
+        flow = make_flow("dis_medium", still_test=still)(previous, current)
         spread[still] = int((np.linalg.norm(flow[static], axis=-1) > 0.5).sum())
         error[still] = np.median(np.linalg.norm(flow[robot] - gt.flow[robot], axis=1) / speed[robot])
     assert spread[False] > 1000 and spread[True] < 0.5 * spread[False], spread
@@ -260,19 +266,14 @@ def test_the_still_test_zeroes_every_pixel_whose_neighbourhood_did_not_change(ma
     spread flow; a pixel whose 3 x 3 neighbourhood is exactly unchanged did not move and gets
     none. The arm itself (changed pixels) keeps its flow."""
     env = make_reach(distractor="none")
-    obs, _ = env.reset(seed=1)
-    action = np.zeros(env.action_space.shape, np.float32)
-    action[0], action[3] = 1.0, -1.0
-    for _ in range(8):
-        previous = obs["image"]
-        obs, *_ = env.step(action)
-    grey, prev_grey = to_grey(obs["image"]), to_grey(previous)
+    previous, current = _fast_arm_frames(env, seed=1)
+    grey, prev_grey = to_grey(current), to_grey(previous)
     change = np.abs(grey.astype(int) - prev_grey.astype(int))
     padded = np.pad(change, 1)
     neighbourhood = np.max([padded[i : i + 240, j : j + 320] for i in range(3) for j in range(3)], axis=0)
     unchanged = neighbourhood == 0
-    raw = make_flow("dis_medium", still_test=False)(previous, obs["image"])
-    flow = make_flow("dis_medium")(previous, obs["image"])
+    raw = make_flow("dis_medium", still_test=False)(previous, current)
+    flow = make_flow("dis_medium")(previous, current)
     assert (np.linalg.norm(raw[unchanged], axis=-1) > 0.5).sum() > 500  # DIS spreads the motion
     np.testing.assert_array_equal(flow[unchanged], 0.0)
     gt = env.unwrapped.ground_truth()
