@@ -355,6 +355,7 @@ def step(
     evidence_out,
     evidence_ratio,
     evidence_max,
+    evidence_decay,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
@@ -507,7 +508,7 @@ def step(
             # evidence: the motion J predicted, less 1 / ratio times the part it missed
             mx = fx - e0
             my = fy - e1
-            en = et + (mx * mx + my * my) - (e0 * e0 + e1 * e1) / evidence_ratio
+            en = et + (mx * mx + my * my) - (e0 * e0 + e1 * e1) / evidence_ratio - evidence_decay
             en = en if en < evidence_max else evidence_max
             evidence_out[i] = en if en > -evidence_max else -evidence_max
             for j in range(nj):

@@ -131,12 +131,13 @@ def reference_step(
     evidence: np.ndarray | None = None,
     evidence_ratio: float = 0.25,
     evidence_max: float = 30.0,
+    evidence_decay: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
     transported from the same source as J, from the nearest pixel (0 outside the image), and
     gains |J_{k|k-1} dq|^2 - |innovation|^2 /
-    evidence_ratio, clipped to +-evidence_max."""
+    evidence_ratio - evidence_decay (this frame's), clipped to +-evidence_max."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -160,7 +161,7 @@ def reference_step(
     J_new = J_pred + innovation[..., :, None] * gain[..., None, :]
     p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
     explained = np.sum((flow_safe - innovation) ** 2, axis=-1)
-    e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio
+    e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio - evidence_decay
     e_new = np.clip(e_new, -evidence_max, evidence_max)
     J_new = np.where(finite[..., None, None], J_new, J)
     p_new = np.where(finite[..., None], p_new, p)
@@ -189,4 +190,5 @@ def reference_step_for(
         evidence,
         est.evidence_ratio,
         est.evidence_max,
+        est.decay_for(dq),
     )

@@ -222,6 +222,8 @@ def test_bad_step_inputs_raise_and_leave_the_state(flow, dq, match):
         ({"r": 0}, "r must be"),
         ({"p0": float("inf")}, "p0 must be"),
         ({"p_max": 10.0, "p0": 100.0}, "p_max"),
+        ({"evidence_decay": -0.1}, "evidence_decay must be"),
+        ({"evidence_decay": float("nan")}, "evidence_decay must be"),
         ({"height": 5000, "width": 5000}, "exceeds"),
     ],
 )

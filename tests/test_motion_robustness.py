@@ -14,17 +14,19 @@ H, W, NJ = 48, 64, 2
 J_PATCH = np.array([[150.0, 90.0], [0.0, -60.0]], np.float32)
 
 
-def _patch_scene(frames: int, evaluation: str):
+def _patch_scene(frames: int, evaluation: str, ghost_evidence: float = 0.0, **estimator_kwargs):
     """A 12x12 patch that slides back and forth with joint 0 alone (a smooth, sinusoidal
     trajectory; whole pixels a frame so that image and flow agree exactly), and its exact flow
     each frame. A still 'ghost' patch starts with an arm-like J, as the arm leaves behind when
-    it sweeps over background with few directions excited. Returns the last label and masks."""
-    est = DenseJacobianEstimator(H, W, NJ)
+    it sweeps over background with few directions excited, and ``ghost_evidence`` (a record the
+    flow confirmed while the arm was there). Returns the last label and masks."""
+    est = DenseJacobianEstimator(H, W, NJ, **estimator_kwargs)
     rec = SelfRecognizer(kmeans_every=5, seed=0, evaluation=evaluation)
     gate = MotionGate()
     ghost = np.zeros((H, W), bool)
     ghost[30:42, 45:60] = True
     est.J[ghost] = [[0.0, 90.0], [0.0, -60.0]]  # J along the joint that never moves
+    est.evidence[ghost] = ghost_evidence
     left = 10
     label = None
     for k in range(1, frames + 1):
@@ -47,6 +49,33 @@ def test_smooth_single_direction_motion_labels_the_patch_and_not_a_still_ghost()
     assert est.evidence[patch].mean() > 0 and est.evidence[ghost].max() <= 0
 
 
+def test_a_confirmed_ghost_the_motion_does_not_excite_loses_the_label_by_the_decay():
+    """The ghost a reach leaves where the arm held: its record was confirmed while the arm was
+    there, and the motion since never moves the joint its J is about, so nothing contradicts it.
+    Only the decay a moving frame takes its label; the moving patch keeps its own."""
+    kept, _, ghost, _ = _patch_scene(300, "evidence", ghost_evidence=30.0, evidence_decay=0.0)
+    assert (kept & ghost).sum() / ghost.sum() > 0.5
+    label, patch, ghost, est = _patch_scene(300, "evidence", ghost_evidence=30.0)
+    assert est.evidence_decay > 0
+    assert not (label & ghost).any() and est.evidence[ghost].max() <= 0
+    assert (label & patch).sum() / patch.sum() > 0.8
+
+
+def test_the_decay_stops_while_the_joints_are_still():
+    est = DenseJacobianEstimator(1, 2, 2, transport="none", evidence_decay=0.5)
+    est.J[0, 0] = [[100.0, 0.0], [0.0, 0.0]]
+    est.evidence[...] = 10.0
+    for dq in ([0.0, 0.0], [1e-5, 0.0]):  # still, then an arm settling after a stop
+        for _ in range(100):
+            est.step(np.zeros((1, 2, 2), np.float32), np.array(dq, np.float32))
+    np.testing.assert_allclose(est.evidence[0], 10.0, atol=0.01)  # 100 x 0.5 x (1e-5 / 1e-3)^2
+    before = est.evidence.copy()
+    dq = np.array([0.0, 0.01], np.float32)  # joint 1 moves; pixel 0's J is about joint 0
+    for _ in range(10):
+        est.step(np.zeros((1, 2, 2), np.float32), dq)
+    np.testing.assert_allclose(before - est.evidence, 10 * 0.5, atol=1e-4)
+
+
 def test_the_papers_consistency_rule_keeps_a_steady_ghost_as_self():
     """Why the evidence evaluation exists: a ghost's J is as steady as the arm's, which is all
     that Algorithm 1's Consistency rewards."""
@@ -65,7 +94,7 @@ def test_evidence_gains_explained_motion_and_loses_unexplained():
     est.step(flow, dq)
     explained = (J_prior[0, :, :, 0] * 0.02) ** 2  # |J dq|^2 before the update
     innovation = flow[0] - J_prior[0, :, :, 0] * 0.02
-    expected = explained.sum(-1) - (innovation**2).sum(-1) / 0.25
+    expected = explained.sum(-1) - (innovation**2).sum(-1) / 0.25 - est.evidence_decay
     np.testing.assert_allclose(est.evidence[0], expected, rtol=1e-5)
     assert est.evidence[0, 0] > 0 > est.evidence[0, 2] and est.evidence[0, 1] < 0
     for _ in range(100):
