@@ -37,6 +37,13 @@ from dije_gym.baselines.metrics import iou, j_error, moving_mask
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
+    # the defaults with the evidence record that does not decay (before evidence_decay)
+    "dije_no_decay": {
+        "transport": "hybrid",
+        "estimator": {"evidence_decay": 0.0},
+        "recognizer": {},
+        "gate": True,
+    },
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)): a quarter of the pixels
     "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
     # the defaults without the flow's still test
