@@ -14,10 +14,10 @@ predicted the flow confirmed: each frame it gains |J_{k|k-1} dq|^2 - |u - J_{k|k
 ``evidence_ratio`` (clipped to +-``evidence_max``) and travels with J. The arm's pixels, whose J
 predicts their motion, gather it; a person's (motion J does not predict) and background that
 inherited a J (a ghost, which predicts motion that does not happen) lose it; a still pixel keeps
-what it had, so the label outlasts a pause. While the joints move, every pixel's record also
-loses ``evidence_decay`` a frame: the arm's moving pixels win it back, a ghost whose J the current
-motion does not excite (the arm's J left on the floor where it held after a reach) does not.
-``SelfRecognizer(evaluation="evidence")`` judges clusters by it.
+what it had, so the label outlasts a pause. With ``evidence_decay`` every pixel's record also
+loses that much a frame while the joints move: the arm's moving pixels win it back, a ghost whose
+J the current motion does not excite (the arm's J left on the floor where it held after a reach)
+does not. ``SelfRecognizer(evaluation="evidence")`` judges clusters by it.
 
 Units (docs/conventions.md): J px/rad; dq rad/frame; flow px/frame; so p, q, p0 and p_max are
 (px/rad)^2 and r is px^2. The paper's p0 = 1 presumes units it does not state: with |J| of
@@ -46,15 +46,8 @@ _MODES = {
 MAX_PIXELS = 4096 * 4096
 # No joint turns 10 rad in a frame (300 rad/s at 30 fps): such a dq is a unit or sensor error.
 MAX_DQ = 10.0
-# The record's decay a moving frame, px^2 of a 320 px wide image (docs/estimator.md#ghosts-at-a-hold):
-# a ghost left where the arm held after a reach loses a full record (evidence_max) in about 150
-# moving frames; the arm's moving pixels gain more than this back. Motion energies scale with the
-# image's width squared, and so does the default decay, so that the balance between the two does
-# not depend on the resolution.
-EVIDENCE_DECAY = 0.2
-DECAY_WIDTH = 320
-# Joint motion, rad/frame, from which a frame decays the record in full: a settling arm
-# (|dq| ~ 1e-5) decays nothing, so the label outlasts a pause however long.
+# Joint motion, rad/frame, from which a frame takes the record's full decay (``evidence_decay``):
+# a settling arm (|dq| ~ 1e-5) decays nothing, so the label outlasts a pause however long.
 DECAY_DQ = 1e-3
 
 
@@ -98,9 +91,10 @@ class DenseJacobianEstimator:
             frame counts against a pixel's evidence.
         evidence_max: bound of |evidence|, px^2: how long a record outweighs new frames.
         evidence_decay: evidence every pixel loses a frame while the joints move (``decay_for``),
-            px^2: a record must be renewed by motion J predicts, not only never contradicted.
-            None (default): ``EVIDENCE_DECAY`` (0.2) x (width / 320)^2, the same share of the
-            arm's gains at any resolution; 0 gives the record without decay (version 0.2's).
+            px^2: a record must then be renewed by motion J predicts, not only never
+            contradicted. It removes the ghosts a servo's hold leaves, and costs the arm's
+            label over long holds, so it is off by default (docs/estimator.md#ghosts-at-a-hold;
+            0.2 at 320 px wide was measured there; scale it with the width squared).
         min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
             treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
 
@@ -127,7 +121,7 @@ class DenseJacobianEstimator:
         evidence_ratio: float = 0.25,
         evidence_max: float = 30.0,
         min_dq: float = 0.0,
-        evidence_decay: float | None = None,
+        evidence_decay: float = 0.0,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -149,8 +143,6 @@ class DenseJacobianEstimator:
         self.fixed_point_iterations = int(fixed_point_iterations)
         self.evidence_ratio = check_number("evidence_ratio", evidence_ratio, "share of the motion energy")
         self.evidence_max = check_number("evidence_max", evidence_max, "px^2")
-        if evidence_decay is None:
-            evidence_decay = EVIDENCE_DECAY * (self.width / DECAY_WIDTH) ** 2
         self.evidence_decay = check_number("evidence_decay", evidence_decay, "px^2 per frame", allow_low=True)
         self.min_dq = check_number("min_dq", min_dq, "rad/frame", allow_low=True)
         # A point cannot move further than the image diagonal in a frame and stay in view.

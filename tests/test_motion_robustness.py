@@ -55,16 +55,10 @@ def test_a_confirmed_ghost_the_motion_does_not_excite_loses_the_label_by_the_dec
     Only the decay a moving frame takes its label; the moving patch keeps its own."""
     kept, _, ghost, _ = _patch_scene(300, "evidence", ghost_evidence=30.0, evidence_decay=0.0)
     assert (kept & ghost).sum() / ghost.sum() > 0.5
-    # the default's decay at a 320 px wide camera (this scene's patch moves as far a frame)
+    # the decay measured at a 320 px wide camera (this scene's patch moves as far a frame)
     label, patch, ghost, est = _patch_scene(300, "evidence", ghost_evidence=30.0, evidence_decay=0.2)
     assert not (label & ghost).any() and est.evidence[ghost].max() <= 0
     assert (label & patch).sum() / patch.sum() > 0.8
-
-
-def test_the_default_decay_scales_with_the_image_width_squared_as_motion_energy_does():
-    assert DenseJacobianEstimator(240, 320, 4).evidence_decay == pytest.approx(0.2)
-    assert DenseJacobianEstimator(120, 160, 4).evidence_decay == pytest.approx(0.05)
-    assert DenseJacobianEstimator(120, 160, 4, evidence_decay=0.0).evidence_decay == 0.0
 
 
 def test_the_decay_stops_while_the_joints_are_still():

@@ -37,10 +37,10 @@ from dije_gym.baselines.metrics import iou, j_error, moving_mask
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
-    # the defaults with the evidence record that does not decay (before evidence_decay)
-    "dije_no_decay": {
+    # the defaults with the evidence record decaying while the joints move (docs/estimator.md)
+    "dije_decay": {
         "transport": "hybrid",
-        "estimator": {"evidence_decay": 0.0},
+        "estimator": {"evidence_decay": 0.2},
         "recognizer": {},
         "gate": True,
     },
