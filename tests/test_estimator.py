@@ -49,7 +49,10 @@ def assert_matches_reference(est, J0, p0, flow, dq, ties=False):
 def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p, seed):
     rng = np.random.default_rng(seed)
     height, width, nj = 48, 64, 3
-    est = DenseJacobianEstimator(height, width, nj, transport=transport, transport_p=transport_p)
+    decay = 0.3 if seed % 2 else 0.0  # the decaying record, on half the draws
+    est = DenseJacobianEstimator(
+        height, width, nj, transport=transport, transport_p=transport_p, evidence_decay=decay
+    )
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
     # Flow of a few px that varies by < 1 px/px: where the fixed-point iteration contracts (in
