@@ -257,9 +257,8 @@ class ImageJacobianServo:
     def _dither(self, J: np.ndarray) -> np.ndarray:
         """This frame's dither, rad/frame: unit-RMS cosines scaled to ``excitation`` of the
         image width a frame at the measured image gain (after a redefinition, at the larger of
-        it and sigma_max(J)); within
-        ``excitation_radius`` of the target its part in the row space of the point's J (J^# J
-        d) fades out."""
+        it and sigma_max(J)); within ``excitation_radius`` of the target its part in the row
+        space of the point's J (J^# J d) fades out."""
         if self.excitation == 0:
             return np.zeros(self.n_joints)
         direction = np.cos(self._dither_omega * self._dither_frame + self._dither_phase) * np.sqrt(
