@@ -99,7 +99,9 @@ class OpenCVFlow:
             backward = cv2.calcOpticalFlowFarneback(grey, prev_grey, None, 0.5, 3, 15, 3, 5, 1.2, 0)
         flow = np.negative(backward, out=backward).astype(np.float32, copy=False)
         if self.still_test:
-            flow[self._still(prev_grey, grey, flow)] = 0.0
+            # Through a complex view, one (H, W) boolean assignment zeroes both components of a
+            # pixel: several times cheaper than flow[mask] = 0 broadcast over (H, W, 2).
+            flow.view(np.complex64)[..., 0][self._still(prev_grey, grey, flow)] = 0.0
         return flow
 
     def _still(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:

@@ -1,8 +1,10 @@
 """``dije-gym bench env``: env steps/s with the head-camera image, beside Gymnasium's
 Reacher-v5 rendering rgb_array at the same size in the same process, ground-truth time, and
 the env wrapped in ``DIJEWrapper`` (the whole DIJE pipeline per step) at each of ``WRAPPED``'s
-flows and working resolutions, with DIJE's own cost a step: the wrapped step's time less the
-task's step inside it (flow, estimator, labels, gate, tracker and the observation).
+flows and working resolutions, and as the RL envs step it (``wrap_rl_env``: the lean flow on
+2 x 2 cells, no dense keys, the ``dije`` vector observation), with DIJE's own cost a step: the
+wrapped step's time less the task's step inside it (flow, estimator, labels, gate, tracker and
+the observation).
 
 Pinned to one CPU core by default (the renderer's threads included) so that the figure does
 not depend on how many cores the machine has.
@@ -20,6 +22,7 @@ from tqdm import tqdm
 # Wrapped rows: flow backend and working-resolution cell size (DIJEWrapper's flow and scale).
 WRAPPED = (("dis", 1), ("dis", 2), ("dis_lean", 2), ("gt", 1))
 ROUNDS = 5  # turns the interleaved envs take
+RL_ROW_SET = "dije"  # the RL envs' row: make_rl_env's DIJE vector set
 
 
 class _Timed(gym.Wrapper):
@@ -115,6 +118,7 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
     if one_core and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     import dije_gym.envs  # noqa: F401  (registers; picks the GL backend, Reacher-v5 renders with it too)
+    from dije_gym.baselines.rl.observations import wrap_rl_env
 
     reacher = gym.make("Reacher-v5", render_mode="rgb_array", width=width, height=height)
     rows = [
@@ -137,7 +141,12 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
     }
     for flow, scale in WRAPPED:
         task = _Timed(gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height))
-        envs[f"flow={flow}, scale={scale}"] = dije_gym.DIJEWrapper(task, flow=flow, scale=scale)
+        envs[f"DIJEWrapper(DIJE/Reach-v0, walk), flow={flow}, scale={scale}"] = dije_gym.DIJEWrapper(
+            task, flow=flow, scale=scale
+        )
+    # What an RL agent steps: make_rl_env's pipeline and its vector observation.
+    task = _Timed(gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height))
+    envs[f"wrap_rl_env(DIJE/Reach-v0, walk, obs_set={RL_ROW_SET!r})"] = wrap_rl_env(task, RL_ROW_SET)
     seconds = _interleaved_step_seconds(envs, steps)
     bare = len(seconds["bare"]) / sum(seconds["bare"])
     rows.append(_task_row(envs.pop("bare"), bare, width, height))
@@ -148,7 +157,7 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
         sps = len(total) / total.sum()
         rows.append(
             {
-                "env": f"DIJEWrapper(DIJE/Reach-v0, walk), {name}",
+                "env": name,
                 "steps_per_s": sps,
                 "to_bare": sps / bare,
                 "dije_ms": float(np.median(own)),
