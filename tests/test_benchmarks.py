@@ -56,6 +56,9 @@ def test_scaling_bench_counts_envs_and_efficiency():
     from dije_gym.baselines.bench.scaling import env_counts, format_rows, vector_steps_per_second
 
     assert env_counts(1) == [1] and env_counts(2) == [1, 2] and env_counts(6) == [1, 2, 4, 6]
-    assert vector_steps_per_second(2, "async", False, steps=3, width=32, height=24) > 0
+    assert vector_steps_per_second(2, "async", "bare", steps=3, width=32, height=24) > 0
+    assert vector_steps_per_second(1, "sync", "rl", steps=3, width=64, height=48) > 0
+    with pytest.raises(ValueError, match="unknown env kind 'wrapped'; valid: bare, wrapper, rl"):
+        vector_steps_per_second(1, "sync", "wrapped", steps=3, width=32, height=24)
     row = {"env": "e", "mode": "sync", "envs": 2, "steps_per_s": 90.0, "per_env": 45.0, "efficiency": 0.9}
     assert "| e | sync | 2 | 90 | 45 | 0.90 |" in format_rows([row])
