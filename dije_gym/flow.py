@@ -11,10 +11,13 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
   Python tutorials: pyramid 0.5, 3 levels, window 15, 3 iterations, poly_n 5, sigma 1.2).
 - ``dis_ultrafast``, ``dis_fast``, ``dis_medium`` (alias ``dis``): OpenCV's DIS presets.
 - ``dis_lean``: DIS medium's pyramid (finest level half the image's resolution) with 8 px
-  patches every 4 px and no variational refinement, the larger part of medium's time. On the
-  estimator benchmark's motions it costs 0.01-0.03 in median J error and about 0.01 in IoU
-  (docs/bench_estimator_resolution.md), where ``dis_fast`` and ``dis_ultrafast``, which stop
-  a pyramid level higher, double the J error.
+  patches every 5 px, 12 gradient-descent iterations a patch and no variational refinement,
+  the larger part of medium's time. On the estimator benchmark's motions it costs 0.01-0.03 in
+  median J error and about 0.01 in IoU (docs/bench_estimator_resolution.md), where
+  ``dis_fast`` and ``dis_ultrafast``, which stop a pyramid level higher, double the J error.
+  Patches every 5 px instead of medium's 4 and 12 iterations instead of 25 cost a quarter less
+  and changed J error and IoU by 0.01 or less on held-out seeds; every 6 px cost 0.02-0.03 of
+  IoU on full-speed babbling (docs/performance.md).
 - ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
   ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 
@@ -55,7 +58,14 @@ _DIS_PRESETS = {
     "dis": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
     "dis_lean": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
 }
-_DIS_SETTINGS = {"dis_lean": {"VariationalRefinementIterations": 0, "PatchSize": 8, "PatchStride": 4}}
+_DIS_SETTINGS = {
+    "dis_lean": {
+        "VariationalRefinementIterations": 0,
+        "PatchSize": 8,
+        "PatchStride": 5,
+        "GradientDescentIterations": 12,
+    }
+}
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
