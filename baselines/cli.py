@@ -408,6 +408,15 @@ def _bench_estimator(args: argparse.Namespace) -> int:
     flat = sorted(m for m, params in (args.motion_kwargs or {}).items() if not isinstance(params, dict))
     if flat:
         raise UserError(f"--motion-kwargs: the parameters of {flat} must be JSON objects {{name: value}}")
+    from dije_gym.flow import DIS_BACKENDS, check_dis_settings
+
+    if args.dis_settings:
+        try:
+            check_dis_settings(args.dis_settings)
+        except ValueError as err:
+            raise UserError(f"--dis-settings: {err}") from None
+        if not set(args.flows) & set(DIS_BACKENDS):
+            raise UserError(f"--dis-settings needs a DIS flow in --flows ({', '.join(DIS_BACKENDS)})")
 
     from dije_gym.baselines.bench.estimator import (
         bench_estimator,
@@ -442,6 +451,7 @@ def _bench_estimator(args: argparse.Namespace) -> int:
         gate or None,
         args.first_seed,
         args.motion_kwargs,
+        args.dis_settings,
     )
     plot_over_time(results, args.out / "estimator_over_time.png")
     figure = None
@@ -456,6 +466,8 @@ def _bench_estimator(args: argparse.Namespace) -> int:
     seeds = f"seeds {args.first_seed}-{args.first_seed + args.seeds - 1}"
     if args.motion_kwargs:
         seeds += f"; motion parameters {json.dumps(args.motion_kwargs)}"
+    if args.dis_settings:
+        seeds += f"; DIS settings {json.dumps(args.dis_settings)}"
     setup = (
         f"{seeds}; {args.seconds:g} s of motion then {args.still_seconds:g} s still; metrics from "
         f"{args.measure_from:g} s to the stop, mean (worst seed); {params}"
@@ -760,6 +772,12 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
         default="dije,fixed_point,paper",
         help=f"comma-separated configurations: {', '.join(names['configs'])} "
         "(default: dije,fixed_point,paper)",
+    )
+    est.add_argument(
+        "--dis-settings",
+        type=_json_object,
+        default=None,
+        help="JSON: DIS parameters of the DIS flows, e.g. '{\"PatchStride\": 6}' (dije_gym.flow)",
     )
     est.add_argument("--workers", type=_positive_int, default=2)
     est.add_argument("--out", type=_out_dir, default="outputs/bench_estimator")

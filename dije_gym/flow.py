@@ -42,6 +42,7 @@ a half-resolution frame doubles the estimator's J error).
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable
 
 import cv2
@@ -58,6 +59,7 @@ _DIS_PRESETS = {
     "dis": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
     "dis_lean": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
 }
+DIS_BACKENDS = tuple(_DIS_PRESETS)
 _DIS_SETTINGS = {
     "dis_lean": {
         "VariationalRefinementIterations": 0,
@@ -65,6 +67,19 @@ _DIS_SETTINGS = {
         "PatchStride": 5,
         "GradientDescentIterations": 12,
     }
+}
+# The DIS parameters ``dis_settings`` may set (OpenCV's setters, without "set"): type, least value.
+DIS_SETTING_TYPES: dict[str, tuple[type, float]] = {
+    "FinestScale": (int, 0),
+    "PatchSize": (int, 2),
+    "PatchStride": (int, 1),
+    "GradientDescentIterations": (int, 1),
+    "VariationalRefinementIterations": (int, 0),
+    "VariationalRefinementAlpha": (float, 0.0),
+    "VariationalRefinementDelta": (float, 0.0),
+    "VariationalRefinementGamma": (float, 0.0),
+    "UseMeanNormalization": (bool, 0),
+    "UseSpatialPropagation": (bool, 0),
 }
 
 
@@ -80,22 +95,59 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     raise ValueError(f"images must be (H, W, 3) RGB or (H, W) grey, got shape {image.shape}")
 
 
+def check_dis_settings(settings: dict | None) -> dict:
+    """``dis_settings`` checked: names of ``DIS_SETTING_TYPES`` with values of their type and
+    range (OpenCV would fail only at the first frame); ValueError naming the valid choices."""
+    settings = dict(settings or {})
+    for name, value in settings.items():
+        if name not in DIS_SETTING_TYPES:
+            raise ValueError(f"unknown DIS setting {name!r}; valid: {', '.join(DIS_SETTING_TYPES)}")
+        kind, low = DIS_SETTING_TYPES[name]
+        if kind is bool:
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"DIS setting {name} must be true or false, got {value!r}")
+            continue
+        number = numbers.Real if kind is float else numbers.Integral
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, number) or not low <= value < np.inf:
+            what = "a number" if kind is float else "an integer"
+            raise ValueError(f"DIS setting {name} must be {what} >= {low:g}, got {value!r}")
+    return settings
+
+
 class OpenCVFlow:
     """Farneback or DIS flow from OpenCV, in the current frame's pixels (see module doc);
     ``scale``: the frames are the camera's averaged over s x s cells; ``still_test``: zero
-    the flow where the zero flow explains the frames at least as well."""
+    the flow where the zero flow explains the frames at least as well; ``dis_settings``: DIS
+    parameters over the backend's own (``{"PatchStride": 6}``; ``DIS_SETTING_TYPES``;
+    ``FinestScale`` counts the camera's pyramid levels, as ``scale`` leaves it)."""
 
-    def __init__(self, name: str = "dis_medium", scale: int = 1, still_test: bool = True) -> None:
+    def __init__(
+        self,
+        name: str = "dis_medium",
+        scale: int = 1,
+        still_test: bool = True,
+        dis_settings: dict | None = None,
+    ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
+        settings = check_dis_settings(dis_settings)
+        if settings and name not in DIS_BACKENDS:
+            raise ValueError(
+                f"dis_settings apply to the DIS backends ({', '.join(DIS_BACKENDS)}), not {name!r}"
+            )
         self.name = name
         self.still_test = bool(still_test)
         self._box = max(STILL_BOX // int(scale), 1) | 1  # odd, in the frames' own pixels
         self._pixels: tuple[np.ndarray, np.ndarray] | None = None
-        self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in _DIS_PRESETS else None
+        self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in DIS_BACKENDS else None
         if self._dis is not None:
-            for setting, value in _DIS_SETTINGS.get(name, {}).items():
+            for setting, value in {**_DIS_SETTINGS.get(name, {}), **settings}.items():
                 getattr(self._dis, f"set{setting}")(value)
+            if self._dis.getPatchStride() > self._dis.getPatchSize():
+                raise ValueError(
+                    f"DIS PatchStride ({self._dis.getPatchStride()}) must not exceed PatchSize "
+                    f"({self._dis.getPatchSize()}) for {name!r}"
+                )
             levels = int(scale).bit_length() - 1  # pyramid levels the averaging already did
             self._dis.setFinestScale(max(self._dis.getFinestScale() - levels, 0))
 
@@ -155,12 +207,19 @@ class GroundTruthFlow:
 
 
 def make_flow(
-    name: str, ground_truth: Callable[[], object] | None = None, scale: int = 1, still_test: bool = True
+    name: str,
+    ground_truth: Callable[[], object] | None = None,
+    scale: int = 1,
+    still_test: bool = True,
+    dis_settings: dict | None = None,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
-    it gives the camera's pixels whatever ``scale``, and takes no still test)."""
+    it gives the camera's pixels whatever ``scale``, and takes no still test and no
+    ``dis_settings``)."""
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
+        if dis_settings:
+            raise ValueError("dis_settings apply to the DIS backends, not to 'gt'")
         return GroundTruthFlow(ground_truth)
-    return OpenCVFlow(name, scale, still_test)
+    return OpenCVFlow(name, scale, still_test, dis_settings)

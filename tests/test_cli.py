@@ -99,6 +99,8 @@ def test_help_loads_neither_the_simulator_nor_the_rl_extra():
         (["bench", "estimator", "--measure-from", "30"], "--measure-from 30 must be in [0, --seconds 20)"),
         (["bench", "estimator", "--motion-kwargs", '{"ou": {}}', "--motions", "sines"], "not in --motions"),
         (["bench", "estimator", "--motion-kwargs", '{"ou": 3}', "--motions", "ou"], "must be JSON objects"),
+        (["bench", "estimator", "--dis-settings", '{"Stride": 6}'], "--dis-settings: unknown DIS setting"),
+        (["bench", "estimator", "--dis-settings", '{"PatchStride": 6}', "--flows", "gt"], "needs a DIS flow"),
         (["bench", "servo", "--servo-kwargs", '{"w": 1}'], "['w'] are not arguments of the dije servo"),
         (["bench", "env", "--doc", "."], "argument --doc: . is a folder"),
         (["bench"], "required: BENCHMARK"),

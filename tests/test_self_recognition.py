@@ -289,11 +289,47 @@ def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):
     np.testing.assert_array_equal(np.isnan(flow[..., 0]), ~gt.flow_valid)
 
 
+def test_dis_settings_reach_opencv_and_change_the_flow(make_reach):
+    """The settings land on OpenCV's DIS object (FinestScale in the camera's levels, less what
+    ``scale`` averaged), and a coarser patch grid gives another flow than the backend's own."""
+    lean = make_flow("dis_lean", scale=2, dis_settings={"PatchStride": 8, "UseSpatialPropagation": False})
+    assert lean._dis.getPatchStride() == 8 and lean._dis.getPatchSize() == 8
+    assert lean._dis.getGradientDescentIterations() == 12 and not lean._dis.getUseSpatialPropagation()
+    assert make_flow("dis_medium", dis_settings={"FinestScale": 2}, scale=2)._dis.getFinestScale() == 1
+    env = make_reach(distractor="none")
+    frames = rollout(env, seed=0, steps=12)
+    own = make_flow("dis_medium")(frames[-2]["image"], frames[-1]["image"])
+    coarse = make_flow("dis_medium", dis_settings={"PatchStride": 12})(
+        frames[-2]["image"], frames[-1]["image"]
+    )
+    assert np.abs(own - coarse).max() > 0.1
+
+
+@pytest.mark.parametrize(
+    ("name", "settings", "message"),
+    [
+        ("dis_lean", {"PatchStrde": 6}, "unknown DIS setting 'PatchStrde'; valid: FinestScale, PatchSize"),
+        ("dis_lean", {"PatchStride": 0}, "PatchStride must be an integer >= 1, got 0"),
+        ("dis_lean", {"PatchStride": 4.5}, "PatchStride must be an integer >= 1"),
+        ("dis_lean", {"PatchSize": True}, "PatchSize must be an integer >= 2"),
+        ("dis", {"VariationalRefinementAlpha": float("nan")}, "Alpha must be a number >= 0"),
+        ("dis", {"UseSpatialPropagation": 1}, "UseSpatialPropagation must be true or false"),
+        ("dis_lean", {"PatchStride": 9}, r"PatchStride \(9\) must not exceed PatchSize \(8\)"),
+        ("farneback", {"PatchStride": 6}, "apply to the DIS backends .* not 'farneback'"),
+    ],
+)
+def test_bad_dis_settings_raise(name, settings, message):
+    with pytest.raises(ValueError, match=message):
+        make_flow(name, dis_settings=settings)
+
+
 def test_flow_backend_errors():
     with pytest.raises(ValueError, match="farneback"):
         make_flow("raft")
     with pytest.raises(ValueError, match="ground_truth"):
         make_flow("gt")
+    with pytest.raises(ValueError, match="not to 'gt'"):
+        make_flow("gt", lambda: None, dis_settings={"PatchStride": 6})
     with pytest.raises(ValueError, match="uint8"):
         make_flow("dis")(np.zeros((4, 4, 3)), np.zeros((4, 4, 3)))
     assert "dis_medium" in FLOW_BACKENDS

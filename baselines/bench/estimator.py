@@ -112,9 +112,11 @@ def estimator_episode(
     motion_kwargs: dict | None = None,
     gate_kwargs: dict | None = None,
     record: Path | None = None,
+    dis_settings: dict | None = None,
 ) -> dict:
     """One episode; returns time series per ``flow/config`` and the baseline's per flow.
-    ``estimator_kwargs`` and ``gate_kwargs`` override every configuration's."""
+    ``estimator_kwargs`` and ``gate_kwargs`` override every configuration's; ``dis_settings``
+    every DIS flow's parameters (``dije_gym.flow.OpenCVFlow``)."""
     import cv2
     import gymnasium as gym
 
@@ -122,7 +124,7 @@ def estimator_episode(
     from dije_gym import LABEL_DISTRACTOR
     from dije_gym.baselines.controllers.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
-    from dije_gym.flow import make_flow, to_grey
+    from dije_gym.flow import DIS_BACKENDS, make_flow, to_grey
     from dije_gym.resolution import downsample_flow, downsample_image, grid_kwargs, upsample
     from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
 
@@ -141,7 +143,11 @@ def estimator_episode(
     policy.reset()
     # One flow backend per flow, cell size and still test the configurations ask for.
     variants = sorted({_flow_variant(c) for c in configs} | {(1, True)})
-    backends = {(name, v): make_flow(name, u.ground_truth, *v) for name in flows for v in variants}
+    backends = {
+        (name, v): make_flow(name, u.ground_truth, *v, dis_settings if name in DIS_BACKENDS else None)
+        for name in flows
+        for v in variants
+    }
     nj = len(u.active_joints)
     keys = [(f, c) for f in flows for c in configs]
     estimators, recognizers, gates = {}, {}, {}
@@ -264,9 +270,11 @@ def bench_estimator(
     gate_kwargs: dict | None = None,
     first_seed: int = 0,
     motion_kwargs: dict[str, dict] | None = None,
+    dis_settings: dict | None = None,
 ) -> list[dict]:
     """Every motion x distractor x seed (seeds ``first_seed`` ..) as parallel jobs;
-    ``motion_kwargs`` maps a motion to its parameters (``motions`` module)."""
+    ``motion_kwargs`` maps a motion to its parameters (``motions`` module); ``dis_settings``
+    set the DIS flows' parameters."""
     jobs = [
         {
             "seed": s,
@@ -279,6 +287,7 @@ def bench_estimator(
             "estimator_kwargs": estimator_kwargs,
             "gate_kwargs": gate_kwargs,
             "motion_kwargs": (motion_kwargs or {}).get(m),
+            **({"dis_settings": dis_settings} if dis_settings else {}),
         }
         for m in motions
         for d in distractors
