@@ -336,12 +336,12 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _bench_env(args: argparse.Namespace) -> int:
     """``dije-gym bench env``."""
-    from dije_gym.baselines.bench.env import bench_env, format_rows
+    from dije_gym.baselines.bench.env import bench_env, format_rows, format_stages
     from dije_gym.baselines.bench.report import machine, write_report
 
     rows = bench_env(args.steps, args.width, args.height, one_core=not args.all_cores)
     setup = f"{'all cores' if args.all_cores else 'pinned to one core'}; Python {platform.python_version()}"
-    table = format_rows(rows)
+    table = "\n\n".join(filter(None, (format_rows(rows), format_stages(rows))))
     print(f"machine: {machine()}; {setup}")
     print(table)
     if args.doc:

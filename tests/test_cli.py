@@ -283,12 +283,22 @@ def test_bench_vacuum_resistance_doc(monkeypatch, tmp_path, capsys):
 def test_bench_env_doc(monkeypatch, tmp_path):
     import dije_gym.baselines.bench.env as env
 
-    rows = [{"env": "Reacher-v5", "steps_per_s": 100.0, "ratio": 1.0}]
+    stages = {"flow (DIS, still test)": (3.0, 3.2), "estimator step": (1.0, 1.1)}
+    rows = [
+        {"env": "Reacher-v5", "steps_per_s": 100.0, "ratio": 1.0},
+        {"env": "rl", "steps_per_s": 50.0, "ratio": 0.5, "to_bare": 0.5, "dije_ms": 4.0, "dije_mean_ms": 4.3}
+        | {"stages": stages},
+    ]
     monkeypatch.setattr(env, "bench_env", lambda *args, **kwargs: rows)
     assert main(["bench", "env", "--doc", "env.md"]) == 0
     text = Path("env.md").read_text()
     assert text.startswith("# Env steps per second\n\n") and "Setup: pinned to one core; Python" in text
     assert env.format_rows(rows) in text
+    assert (
+        "DIJE's own cost a step by stage, rl:" in text
+        and "| flow (DIS, still test) | 3.00 | 3.20 | 75% |" in text
+    )
+    assert env.format_stages(rows[:1]) == ""
 
 
 def test_train_and_eval_commands(tmp_path, capsys):

@@ -85,6 +85,62 @@ def _interleaved_step_seconds(envs: dict[str, gym.Env], steps: int) -> dict[str,
     return seconds
 
 
+def _accumulating(fn, total: list[float]):
+    """``fn``, adding the seconds of each call to ``total[0]``."""
+
+    def call(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            total[0] += time.perf_counter() - start
+
+    return call
+
+
+def _stage_breakdown(env: gym.Env, steps: int) -> dict[str, tuple[float, float]]:
+    """Median and mean ms a step of each stage of the ``DIJEWrapper`` in ``env`` (and of the
+    RL observation above it), and of the rest of DIJE's own cost (grey conversion, averaging,
+    the wrapper's glue), over ``steps`` random actions. Each stage's callables are wrapped on
+    the instances (an instance attribute shadows the method, so the wrapper's step calls the
+    timed one)."""
+    from dije_gym import DIJEWrapper
+    from dije_gym.baselines.rl.observations import RLObservation
+
+    wrapper = env
+    while not isinstance(wrapper, DIJEWrapper):
+        wrapper = wrapper.env
+    stages = {
+        "flow (DIS, still test)": [(wrapper, "_flow")],
+        "estimator step": [(wrapper.estimator, "step")],
+        "labels (Algorithms 1 and 2)": [(wrapper.recognizer, "update")],
+        "motion gate": [(wrapper.gate, "update")],
+        "tracker": [(wrapper.tracker, "predict"), (wrapper.tracker, "update")],
+        "observation": [(wrapper, "_augment")]
+        + ([(env, "observation")] if isinstance(env, RLObservation) else []),
+    }
+    totals = {stage: [0.0] for stage in stages}
+    for stage, calls in stages.items():
+        for owner, name in calls:
+            setattr(owner, name, _accumulating(getattr(owner, name), totals[stage]))
+    timed = _find_timed(env)
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    ms: dict[str, list[float]] = {stage: [] for stage in [*stages, "rest (grey, averaging, glue)"]}
+    for _ in tqdm(range(steps), desc="stages", unit="step", leave=False):
+        for total in totals.values():
+            total[0] = 0.0
+        tick = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        own = time.perf_counter() - tick - timed.seconds[-1]
+        for stage, total in totals.items():
+            ms[stage].append(1000 * total[0])
+        ms["rest (grey, averaging, glue)"].append(1000 * (own - sum(t[0] for t in totals.values())))
+        if terminated or truncated:
+            env.reset()
+    return {stage: (float(np.median(v)), float(np.mean(v))) for stage, v in ms.items()}
+
+
 def _find_timed(env: gym.Env) -> _Timed | None:
     while isinstance(env, gym.Wrapper):
         if isinstance(env, _Timed):
@@ -146,13 +202,15 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
         )
     # What an RL agent steps: make_rl_env's pipeline and its vector observation.
     task = _Timed(gym.make("DIJE/Reach-v0", distractor="walk", width=width, height=height))
-    envs[f"wrap_rl_env(DIJE/Reach-v0, walk, obs_set={RL_ROW_SET!r})"] = wrap_rl_env(task, RL_ROW_SET)
+    rl_name = f"wrap_rl_env(DIJE/Reach-v0, walk, obs_set={RL_ROW_SET!r})"
+    envs[rl_name] = wrap_rl_env(task, RL_ROW_SET)
     seconds = _interleaved_step_seconds(envs, steps)
     bare = len(seconds["bare"]) / sum(seconds["bare"])
     rows.append(_task_row(envs.pop("bare"), bare, width, height))
     for name, env in envs.items():
         total = np.asarray(seconds[name])
         own = 1000 * (total - np.asarray(_find_timed(env).seconds))
+        stages = _stage_breakdown(env, steps) if name == rl_name else None
         env.close()
         sps = len(total) / total.sum()
         rows.append(
@@ -164,6 +222,8 @@ def bench_env(steps: int = 1000, width: int = 320, height: int = 240, one_core: 
                 "dije_mean_ms": float(np.mean(own)),
             }
         )
+        if stages is not None:
+            rows[-1]["stages"] = stages
     base = rows[0]["steps_per_s"]
     for row in rows:
         row["ratio"] = row["steps_per_s"] / base
@@ -181,6 +241,24 @@ def _task_row(env: gym.Env, steps_per_s: float, width: int, height: int) -> dict
         "ground_truth_ms": every,
         "ground_truth_on_demand_ms": on_demand,
     }
+
+
+def format_stages(rows: list[dict]) -> str:
+    """The stage table of the row that has one (the RL env's), or ""."""
+    timed = [r for r in rows if "stages" in r]
+    if not timed:
+        return ""
+    stages = timed[0]["stages"]
+    total = sum(median for median, _ in stages.values())
+    lines = [
+        f"DIJE's own cost a step by stage, {timed[0]['env']}:",
+        "",
+        "| stage | ms a step, median | mean | share of the summed medians |",
+        "|---|---|---|---|",
+    ]
+    for stage, (median, mean) in stages.items():
+        lines.append(f"| {stage} | {median:.2f} | {mean:.2f} | {median / total:.0%} |")
+    return "\n".join(lines)
 
 
 def format_rows(rows: list[dict]) -> str:
