@@ -299,7 +299,7 @@ def test_dis_settings_reach_opencv_and_change_the_flow(make_reach):
     env = make_reach(distractor="none")
     frames = rollout(env, seed=0, steps=12)
     own = make_flow("dis_medium")(frames[-2]["image"], frames[-1]["image"])
-    coarse = make_flow("dis_medium", dis_settings={"PatchStride": 12})(
+    coarse = make_flow("dis_medium", dis_settings={"PatchStride": 8})(
         frames[-2]["image"], frames[-1]["image"]
     )
     assert np.abs(own - coarse).max() > 0.1
