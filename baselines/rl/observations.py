@@ -47,9 +47,9 @@ IMAGE_SHAPE = (240, 320)  # the tasks' default camera (height, width)
 # critics' noise; weight 10 halved the steps SAC needed on privileged Reach (docs/rl.md).
 TASK_KWARGS: dict[str, Any] = {"distance_reward_weight": 10.0}
 MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry huge noisy J
-# The DIJE pipeline of the RL envs: DIS without refinement on 2 x 2 cells, about a third of the
-# reference's (dis, scale 1) DIJE cost a step for the same servo success and 0.01-0.05 more J
-# error (docs/performance.md#the-working-resolution-and-the-lean-flow).
+# The DIJE pipeline of the RL envs: DIS without refinement on a sparser patch grid, on 2 x 2
+# cells: about a quarter of the reference's (dis, scale 1) DIJE cost a step, as many servo first
+# targets, 0.02-0.04 more J error (docs/performance.md#the-working-resolution-and-the-lean-flow).
 RL_FLOW = "dis_lean"
 RL_SCALE = 2
 
