@@ -12,12 +12,12 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
 - ``dis_ultrafast``, ``dis_fast``, ``dis_medium`` (alias ``dis``): OpenCV's DIS presets.
 - ``dis_lean``: DIS medium's pyramid (finest level half the image's resolution) with 8 px
   patches every 5 px, 12 gradient-descent iterations a patch and no variational refinement,
-  the larger part of medium's time. On the estimator benchmark's motions it costs 0.01-0.03 in
-  median J error and about 0.01 in IoU (docs/bench_estimator_resolution.md), where
+  the larger part of medium's time. On the estimator benchmark's motions it costs 0.00-0.03 in
+  median J error and 0.00-0.03 in IoU against medium (docs/bench_estimator_resolution.md), where
   ``dis_fast`` and ``dis_ultrafast``, which stop a pyramid level higher, double the J error.
-  Patches every 5 px instead of medium's 4 and 12 iterations instead of 25 cost a quarter less
-  and changed J error and IoU by 0.01 or less on held-out seeds; every 6 px cost 0.02-0.03 of
-  IoU on full-speed babbling (docs/performance.md).
+  Patches every 5 px instead of medium's 4 and 12 iterations instead of 25 changed J error and
+  IoU by 0.01 or less on held-out seeds (docs/bench_dis_lean*.md); every 6 px cost 0.02-0.03
+  of IoU on sines and full-speed babbling (docs/performance.md).
 - ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
   ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 

@@ -287,6 +287,7 @@ def bench_estimator(
             "estimator_kwargs": estimator_kwargs,
             "gate_kwargs": gate_kwargs,
             "motion_kwargs": (motion_kwargs or {}).get(m),
+            # only when given: the jobs of sweeps without it keep their resume keys
             **({"dis_settings": dis_settings} if dis_settings else {}),
         }
         for m in motions
