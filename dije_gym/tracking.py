@@ -37,6 +37,28 @@ Taking it at the match matters on thin tools: DIS lags a tool head's motion by a
 (its regularisation blends the head with the background around it), which keys taken at the
 flow's estimate would add up frame by frame.
 Between key updates the position does not drift.
+
+A person walking behind a thin tool's tip is what loses the point (docs/servo.md): the key
+around the tip is mostly background, so it stops matching when the person passes, and a new
+key taken then is mostly person, matches the person's motion the next frame and drags the
+point along. So a new key is taken only on a frame the point moved at least ``key_motion``
+(where it stood still, the appearance changed behind it, not by its turning), and masked to
+the pixels whose flow moved with the point (the tool around it; not the background, not the
+person). And DIS's flow at a thin tip that the still test zeroed (the frames around the point
+changed less than DIS's blended motion explains) measures nothing: where the prediction
+moves the point, an exact zero is no measurement.
+
+The dense J at the point is a poor predictor on thin tools: it is learnt from the flow there,
+which DIS blends with the background (a tool head's J came out at half its true size), and a
+person walking behind the head writes the person's motion into it. The point's own track is
+better evidence: positions the appearance anchor holds on the tool. So the tracker also learns
+the point's Jacobian from its own displacements (a Kalman filter on the 2 x Nj entries with
+forgetting over ``local_memory`` frames, its noise the running residual), and predicts with
+both, weighted by their variances, each variance scaled up by how far the prediction's errors
+on the point's track have exceeded it (the mean normalised innovation squared: the dense J's
+variance comes from the estimator, which cannot know that its flow was the background's). It
+learns only from frames it trusted (flow accepted, or a good key match), so a person's motion
+it rejected does not teach it.
 """
 
 from __future__ import annotations
@@ -75,14 +97,21 @@ def _peak(values: np.ndarray, i: int) -> float:
     return 0.0 if denom >= 0 else 0.5 * (left - right) / denom
 
 
+# Smallest share of the key a mask must keep (fewer pixels match anywhere).
+KEY_MASK_SHARE = 0.2
+# How far, relative to the point's displacement, a pixel's flow may differ from it and the pixel
+# still count as moving with the point (for the key's mask).
+MOTION_TOLERANCE = 0.5
+
+
 class SelfPointTracker:
     """Tracks one image point of the robot body with flow and the dense Jacobian.
 
     Args:
         width, height: image size, px.
         gate: innovation gate, in standard deviations of the predicted displacement.
-        rel_std: relative standard deviation of the predicted displacement J dq beyond what
-            the estimator's variance says (J's relative error).
+        rel_std: relative standard deviation of a predicted displacement J dq beyond what
+            its variance says (J's relative error), for the dense J and the point's own alike.
         obs_var: variance of the observed flow at the point, px^2.
         consistency_px: largest residual |flow(p + s) - s| of an accepted measurement, px.
         iterations: fixed-point iterations for s_obs.
@@ -94,6 +123,15 @@ class SelfPointTracker:
         scale: the fields (J, p, flow, label) come on a grid ``scale`` times coarser than the
             image (``DIJEWrapper``'s working resolution), in that grid's pixels; the point,
             the images and every parameter stay in image pixels.
+        key_motion: the point's smallest displacement in a frame, px, for a new key, which
+            is then masked to the pixels whose flow lies within this (or half the
+            displacement, if larger) of the point's; exactly zero flow where the prediction
+            moves the point this far is no measurement. 0: a new key on any frame, masked by
+            the self label alone, and any flow measures (the tracker of 0.2.0).
+        local_memory: frames over which the point's own Jacobian is learnt (forgetting factor
+            1 - 1 / local_memory); 0 predicts with the dense J alone (the tracker of 0.2.0).
+        local_prior: the variance of each entry of the point's own Jacobian before any
+            motion is seen, (px/rad)^2.
     """
 
     def __init__(
@@ -110,6 +148,9 @@ class SelfPointTracker:
         key_score: float = 0.9,
         rekey_score: float = 0.6,
         scale: int = 1,
+        key_motion: float = 0.5,
+        local_memory: float = 30.0,
+        local_prior: float = 1e6,
     ) -> None:
         self.width = check_count("width", width, "pixels")
         self.scale = check_count("scale", scale, "pixels")
@@ -127,8 +168,17 @@ class SelfPointTracker:
         self.rekey_score = float(rekey_score)
         if not -1 <= self.rekey_score <= self.key_score:
             raise ValueError(f"rekey_score must be in [-1, key_score ({key_score})], got {rekey_score!r}")
+        self.key_motion = check_number("key_motion", key_motion, "px", allow_low=True)
+        self.local_memory = check_number("local_memory", local_memory, "frames", allow_low=True)
+        if 0 < self.local_memory <= 1:
+            raise ValueError(f"local_memory must be 0 (off) or above 1 frame, got {local_memory!r}")
+        self.local_prior = check_number("local_prior", local_prior, "(px/rad)^2")
         self.point = np.zeros(2)
         self.accepted = False
+        self._local: _PointJacobian | None = None
+        # What ``predict`` made for the next ``update``: the joint motion and the predictions.
+        self._dq: np.ndarray | None = None
+        self._predictions: tuple | None = None
         self._key: np.ndarray | None = None
         self._key_mask: np.ndarray | None = None
 
@@ -139,6 +189,7 @@ class SelfPointTracker:
             raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
         self.point = point.copy()
         self.accepted = False
+        self._local = None  # a new point: its own J is learnt afresh
         self._key = None
         self._key_mask = None
         if image is not None and self.key_radius:
@@ -157,6 +208,24 @@ class SelfPointTracker:
         variance = float(self.field_at(p, self.point, 2) @ (dq * dq)) + (self.rel_std**2) * float(
             s_pred @ s_pred
         )
+        if self.local_memory:
+            if self._local is None or self._local.J.shape[1] != dq.size:
+                self._local = _PointJacobian(dq.size, self.local_prior, 1.0 - 1.0 / self.local_memory, self.obs_var)
+            local = self._local
+            s_local, var_local = local.predict(dq)
+            # J changes as the arm moves, which the forgetting does not model along a
+            # direction the motion keeps exciting: the same relative term as the dense J's.
+            var_local += (self.rel_std**2) * float(s_local @ s_local)
+            self._predictions = (s_pred, variance, s_local, var_local)
+            # Each variance scaled by how far its errors on the point's own track exceeded it
+            # (the dense J's variance says nothing of the flow it was learnt from).
+            variance *= local.dense_excess
+            var_local *= local.local_excess
+            total = variance + var_local
+            if total > 0:  # the two predictions weighted by their variances
+                s_pred = (var_local * s_pred + variance * s_local) / total
+                variance = variance * var_local / total
+            self._dq = dq
         return s_pred, variance
 
     def update(
@@ -181,13 +250,24 @@ class SelfPointTracker:
             s = s_pred
         else:
             s = s_pred + variance / (variance + self.obs_var) * (s_obs - s_pred)
+        start = self.point
         self.point = self.point + s
+        matched = False
         if image is not None and self.key_radius:
             # Flow the gate rejected may be right and J wrong (early on, or on a tool whose
             # passive joints J does not model): a good match of the key still moves the point,
             # so that a wrong prediction cannot strand it on the background. Only accepted
             # flow may take a new key.
-            self._anchor(to_grey(image), rekey=self.accepted, label=label)
+            # A new key only where the point moved (a key that stopped matching while the point
+            # stood still saw the background change behind it: a person passing, not the limb
+            # turning), made of the pixels that moved with it.
+            moved = bool(np.linalg.norm(s) >= self.key_motion) and self.key_motion > 0
+            rekey = self.accepted and (moved or not self.key_motion)
+            matched = self._anchor(to_grey(image), rekey, label, (flow, s) if moved else None)
+        dq, self._dq = self._dq, None
+        # A still frame says nothing about J (and would shrink the residual).
+        if self._local is not None and dq is not None and np.any(dq) and (self.accepted or matched):
+            self._local.update(dq, self.point - start, self._predictions)
         return self.point.copy()
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -198,37 +278,61 @@ class SelfPointTracker:
             return None
         return grey[c[1] - half : c[1] + half + 1, c[0] - half : c[0] + half + 1], c
 
-    def _take_key(self, grey: np.ndarray, label: np.ndarray | None = None) -> None:
+    def _take_key(
+        self,
+        grey: np.ndarray,
+        label: np.ndarray | None = None,
+        motion: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """The key patch around the point, masked to the pixels that moved with it where
+        ``motion`` (the flow and the point's displacement) says which, else to the self label
+        where half the key at least is self (a mask of a few pixels matches anywhere)."""
         window = self._window(grey, self.key_radius)
         self._key = None if window is None else window[0].copy()
         self._key_mask = None
         if window is None:
             return
         self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
-        if label is not None:
-            # The key's pixels, read from the label's (possibly coarser) grid.
-            rows, cols = (
-                np.arange(c - self.key_radius, c + self.key_radius + 1) // self.scale for c in window[1][::-1]
-            )
-            mask = label[np.ix_(rows, cols)]
-            # Half the key at least must be self: a mask of a few pixels matches anywhere.
-            if mask.mean() >= 0.5 and not mask.all():
-                self._key_mask = (mask > 0).astype(np.uint8)
+        # The key's pixels on the fields' (possibly coarser) grid.
+        rows, cols = (np.arange(c - self.key_radius, c + self.key_radius + 1) // self.scale for c in window[1][::-1])
+        for mask in self._key_masks(rows, cols, label, motion):
+            if KEY_MASK_SHARE <= mask.mean() < 1:
+                self._key_mask = mask.astype(np.uint8)
+                return
 
-    def _anchor(self, grey: np.ndarray, rekey: bool, label: np.ndarray | None = None) -> None:
+    def _key_masks(self, rows, cols, label, motion):
+        if motion is not None:
+            flow, s = motion
+            # The tool beside the point moves as the point does, give or take its rotation and
+            # the flow's lag on thin parts; the background and a person do not.
+            tolerance = max(self.key_motion, MOTION_TOLERANCE * float(np.linalg.norm(s)))
+            yield np.linalg.norm(flow[np.ix_(rows, cols)] * self.scale - s, axis=-1) <= tolerance
+        if label is not None:
+            mask = label[np.ix_(rows, cols)] > 0
+            if mask.mean() >= 0.5:
+                yield mask
+
+    def _anchor(
+        self,
+        grey: np.ndarray,
+        rekey: bool,
+        label: np.ndarray | None = None,
+        motion: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> bool:
+        """Match the key (and retake it where the appearance changed); whether it matched well."""
         if self._key is None:
             if rekey:
-                self._take_key(grey, label)
-            return
+                self._take_key(grey, label, motion)
+            return False
         window = self._window(grey, self.key_radius + self.key_search)
         if window is None:
-            return
+            return False
         region, centre = window
         scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED, mask=self._key_mask)
         iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
         score = float(scores[iy, ix]) if np.isfinite(scores[iy, ix]) else -np.inf
         if score < self.key_score and not rekey:
-            return
+            return False
         if score >= self.rekey_score:
             offset = (
                 np.array([ix + _peak(scores[iy, :], ix), iy + _peak(scores[:, ix], iy)]) - self.key_search
@@ -239,7 +343,8 @@ class SelfPointTracker:
             # new key, where the old one still matches fairly (the flow lags a thin tool's
             # motion by a few percent, which new keys taken at the flow's estimate would
             # accumulate), else where the flow says.
-            self._take_key(grey, label)
+            self._take_key(grey, label, motion)
+        return score >= self.key_score
 
     def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
         s = np.asarray(s_pred, np.float64)
@@ -247,9 +352,75 @@ class SelfPointTracker:
             s = self.field_at(flow, self.point + s)
             if not np.all(np.isfinite(s)):
                 return None
+        if self.key_motion and not np.any(s) and np.linalg.norm(s_pred) >= self.key_motion:
+            # Exactly zero where the joints move the point: the flow's still test zeroed it (on
+            # a thin tool tip the frames around the point can change less than DIS's blended
+            # motion explains). That says nothing of the point; the prediction carries it.
+            return None
         target = self.point + s
         if not (0 <= target[0] <= self.width - 1 and 0 <= target[1] <= self.height - 1):
             return None  # the point left the view: no flow measures it
         if np.linalg.norm(self.field_at(flow, target) - s) > self.consistency_px:
             return None
         return s
+
+
+class _PointJacobian:
+    """The tracked point's own Jacobian (2 x Nj), learnt from its displacements: a Kalman
+    filter on J's rows (shared covariance, random-walk J by forgetting) whose measurement noise
+    is the running mean of its residuals. It also keeps how well the two predictions' variances
+    held on the frames learnt from: the mean of the squared error over the variance (the
+    normalised innovation squared, 1 for a variance that is right)."""
+
+    # Before any frame: the residual assumed, px^2 per axis.
+    PRIOR_NOISE = 1.0
+
+    def __init__(self, n_joints: int, prior: float, forget: float, min_var: float) -> None:
+        self.J = np.zeros((2, n_joints))
+        self.C = np.eye(n_joints) * prior  # (px/rad)^2
+        self.forget = forget
+        self.min_var = min_var
+        # Running means over the memory, on the frames learnt from, of the dense and the own
+        # prediction's normalised squared errors and of the own fit's residual (px^2 per
+        # axis); corrected for their start at 0 as Adam's moments are.
+        self._sums = np.zeros(3)
+        self._weight = 0.0
+
+    def _mean(self, i: int, default: float) -> float:
+        return float(self._sums[i] / self._weight) if self._weight else default
+
+    @property
+    def dense_excess(self) -> float:
+        """How many times its variance the dense prediction's squared error was (at least 1)."""
+        return max(self._mean(0, 1.0), 1.0)
+
+    @property
+    def local_excess(self) -> float:
+        """The same for the own prediction."""
+        return max(self._mean(1, 1.0), 1.0)
+
+    @property
+    def noise(self) -> float:
+        return max(self._mean(2, self.PRIOR_NOISE), self.min_var)
+
+    def predict(self, dq: np.ndarray) -> tuple[np.ndarray, float]:
+        """J dq and its variance per axis, px^2."""
+        return self.J @ dq, float(dq @ self.C @ dq) / self.forget + self.noise
+
+    def update(self, dq: np.ndarray, displacement: np.ndarray, predictions: tuple) -> None:
+        """Learn from a trusted frame's joint motion and displacement, given the two
+        predictions made for it (dense, its variance, own, its variance)."""
+        dense, dense_var, local, local_var = predictions
+        nis = [
+            0.5 * float(np.sum((displacement - x) ** 2)) / v if v > 0 else 1.0
+            for x, v in ((dense, dense_var), (local, local_var))
+        ]
+        C = self.C / self.forget
+        Cx = C @ dq
+        gain = Cx / (float(dq @ Cx) + self.noise)
+        self.J += np.outer(displacement - self.J @ dq, gain)
+        self.C = C - np.outer(gain, Cx)
+        residual = displacement - self.J @ dq
+        rate = 1.0 - self.forget
+        self._sums += rate * (np.array([*nis, 0.5 * float(residual @ residual)]) - self._sums)
+        self._weight += rate * (1.0 - self._weight)

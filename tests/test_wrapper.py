@@ -1,9 +1,8 @@
-"""DIJEWrapper and SelfPointTracker: keys, spaces, determinism, estimator lifetime, tracking."""
+"""DIJEWrapper: keys, spaces, determinism, estimator lifetime, the tracker inside it."""
 
 import pickle
 import warnings
 
-import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import dije_gym
 from dije_gym.baselines import MotorBabbling
-from dije_gym.tracking import SelfPointTracker, sample
+from dije_gym.tracking import sample
 
 
 @pytest.fixture
@@ -201,115 +200,3 @@ def test_wrapping_an_env_without_the_needed_keys_raises():
     env = gym.make("Pendulum-v1")
     with pytest.raises(ValueError, match="Dict observation space with keys"):
         dije_gym.DIJEWrapper(env)
-
-
-def test_tracker_rejects_flow_the_joints_do_not_explain():
-    tracker = SelfPointTracker(64, 48)
-    tracker.reset((30.0, 20.0))
-    flow = np.zeros((48, 64, 2), np.float32)
-    flow[..., 0] = 12.0  # everything moved 12 px right, but J dq predicts 2 px down, tightly
-    point = tracker.update(flow, np.array([0.0, 2.0]), variance=0.01)
-    assert not tracker.accepted
-    np.testing.assert_allclose(point, (30.0, 22.0))
-    tracker.reset((30.0, 20.0))
-    point = tracker.update(flow, np.array([10.0, 0.0]), variance=4.0)  # close to the prediction
-    assert tracker.accepted and abs(point[0] - 30.0 - 12.0) < 0.1
-    with pytest.raises(ValueError, match="finite pixel"):
-        tracker.reset((np.nan, 1.0))
-
-
-def _shifted(texture, shift):
-    m = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
-    return cv2.warpAffine(texture, m, (texture.shape[1], texture.shape[0]), flags=cv2.INTER_LINEAR)
-
-
-def _track_a_texture_under_lagging_flow(tracker, seed, start, noise=0.0):
-    """The tracker's final error after a texture moved 1 px a frame for 30 frames (with fresh
-    pixel noise of ``noise`` grey levels each frame) while the flow said 0.9 px."""
-    rng = np.random.default_rng(seed)
-    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
-    start = np.asarray(start, np.float64)
-    tracker.reset(start, texture.astype(np.uint8))
-    flow = np.zeros((80, 100, 2), np.float32)
-    flow[..., 0] = 0.9
-    for k in range(1, 31):
-        image = _shifted(texture, (float(k), 0.0)) + (rng.normal(0.0, noise, texture.shape) if noise else 0.0)
-        tracker.update(
-            flow, np.array([0.9, 0.0]), variance=4.0, image=np.clip(image, 0, 255).astype(np.uint8)
-        )
-    return np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
-
-
-@pytest.mark.parametrize("key_radius, bound", [(0, None), (6, 0.3)])
-def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
-    """A texture moving 1 px a frame, measured by a flow that says 0.9 px: integrating the flow
-    alone falls 0.1 px a frame behind; the key-patch anchor holds the point on the texture."""
-    error = _track_a_texture_under_lagging_flow(SelfPointTracker(100, 80, key_radius=key_radius), 0, (40, 40))
-    if bound is None:
-        assert error == pytest.approx(3.0, abs=0.05)
-    else:
-        assert error < bound, error
-
-
-@pytest.mark.parametrize("use_label, bound", [(False, None), (True, 1.5)])
-def test_a_key_masked_by_the_self_label_follows_a_thin_bar_over_a_static_background(use_label, bound):
-    """A 7 px bar moves 1 px a frame over a static textured floor; the flow says 0.8 px (the
-    bias of flow on thin structures). A key that includes the floor re-keys as the floor
-    slides under it and drifts with the flow; the self-label mask keeps the key on the bar."""
-    rng = np.random.default_rng(1)
-    height, width = 80, 120
-    floor = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
-    bar = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
-    rows = slice(37, 44)
-
-    def frame(shift):
-        image, label = floor.copy(), np.zeros((height, width), np.uint8)
-        image[rows] = _shifted(bar, (shift, 0.0))[rows]
-        label[rows] = 1
-        return image.astype(np.uint8), label
-
-    tracker = SelfPointTracker(width, height)
-    start = np.array([30.0, 40.0])
-    image, label = frame(0.0)
-    tracker.reset(start, image)
-    flow = np.zeros((height, width, 2), np.float32)
-    flow[rows, :, 0] = 0.8
-    for k in range(1, 41):
-        image, label = frame(float(k))
-        tracker.update(flow, np.array([0.8, 0.0]), 4.0, image, label if use_label else None)
-    error = np.linalg.norm(tracker.point - (start + (40.0, 0.0)))
-    if bound is None:
-        assert error > 3.0, error  # without the mask the key slides with the floor
-    else:
-        assert error < bound, error
-
-
-@pytest.mark.parametrize("rekey_score, bound", [(0.9, None), (0.6, 1.5)])
-def test_a_new_key_is_taken_where_the_old_one_matches(rekey_score, bound):
-    """A texture moving 1 px a frame under fresh noise (its key correlates 0.6-0.9 from frame
-    to frame), the flow saying 0.9 px: keys re-taken at the flow's estimate (rekey_score =
-    key_score) keep its lag; keys re-taken at the old key's match do not."""
-    tracker = SelfPointTracker(100, 80, rekey_score=rekey_score)
-    error = _track_a_texture_under_lagging_flow(tracker, 3, (30, 40), noise=10.0)
-    if bound is None:
-        assert error == pytest.approx(3.0, abs=0.05)
-    else:
-        assert error < bound, error
-
-
-def test_the_anchor_moves_the_point_when_the_gate_rejects_right_flow():
-    """J says the point stands still (a wrong prediction with a small variance), the texture
-    and the flow move 1 px a frame: the gate rejects the flow, the key match still follows."""
-    rng = np.random.default_rng(2)
-    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
-    tracker = SelfPointTracker(100, 80)
-    start = np.array([40.0, 40.0])
-    tracker.reset(start, texture.astype(np.uint8))
-    flow = np.zeros((80, 100, 2), np.float32)
-    flow[..., 0] = 1.0
-    for k in range(1, 21):
-        tracker.update(
-            flow, np.zeros(2), variance=0.01, image=_shifted(texture, (float(k), 0.0)).astype(np.uint8)
-        )
-        assert not tracker.accepted
-    assert np.linalg.norm(tracker.point - (start + (20.0, 0.0))) < 0.5

@@ -1,0 +1,244 @@
+"""SelfPointTracker on synthetic frames: the gate, the appearance anchor, the key's masks and
+the point's own Jacobian, each against the motion it was built to follow."""
+
+import cv2
+import numpy as np
+import pytest
+
+from dije_gym.tracking import SelfPointTracker
+
+
+def test_tracker_rejects_flow_the_joints_do_not_explain():
+    tracker = SelfPointTracker(64, 48)
+    tracker.reset((30.0, 20.0))
+    flow = np.zeros((48, 64, 2), np.float32)
+    flow[..., 0] = 12.0  # everything moved 12 px right, but J dq predicts 2 px down, tightly
+    point = tracker.update(flow, np.array([0.0, 2.0]), variance=0.01)
+    assert not tracker.accepted
+    np.testing.assert_allclose(point, (30.0, 22.0))
+    tracker.reset((30.0, 20.0))
+    point = tracker.update(flow, np.array([10.0, 0.0]), variance=4.0)  # close to the prediction
+    assert tracker.accepted and abs(point[0] - 30.0 - 12.0) < 0.1
+    with pytest.raises(ValueError, match="finite pixel"):
+        tracker.reset((np.nan, 1.0))
+
+
+def _shifted(texture, shift):
+    m = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    return cv2.warpAffine(texture, m, (texture.shape[1], texture.shape[0]), flags=cv2.INTER_LINEAR)
+
+
+def _track_a_texture_under_lagging_flow(tracker, seed, start, noise=0.0):
+    """The tracker's final error after a texture moved 1 px a frame for 30 frames (with fresh
+    pixel noise of ``noise`` grey levels each frame) while the flow said 0.9 px."""
+    rng = np.random.default_rng(seed)
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
+    start = np.asarray(start, np.float64)
+    tracker.reset(start, texture.astype(np.uint8))
+    flow = np.zeros((80, 100, 2), np.float32)
+    flow[..., 0] = 0.9
+    for k in range(1, 31):
+        image = _shifted(texture, (float(k), 0.0)) + (rng.normal(0.0, noise, texture.shape) if noise else 0.0)
+        tracker.update(
+            flow, np.array([0.9, 0.0]), variance=4.0, image=np.clip(image, 0, 255).astype(np.uint8)
+        )
+    return np.linalg.norm(tracker.point - (start + (30.0, 0.0)))
+
+
+@pytest.mark.parametrize("key_radius, bound", [(0, None), (6, 0.3)])
+def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
+    """A texture moving 1 px a frame, measured by a flow that says 0.9 px: integrating the flow
+    alone falls 0.1 px a frame behind; the key-patch anchor holds the point on the texture."""
+    error = _track_a_texture_under_lagging_flow(SelfPointTracker(100, 80, key_radius=key_radius), 0, (40, 40))
+    if bound is None:
+        assert error == pytest.approx(3.0, abs=0.05)
+    else:
+        assert error < bound, error
+
+
+@pytest.mark.parametrize(
+    "use_label, key_motion, bound", [(False, 0.0, None), (True, 0.0, 1.5), (False, 0.5, 1.5), (True, 0.5, 1.5)]
+)
+def test_a_masked_key_follows_a_thin_bar_over_a_static_background(use_label, key_motion, bound):
+    """A 7 px bar moves 1 px a frame over a static textured floor; the flow says 0.8 px (the
+    bias of flow on thin structures). A key that includes the floor re-keys as the floor
+    slides under it and drifts with the flow; a key masked to the self label, or to the pixels
+    that moved with the point (``key_motion``), stays on the bar."""
+    rng = np.random.default_rng(1)
+    height, width = 80, 120
+    floor = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
+    bar = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
+    rows = slice(37, 44)
+
+    def frame(shift):
+        image, label = floor.copy(), np.zeros((height, width), np.uint8)
+        image[rows] = _shifted(bar, (shift, 0.0))[rows]
+        label[rows] = 1
+        return image.astype(np.uint8), label
+
+    tracker = SelfPointTracker(width, height, key_motion=key_motion)
+    start = np.array([30.0, 40.0])
+    image, label = frame(0.0)
+    tracker.reset(start, image)
+    flow = np.zeros((height, width, 2), np.float32)
+    flow[rows, :, 0] = 0.8
+    for k in range(1, 41):
+        image, label = frame(float(k))
+        tracker.update(flow, np.array([0.8, 0.0]), 4.0, image, label if use_label else None)
+    error = np.linalg.norm(tracker.point - (start + (40.0, 0.0)))
+    if bound is None:
+        assert error > 3.0, error  # without the mask the key slides with the floor
+    else:
+        assert error < bound, error
+
+
+@pytest.mark.parametrize("rekey_score, bound", [(0.9, None), (0.6, 1.5)])
+def test_a_new_key_is_taken_where_the_old_one_matches(rekey_score, bound):
+    """A texture moving 1 px a frame under fresh noise (its key correlates 0.6-0.9 from frame
+    to frame), the flow saying 0.9 px: keys re-taken at the flow's estimate (rekey_score =
+    key_score) keep its lag; keys re-taken at the old key's match do not."""
+    tracker = SelfPointTracker(100, 80, rekey_score=rekey_score, key_motion=0.0)
+    error = _track_a_texture_under_lagging_flow(tracker, 3, (30, 40), noise=10.0)
+    if bound is None:
+        assert error == pytest.approx(3.0, abs=0.05)
+    else:
+        assert error < bound, error
+
+
+def test_the_anchor_moves_the_point_when_the_gate_rejects_right_flow():
+    """J says the point stands still (a wrong prediction with a small variance), the texture
+    and the flow move 1 px a frame: the gate rejects the flow, the key match still follows."""
+    rng = np.random.default_rng(2)
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
+    tracker = SelfPointTracker(100, 80)
+    start = np.array([40.0, 40.0])
+    tracker.reset(start, texture.astype(np.uint8))
+    flow = np.zeros((80, 100, 2), np.float32)
+    flow[..., 0] = 1.0
+    for k in range(1, 21):
+        tracker.update(
+            flow, np.zeros(2), variance=0.01, image=_shifted(texture, (float(k), 0.0)).astype(np.uint8)
+        )
+        assert not tracker.accepted
+    assert np.linalg.norm(tracker.point - (start + (20.0, 0.0))) < 0.5
+
+
+def _thin_bar_scene(seed: int, height: int = 80, width: int = 120):
+    """A static 7 px textured bar (rows 37-43) over a textured background."""
+    rng = np.random.default_rng(seed)
+    background = cv2.GaussianBlur(rng.uniform(0, 255, (height, 3 * width)).astype(np.float32), (0, 0), 1.5)
+    bar = cv2.GaussianBlur(rng.uniform(0, 255, (height, width)).astype(np.float32), (0, 0), 1.5)
+    return background, bar, slice(37, 44)
+
+
+@pytest.mark.parametrize("key_motion, bound", [(0.0, None), (0.5, 0.3)])
+def test_a_person_passing_behind_a_still_tool_does_not_take_the_key(key_motion, bound):
+    """The robot stands still (J dq = 0) with its point on a thin bar while a textured person
+    walks 2 px a frame behind it. The flow at the point is 0 and accepted; the key stops
+    matching because the background changed. A new key taken then is half person, matches the
+    person's motion the next frame and drags the point along; the tracker takes no new key on
+    a frame the point did not move."""
+    background, bar, rows = _thin_bar_scene(4)
+    height, width = bar.shape
+    flow = np.zeros((height, width, 2), np.float32)
+    flow[..., 0] = 2.0
+    flow[rows] = 0.0
+
+    def frame(k):
+        image = background[:, 2 * k : 2 * k + width].copy()
+        image[rows] = bar[rows]
+        return image.astype(np.uint8)
+
+    tracker = SelfPointTracker(width, height, key_motion=key_motion)
+    start = np.array([60.0, 40.0])
+    tracker.reset(start, frame(0))
+    for k in range(1, 21):
+        tracker.update(flow, np.zeros(2), 0.0, frame(k))
+    error = np.linalg.norm(tracker.point - start)
+    if bound is None:
+        assert error > 3.0, error
+    else:
+        assert error < bound, error
+
+
+@pytest.mark.parametrize("key_motion, accepted", [(0.0, True), (0.5, False)])
+def test_flow_zeroed_where_the_joints_move_the_point_is_no_measurement(key_motion, accepted):
+    """The still test zeroes DIS's flow where the frames barely change, which on a thin tool tip
+    can happen while the tip moves: that zero says nothing of the point."""
+    tracker = SelfPointTracker(64, 48, key_motion=key_motion)
+    tracker.reset((30.0, 20.0))
+    point = tracker.update(np.zeros((48, 64, 2), np.float32), np.array([0.0, 2.0]), variance=1.0)
+    assert tracker.accepted is accepted
+    if not accepted:
+        np.testing.assert_allclose(point, (30.0, 22.0))
+    tracker.reset((30.0, 20.0))
+    tracker.update(np.zeros((48, 64, 2), np.float32), np.array([0.0, 0.3]), variance=1.0)
+    assert tracker.accepted  # below key_motion: the point may have stood still
+
+
+def _track_with_a_wrong_dense_jacobian(local_memory: float, seed: int = 5) -> list[float]:
+    """The point moves J dq, with random joint motion for 40 frames (exploring), then along
+    one direction for 10 (reaching); the dense J the tracker is given is half the true one (as
+    DIS's flow on a thin tool made it) and claims to be sure. The flow is the point's while
+    exploring, then a person's, moving as the wrong dense J says. How far the tracker's error
+    grew over the last 10 frames, px."""
+    rng = np.random.default_rng(seed)
+    height, width, nj = 60, 80, 3
+    J_true = rng.normal(0.0, 400.0, (2, nj))
+    dense = np.broadcast_to(0.5 * J_true, (height, width, 2, nj))
+    p = np.full((height, width, nj), 1.0)
+    tracker = SelfPointTracker(width, height, local_memory=local_memory)
+    truth = np.array([40.0, 30.0])
+    tracker.reset(truth)
+    errors = []
+    flow = np.zeros((height, width, 2), np.float32)
+    reach = rng.normal(0.0, 0.006, nj)
+    for k in range(50):
+        dq = rng.normal(0.0, 0.006, nj) if k < 40 else reach
+        s_true = J_true @ dq
+        truth = truth + s_true
+        flow[:] = s_true if k < 40 else 0.5 * s_true
+        s_pred, variance = tracker.predict(dense, p, dq)
+        tracker.update(flow, s_pred, variance)
+        if k >= 39:
+            errors.append(float(np.linalg.norm(tracker.point - truth)))
+    return errors[-1] - errors[0]
+
+
+def test_the_points_own_jacobian_keeps_a_person_from_capturing_it():
+    dense_only = _track_with_a_wrong_dense_jacobian(local_memory=0)
+    assert dense_only > 10.0, dense_only  # it followed the person
+    with_own = _track_with_a_wrong_dense_jacobian(local_memory=30.0)
+    assert with_own < 1.0, with_own
+
+
+def test_the_points_own_jacobian_is_learnt_from_its_track():
+    """Flow that is the point's motion: the tracker's own J converges to the true one."""
+    rng = np.random.default_rng(6)
+    J_true = rng.normal(0.0, 100.0, (2, 4))
+    tracker = SelfPointTracker(80, 60)
+    tracker.reset((40.0, 30.0))
+    flow = np.zeros((60, 80, 2), np.float32)
+    J0, p0 = np.zeros((60, 80, 2, 4)), np.full((60, 80, 4), 1e4)
+    for _ in range(60):
+        dq = rng.normal(0.0, 0.005, 4)
+        flow[:] = J_true @ dq
+        tracker.update(flow, *tracker.predict(J0, p0, dq))
+    np.testing.assert_allclose(tracker._local.J, J_true, rtol=0.05, atol=2.0)
+    tracker.reset((40.0, 30.0))
+    assert tracker._local is None  # a new point: learnt afresh
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"key_motion": -1.0}, "key_motion must be"),
+        ({"key_motion": float("nan")}, "key_motion must be"),
+        ({"local_memory": 0.5}, "local_memory must be 0"),
+        ({"local_memory": -3}, "local_memory must be"),
+        ({"local_prior": 0}, "local_prior must be"),
+    ],
+)
+def test_bad_tracker_arguments_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SelfPointTracker(64, 48, **kwargs)
