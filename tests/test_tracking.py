@@ -178,38 +178,39 @@ def test_flow_zeroed_where_the_joints_move_the_point_is_no_measurement(key_motio
 
 def _track_with_a_wrong_dense_jacobian(local_memory: float, seed: int = 5) -> list[float]:
     """The point moves J dq, with random joint motion for 40 frames (exploring), then along
-    one direction for 10 (reaching); the dense J the tracker is given is half the true one (as
-    DIS's flow on a thin tool made it) and claims to be sure. The flow is the point's while
-    exploring, then a person's, moving as the wrong dense J says. How far the tracker's error
-    grew over the last 10 frames, px."""
+    one direction for 10 (reaching). The dense J the tracker is given is another one, with a
+    wide variance: what the estimator learns at a thin tool's tip where a person walks
+    behind it. The flow is the point's while exploring, then the person's. The tracker's
+    error at the end, px, and how many of the person's frames it accepted."""
     rng = np.random.default_rng(seed)
-    height, width, nj = 60, 80, 3
+    height, width, nj = 480, 640, 3
     J_true = rng.normal(0.0, 400.0, (2, nj))
-    dense = np.broadcast_to(0.5 * J_true, (height, width, 2, nj))
-    p = np.full((height, width, nj), 1.0)
+    J_person = rng.normal(0.0, 400.0, (2, nj))
+    dense = np.broadcast_to(J_person, (height, width, 2, nj))
+    p = np.full((height, width, nj), 1e4)
     tracker = SelfPointTracker(width, height, local_memory=local_memory)
-    truth = np.array([40.0, 30.0])
+    truth = np.array([320.0, 240.0])
     tracker.reset(truth)
-    errors = []
     flow = np.zeros((height, width, 2), np.float32)
+    accepted = 0
     reach = rng.normal(0.0, 0.006, nj)
     for k in range(50):
         dq = rng.normal(0.0, 0.006, nj) if k < 40 else reach
         s_true = J_true @ dq
         truth = truth + s_true
-        flow[:] = s_true if k < 40 else 0.5 * s_true
+        flow[:] = s_true if k < 40 else J_person @ dq
         s_pred, variance = tracker.predict(dense, p, dq)
         tracker.update(flow, s_pred, variance)
-        if k >= 39:
-            errors.append(float(np.linalg.norm(tracker.point - truth)))
-    return errors[-1] - errors[0]
+        accepted += k >= 40 and tracker.accepted
+    return float(np.linalg.norm(tracker.point - truth)), accepted
 
 
-def test_the_points_own_jacobian_keeps_a_person_from_capturing_it():
-    dense_only = _track_with_a_wrong_dense_jacobian(local_memory=0)
-    assert dense_only > 10.0, dense_only  # it followed the person
-    with_own = _track_with_a_wrong_dense_jacobian(local_memory=30.0)
-    assert with_own < 1.0, with_own
+@pytest.mark.parametrize("seed", [5, 6])
+def test_the_points_own_jacobian_keeps_a_person_from_capturing_it(seed):
+    dense_error, dense_accepted = _track_with_a_wrong_dense_jacobian(0, seed)
+    assert dense_accepted == 10 and dense_error > 40.0  # it followed the person
+    own_error, own_accepted = _track_with_a_wrong_dense_jacobian(30.0, seed)
+    assert own_accepted == 0 and own_error < 0.5 * dense_error, (own_error, own_accepted)
 
 
 def test_the_points_own_jacobian_is_learnt_from_its_track():
