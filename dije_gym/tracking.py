@@ -58,7 +58,17 @@ both, weighted by their variances, each variance scaled up by how far the predic
 on the point's track have exceeded it (the mean normalised innovation squared: the dense J's
 variance comes from the estimator, which cannot know that its flow was the background's). It
 learns only from frames it trusted (flow accepted, or a good key match), so a person's motion
-it rejected does not teach it.
+it rejected does not teach it. The same own J is a better estimate of the point's J than the
+dense one: ``jacobian`` (the wrapper's ``J_self``) can report the two fused
+(``fuse_jacobian``).
+
+A person who walks behind the tip before any J is known (while the robot explores) still takes
+the point: nothing can reject the person's flow then. What is always known is where the point
+was given, and at which joint angles: the camera and the body are rigid, so whenever the
+joints stand still at those angles again (the sum of the measured joint motion since is
+within ``home_tolerance``), the point is there again, whatever the track did in between (a
+loop closure). The tracker puts it back, with the key of that first frame; the learning
+servos return there after exploring for this.
 """
 
 from __future__ import annotations
@@ -102,6 +112,18 @@ KEY_MASK_SHARE = 0.2
 # How far, relative to the point's displacement, a pixel's flow may differ from it and the pixel
 # still count as moving with the point (for the key's mask).
 MOTION_TOLERANCE = 0.5
+# The loop closure's reach: the joints within HOME_TOLERANCE rad of the angles at which the
+# point was given, each moving less than HOME_STILL_DQ rad a frame for HOME_STILL_FRAMES
+# frames (a passive joint of a tool settles too). The reach is wide enough for the joints'
+# sag under a heavy tool (the targets of the start hold the arm within a few mrad of the start
+# angles); the dense J moves the point by the difference, and the home key's match then
+# places it exactly (it is the tip's own appearance at nearly the same angles).
+HOME_TOLERANCE = 0.01
+HOME_STILL_DQ = 2e-3
+HOME_STILL_FRAMES = 2
+# px: a loop closure that moves the point further found it lost; what its own J learnt from
+# the lost track goes.
+HOME_LOST_PX = 2.0
 
 
 class SelfPointTracker:
@@ -132,6 +154,15 @@ class SelfPointTracker:
             1 - 1 / local_memory); 0 predicts with the dense J alone (the tracker of 0.2.0).
         local_prior: the variance of each entry of the point's own Jacobian before any
             motion is seen, (px/rad)^2.
+        home_tolerance: the loop closure's reach, rad: where the joints stand still within
+            this of the posture at which the point was given (the sum of the measured joint
+            motion since), the point is put back where it was given, moved by the dense J
+            for the difference, with the key of that frame (0: no loop closure).
+        fuse_jacobian: ``jacobian`` reports the dense J at the point fused with the point's
+            own (each column weighted by its variance, scaled as for the prediction) instead
+            of the dense J alone (the paper's J_self). Off by default: three times closer to
+            the true J on the generated tools, but the servo on it ran away further where
+            the track was lost (docs/servo.md#tracking-p_self-dije_gymtrackingpy).
     """
 
     def __init__(
@@ -151,6 +182,8 @@ class SelfPointTracker:
         key_motion: float = 0.5,
         local_memory: float = 30.0,
         local_prior: float = 1e6,
+        home_tolerance: float = HOME_TOLERANCE,
+        fuse_jacobian: bool = False,
     ) -> None:
         self.width = check_count("width", width, "pixels")
         self.scale = check_count("scale", scale, "pixels")
@@ -173,6 +206,8 @@ class SelfPointTracker:
         if 0 < self.local_memory <= 1:
             raise ValueError(f"local_memory must be 0 (off) or above 1 frame, got {local_memory!r}")
         self.local_prior = check_number("local_prior", local_prior, "(px/rad)^2")
+        self.home_tolerance = check_number("home_tolerance", home_tolerance, "rad", allow_low=True)
+        self.fuse_jacobian = bool(fuse_jacobian)
         self.point = np.zeros(2)
         self.accepted = False
         self._local: _PointJacobian | None = None
@@ -181,6 +216,8 @@ class SelfPointTracker:
         self._predictions: tuple | None = None
         self._key: np.ndarray | None = None
         self._key_mask: np.ndarray | None = None
+        self._key_offset = np.zeros(2)
+        self.reset(self.point)
 
     def reset(self, point, image: np.ndarray | None = None) -> None:
         """Start at the pixel (u, v) the user gave, in ``image`` (RGB or grey; the first key)."""
@@ -194,23 +231,51 @@ class SelfPointTracker:
         self._key_mask = None
         if image is not None and self.key_radius:
             self._take_key(to_grey(image))
+        # Where the point was given: at the same joint angles it is there again, whatever the
+        # track did in between (the camera and the body are rigid).
+        self._home = point.copy()
+        self._home_key = (self._key, self._key_mask, self._key_offset)
+        self._excursion: np.ndarray | None = None  # rad: the joint motion since
+        self._home_shift: np.ndarray | None = None  # px: J times it, where within reach
+        self._still = 0
 
     def field_at(self, field: np.ndarray, point: np.ndarray, power: int = 1) -> np.ndarray:
         """``field`` (on the ``scale`` grid) sampled at the image pixel ``point``, in image
         pixels: a quantity in px^power per unit (J and flow 1, a variance of J 2)."""
         return sample(field, point, self.scale) * float(self.scale) ** power
 
+    def jacobian(self, J: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """J (2, Nj) px/rad at the point and its column variances (Nj,) (px/rad)^2, from the
+        dense J (H, W, 2, Nj) and its variance p (H, W, Nj), fused with the point's own J.
+
+        The point's own J is learnt from the positions the appearance anchor holds on the
+        tool; the dense J there from the flow, which DIS blends with the background around a
+        thin tool (on the generated tools its error at the tip is three times the own J's)."""
+        dense, variance = self.field_at(J, self.point), self.field_at(p, self.point, 2)
+        local = self._local
+        if not self.fuse_jacobian or local is None:
+            return dense, variance
+        dense_var = variance * local.dense_excess
+        local_var = np.diag(local.C) * local.local_excess
+        total = dense_var + local_var
+        weight = np.divide(local_var, total, out=np.ones_like(total), where=total > 0)  # the dense J's
+        fused_var = np.divide(dense_var * local_var, total, out=variance.copy(), where=total > 0)
+        return dense * weight + local.J * (1.0 - weight), fused_var
+
     def predict(self, J: np.ndarray, p: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, float]:
         """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
         estimator's variance p (H, W, Nj) of the frame before, at the current point."""
         dq = np.asarray(dq, np.float64)
+        self._near_home(J, dq)
         s_pred = self.field_at(J, self.point) @ dq
         variance = float(self.field_at(p, self.point, 2) @ (dq * dq)) + (self.rel_std**2) * float(
             s_pred @ s_pred
         )
         if self.local_memory:
             if self._local is None or self._local.J.shape[1] != dq.size:
-                self._local = _PointJacobian(dq.size, self.local_prior, 1.0 - 1.0 / self.local_memory, self.obs_var)
+                self._local = _PointJacobian(
+                    dq.size, self.local_prior, 1.0 - 1.0 / self.local_memory, self.obs_var
+                )
             local = self._local
             s_local, var_local = local.predict(dq)
             # J changes as the arm moves, which the forgetting does not model along a
@@ -268,7 +333,26 @@ class SelfPointTracker:
         # A still frame says nothing about J (and would shrink the residual).
         if self._local is not None and dq is not None and np.any(dq) and (self.accepted or matched):
             self._local.update(dq, self.point - start, self._predictions)
+        if self._home_shift is not None and self._still >= HOME_STILL_FRAMES:
+            self._close_loop()
         return self.point.copy()
+
+    def _near_home(self, J: np.ndarray, dq: np.ndarray) -> None:
+        """Follow the joints' excursion from the point's home posture (for ``_close_loop``)."""
+        if not self.home_tolerance:
+            return
+        self._excursion = dq.copy() if self._excursion is None else self._excursion + dq
+        self._still = self._still + 1 if np.max(np.abs(dq)) < HOME_STILL_DQ else 0
+        within = np.max(np.abs(self._excursion)) < self.home_tolerance
+        self._home_shift = self.field_at(J, self._home) @ self._excursion if within else None
+
+    def _close_loop(self) -> None:
+        """Put the point back at its home, with its home key: the joints are there again."""
+        point = self._home + self._home_shift
+        if np.linalg.norm(point - self.point) > HOME_LOST_PX:
+            self._local = None
+        self.point = point
+        self._key, self._key_mask, self._key_offset = self._home_key
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The (2 half + 1)^2 patch centred on the point's pixel, and that pixel; None at the
@@ -294,7 +378,9 @@ class SelfPointTracker:
             return
         self._key_offset = self.point - window[1]  # where the point lies in the key, sub-pixel
         # The key's pixels on the fields' (possibly coarser) grid.
-        rows, cols = (np.arange(c - self.key_radius, c + self.key_radius + 1) // self.scale for c in window[1][::-1])
+        rows, cols = (
+            np.arange(c - self.key_radius, c + self.key_radius + 1) // self.scale for c in window[1][::-1]
+        )
         for mask in self._key_masks(rows, cols, label, motion):
             if KEY_MASK_SHARE <= mask.mean() < 1:
                 self._key_mask = mask.astype(np.uint8)

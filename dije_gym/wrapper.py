@@ -52,8 +52,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     | `dense_jacobian` (with `include_dense`) | (ceil(H/stride), ceil(W/stride), 2, Nj) | float32 | estimated J, every `stride`-th pixel (every `stride / scale`-th grid cell) | px/rad |
     | `self_label` (with `include_dense`) | (H, W) | uint8 | 1 where the pixel is labelled self | - |
     | `p_self_est` | (2,) | float32 | tracked self point (u, v), clipped to the image | px |
-    | `J_self` | (2, Nj) | float32 | J interpolated at `p_self_est` | px/rad |
-    | `J_self_var` | (Nj,) | float32 | the estimator's variance p at `p_self_est` | (px/rad)^2 |
+    | `J_self` | (2, Nj) | float32 | J interpolated at `p_self_est` (`tracker_kwargs={"fuse_jacobian": True}`: fused with the tracked point's own J) | px/rad |
+    | `J_self_var` | (Nj,) | float32 | the estimator's variance p at `p_self_est` (fused: the fused J's column variances) | (px/rad)^2 |
     | `flow` (with `include_flow`) | (H, W, 2) | float32 | the flow used this step, 0 where it had none (NaN: `gt` off the valid pixels) | px/frame |
 
     J is clipped to +-1e6 px/rad in the observation (far beyond any real value) so that the
@@ -269,10 +269,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             out["dense_jacobian"] = np.clip(J if s == 1 else J * np.float32(s), -J_BOUND, J_BOUND)
             out["self_label"] = upsample(self._labels, s)
         out["p_self_est"] = np.clip(point, box.low, box.high).astype(np.float32)
-        out["J_self"] = np.clip(tracker.field_at(est.J, point), -J_BOUND, J_BOUND).astype(np.float32)
-        out["J_self_var"] = np.clip(tracker.field_at(est.p, point, 2), 0.0, est.p_max * s**2).astype(
-            np.float32
-        )
+        J_self, J_self_var = tracker.jacobian(est.J, est.p)
+        out["J_self"] = np.clip(J_self, -J_BOUND, J_BOUND).astype(np.float32)
+        out["J_self_var"] = np.clip(J_self_var, 0.0, est.p_max * s**2).astype(np.float32)
         if self.include_flow:
             limit = est.max_flow
             flow = np.clip(np.nan_to_num(self._flow_now, nan=0.0), -limit, limit)

@@ -10,6 +10,7 @@ from dije_gym.baselines import BroydenServo, DIJEServo, OracleServo, SparseKalma
 from dije_gym.baselines.bench.servo import run_servo_episode
 from dije_gym.baselines.controllers import make_controller
 from dije_gym.baselines.controllers.servo import damped_pinv
+from dije_gym.tracking import HOME_STILL_FRAMES
 
 
 @pytest.fixture
@@ -292,6 +293,37 @@ def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wra
     np.testing.assert_array_equal(action, 0.0)
     obs["self_point"] = np.array([5.0, 5.0], np.float32)  # the user gives a new point
     assert np.any(servo.act(obs) != 0) and not servo.lost
+
+
+@pytest.mark.parametrize(
+    "return_home, point, returns",
+    [(True, (100.0, 100.0), True), (False, (100.0, 100.0), False), (True, (20.0, 20.0), False)],
+)
+def test_after_exploring_a_doubtful_track_returns_to_the_start_before_servoing(
+    wrapped, return_home, point, returns
+):
+    """The exploration ends away from the start (0.05 rad on every joint, where J predicts the
+    point 20 px right and 20 px down of where it was given, at 0, 0). Tracked at (100, 100),
+    the point disagrees: the joint targets go back to those of the start and, once the joints
+    stand still at the start angles (where the tracker puts the point back where it was
+    given), the servo law takes over. Tracked at (20, 20), it agrees: no return."""
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, return_home=return_home)
+    obs = _obs(J, [1.0] * 3, point, (200.0, 100.0))
+    servo.act(obs)  # the start: these angles and targets
+    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
+    servo.act(obs)
+    action = servo.act(obs)  # the exploration is over
+    if not returns:
+        assert not servo.homing and action[0] > 0  # towards the target (+u)
+        return
+    assert servo.homing and np.all(action < 0)  # back towards the start's targets
+    obs["joint_pos"] = obs["joint_target"] = np.zeros(3, np.float32)
+    for _ in range(HOME_STILL_FRAMES - 1):
+        np.testing.assert_array_equal(servo.act(obs), 0.0)  # there; settling
+        assert servo.homing
+    action = servo.act(obs)
+    assert not servo.homing and action[0] > 0
 
 
 def test_the_joints_are_held_to_the_image_speed_the_measured_gain_allows(wrapped):

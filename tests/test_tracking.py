@@ -57,7 +57,8 @@ def test_appearance_anchor_removes_the_drift_of_biased_flow(key_radius, bound):
 
 
 @pytest.mark.parametrize(
-    "use_label, key_motion, bound", [(False, 0.0, None), (True, 0.0, 1.5), (False, 0.5, 1.5), (True, 0.5, 1.5)]
+    "use_label, key_motion, bound",
+    [(False, 0.0, None), (True, 0.0, 1.5), (False, 0.5, 1.5), (True, 0.5, 1.5)],
 )
 def test_a_masked_key_follows_a_thin_bar_over_a_static_background(use_label, key_motion, bound):
     """A 7 px bar moves 1 px a frame over a static textured floor; the flow says 0.8 px (the
@@ -214,10 +215,11 @@ def test_the_points_own_jacobian_keeps_a_person_from_capturing_it(seed):
 
 
 def test_the_points_own_jacobian_is_learnt_from_its_track():
-    """Flow that is the point's motion: the tracker's own J converges to the true one."""
+    """Flow that is the point's motion: the tracker's own J converges to the true one, and J_self
+    (``jacobian``, with ``fuse_jacobian``) reports it where the dense J is uninformative."""
     rng = np.random.default_rng(6)
     J_true = rng.normal(0.0, 100.0, (2, 4))
-    tracker = SelfPointTracker(80, 60)
+    tracker = SelfPointTracker(80, 60, fuse_jacobian=True)
     tracker.reset((40.0, 30.0))
     flow = np.zeros((60, 80, 2), np.float32)
     J0, p0 = np.zeros((60, 80, 2, 4)), np.full((60, 80, 4), 1e4)
@@ -226,13 +228,59 @@ def test_the_points_own_jacobian_is_learnt_from_its_track():
         flow[:] = J_true @ dq
         tracker.update(flow, *tracker.predict(J0, p0, dq))
     np.testing.assert_allclose(tracker._local.J, J_true, rtol=0.05, atol=2.0)
+    # J_self: the dense J here knows nothing (0, variance 1e4); the fused one is the point's own.
+    J_self, J_self_var = tracker.jacobian(J0, p0)
+    np.testing.assert_allclose(J_self, J_true, rtol=0.05, atol=2.0)
+    assert np.all(J_self_var < 0.05 * p0[0, 0])  # far below the dense variance
+    tracker.fuse_jacobian = False
+    np.testing.assert_array_equal(tracker.jacobian(J0, p0)[0], 0.0)
     tracker.reset((40.0, 30.0))
     assert tracker._local is None  # a new point: learnt afresh
+
+
+def _lose_the_point_and_come_home(tracker, back_by: float):
+    """The point at (40, 40) of a textured scene; the joints move it 1 px a frame to the right
+    for 12 frames while the flow says 4 px (a person walking behind it, which the loose
+    variance accepts, and the image moves with it), then the joints move back by ``back_by`` of
+    that and stand still in the scene of the start. Returns the point's distance from its
+    start."""
+    rng = np.random.default_rng(2)
+    scene = cv2.GaussianBlur(rng.uniform(0, 255, (80, 120)).astype(np.float32), (0, 0), 1.5).astype(np.uint8)
+    J = np.zeros((80, 120, 2, 2))
+    J[..., 0, 0] = 100.0  # px/rad: joint 0 moves the point right
+    p = np.full((80, 120, 2), 1e3)
+    flow = np.zeros((80, 120, 2), np.float32)
+    home = np.array([40.0, 40.0])
+    tracker.reset(home, scene)
+    out = [0.01] * 12
+    back = [-0.01] * round(12 * back_by)
+    for k, step in enumerate(out + back + [0.0] * 5):
+        dq = np.array([step, 0.0])
+        flow[..., 0] = 4.0 if k < 12 else 100.0 * step
+        s_pred, variance = tracker.predict(J, p, dq)
+        image = _shifted(scene, (4.0 * (k + 1), 0.0)) if k < 12 else scene
+        tracker.update(flow, s_pred, variance, image.astype(np.uint8))
+    return float(np.linalg.norm(tracker.point - home))
+
+
+@pytest.mark.parametrize(
+    "home_tolerance, back_by, bound", [(0.01, 1.0, 0.05), (0.0, 1.0, None), (0.01, 0.75, None)]
+)
+def test_the_point_is_put_back_where_it_was_given_when_the_joints_return(home_tolerance, back_by, bound):
+    """Loop closure: a track lost while the joints moved is found again once they stand still
+    at the angles the point was given at; without it (``home_tolerance=0``), or with the
+    joints short of those angles, the point stays where the lost track left it."""
+    error = _lose_the_point_and_come_home(SelfPointTracker(120, 80, home_tolerance=home_tolerance), back_by)
+    if bound is None:
+        assert error > 20.0, error
+    else:
+        assert error < bound, error
 
 
 @pytest.mark.parametrize(
     "kwargs, match",
     [
+        ({"home_tolerance": -1e-3}, "home_tolerance must be"),
         ({"key_motion": -1.0}, "key_motion must be"),
         ({"key_motion": float("nan")}, "key_motion must be"),
         ({"local_memory": 0.5}, "local_memory must be 0"),

@@ -43,6 +43,7 @@ import gymnasium as gym
 import numpy as np
 
 from dije_gym.baselines.controllers.babble import MotorBabbling
+from dije_gym.tracking import HOME_STILL_DQ, HOME_STILL_FRAMES, HOME_TOLERANCE
 from dije_gym.validation import check_count, check_number
 
 # The servo adapts to what it measures instead of constants per tool:
@@ -70,6 +71,12 @@ GAIN_DQ = 2e-4  # rad/frame
 LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
+# The return home (``return_home``) ends where the tracker's loop closure puts the point back
+# (``dije_gym.tracking``: the joints within HOME_TOLERANCE of the start angles, still for
+# HOME_STILL_FRAMES); it is given up after HOME_MAX frames (a joint that cannot get back), and
+# the servo returns at most HOME_MAX_TIMES an episode.
+HOME_MAX = 90
+HOME_MAX_TIMES = 3
 # The dither's size (``excitation``), in image widths per frame: measured on the estimator's
 # servo family (docs/servo.md#persistent-excitation), where it halves the J error.
 EXCITATION = 0.006
@@ -114,6 +121,16 @@ class ImageJacobianServo:
             which the dither's part that would move the point fades out (it keeps to the
             null space of the point's J at the target, so that it does not shake the point
             off it).
+        return_home: after exploring, and where the point is lost, drive the joints back to
+            the angles at which the point was given before servoing: there the tracker puts
+            the point back where it was given (its loop closure), whatever the track did
+            while exploring (a person walking behind a thin tip takes it).
+        home_check: after exploring, the servo returns only where the point's displacement
+            from where it was given differs from J times the joints' by more than this
+            share of it plus 1 % of the image width: where the track looks lost. The
+            default, 0, returns unless the track agrees with J within that 1 % (a share of
+            0.5 let the tracks a person took through: the dense J at a thin tip is too far
+            off to tell them apart).
         seed: seed of the exploration's generator (None: one from the env's seed, so that the
             env seed alone reproduces an episode).
     """
@@ -141,8 +158,12 @@ class ImageJacobianServo:
         excitation: float = EXCITATION,
         excitation_period: tuple[float, float] = (0.5, 2.0),
         excitation_radius: float = 0.05,
+        return_home: bool = True,
+        home_check: float = 0.0,
         seed: int | None = None,
     ) -> None:
+        self.return_home = bool(return_home)
+        self.home_check = check_number("home_check", home_check, "relative", allow_low=True)
         self.gain = check_number("gain", gain, "fraction of the error per command")
         self.period = check_count("period", period, "frames")
         self.damping = check_number("damping", damping, "relative to sigma_max", allow_low=True)
@@ -201,6 +222,10 @@ class ImageJacobianServo:
         self._gain_seen = False
         self.response = 1.0  # seen / predicted image motion of the point, running, unclipped
         self.lost = False
+        self.homing = False
+        self._homed = 0  # returns so far
+        self._home_frames = self._home_still = 0
+        self._home_target: np.ndarray | None = None  # the joint targets at the start, rad
         self._last_point: np.ndarray | None = None
         self._predicted_speed = 0.0
         self._start_exploring()
@@ -274,12 +299,52 @@ class ImageJacobianServo:
         gain = max(self.image_gain, float(np.linalg.norm(J, 2)) if self._redefined else 0.0, 1e-6)
         return direction * self.excitation * self.image_width / gain
 
+    def _track_doubtful(self, obs: dict, J: np.ndarray) -> bool:
+        """Whether the point's displacement from where it was given disagrees with what J
+        predicts for the joints' (by more than ``home_check`` of the prediction and 1 % of
+        the image width): a track a person took, which the return home would find again."""
+        centre = self._babble.centre
+        if centre is None:
+            return False
+        predicted = J @ (np.asarray(obs["joint_pos"], np.float64) - centre)
+        seen = self.point(obs) - np.asarray(obs["self_point"], np.float64)
+        bound = self.home_check * float(np.linalg.norm(predicted)) + 0.01 * self.image_width
+        return float(np.linalg.norm(seen - predicted)) > bound
+
+    def _start_homing(self) -> bool:
+        """Head back to the start angles (``return_home``); whether the return began."""
+        if not self.return_home or self._redefined or self._homed >= HOME_MAX_TIMES:
+            return False
+        centre = self._babble.centre
+        if centre is None or np.max(np.abs(centre - self._last_q)) < HOME_TOLERANCE:
+            return False  # never left
+        self.homing, self._home_frames, self._home_still = True, 0, 0
+        self._homed += 1
+        return True
+
+    def _home(self, obs: dict) -> np.ndarray | None:
+        """This frame's action back to the joint targets of the start; None once the joints
+        stand still within reach of the start angles, or the return is given up."""
+        q = np.asarray(obs["joint_pos"], np.float64)
+        there = np.max(np.abs(self._babble.centre - q)) < HOME_TOLERANCE
+        still = np.max(np.abs(obs["joint_delta"])) < HOME_STILL_DQ
+        self._home_still = self._home_still + 1 if there and still else 0
+        self._home_frames += 1
+        if self._home_still >= HOME_STILL_FRAMES or self._home_frames > HOME_MAX:
+            # Back where the point was given: it is tracked afresh from there.
+            self.homing, self.lost, self._frame = False, False, 0
+            self.response = 1.0
+            self._last_point = None
+            return None
+        step = (self._home_target - np.asarray(obs["joint_target"], np.float64)) / self.max_dq
+        return np.clip(step, -self._babble.speed, self._babble.speed).astype(self.action_space.dtype)
+
     def _measure(self, obs: dict, J: np.ndarray) -> None:
         """Update the lag and speed-ratio estimates from the frame just seen."""
         dq = np.asarray(obs["joint_delta"], np.float64)
         point = self.point(obs)
         moved = float(np.linalg.norm(dq))
-        if moved > MOVING_DQ:
+        if moved > MOVING_DQ and not self.homing:  # the return's slow settling is no servo lag
             lead = np.linalg.norm(np.asarray(obs["joint_target"], np.float64) - obs["joint_pos"])
             self.lag += LAG_SMOOTHING * (min(lead / moved, MAX_LAG) - self.lag)
             predicted = float(np.linalg.norm(J @ dq))
@@ -299,6 +364,9 @@ class ImageJacobianServo:
         self._last_point = point
 
     def act(self, obs: dict) -> np.ndarray:
+        if self._home_target is None:
+            self._home_target = np.asarray(obs["joint_target"], np.float64).copy()
+        self._last_q = np.asarray(obs["joint_pos"], np.float64)
         self_point = np.asarray(obs["self_point"])
         redefined = self._self_point is not None and not np.array_equal(self_point, self._self_point)
         self._self_point = self_point.copy()
@@ -313,12 +381,18 @@ class ImageJacobianServo:
             if done or self.explored_frames >= self.explore_max:
                 self.exploring = False
                 self._frame = 0
+                if self._track_doubtful(obs, J):
+                    self._start_homing()
             else:
                 self.explored_frames += 1
                 self._size_babbling()
                 if self._near_border(obs):
                     self._babble.recentre()
                 return self._babble.act(obs)
+        if self.homing:
+            action = self._home(obs)
+            if action is not None:
+                return action
         if self._frame % self.period == 0:
             error = np.asarray(obs["target"], np.float64) - self.point(obs)
             self._distance = float(np.linalg.norm(error))
@@ -332,6 +406,8 @@ class ImageJacobianServo:
                 if joint_speed > self.max_image_speed:
                     self._rate *= self.max_image_speed / joint_speed
             self.lost = self.lost or (self.learns and self.response < LOST_RESPONSE)
+            if self.lost and self._start_homing():
+                return self._home(obs)
             if self.lost:
                 self._rate = np.zeros(self.n_joints)
         self._frame += 1
