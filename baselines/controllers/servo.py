@@ -35,6 +35,12 @@ dense estimate learnt the other directions of J only while exploring, and a pers
 behind the arm during a steady reach fits J = u dq^T / |dq|^2 and is confirmed like the arm
 (docs/estimator.md#what-limits-it). Near the target the dither keeps to the null space of
 the point's J, where it moves the rest of the arm and leaves the point where it is.
+
+Between the exploration and the first command a learning controller returns to the joint
+angles at which the point was given (``return_home``), unless the tracked point agrees with
+where J puts it: there the tracker puts the point back where it was given (its loop closure,
+``dije_gym.tracking``), so that a track a person took while the arm explored is found again
+before the servo drives it.
 """
 
 from __future__ import annotations
@@ -56,8 +62,9 @@ from dije_gym.validation import check_count, check_number
 #   estimated low makes the point move faster than J predicts).
 # - a lost point: where the point stops following the joints (it moves less than a tenth of
 #   what J predicts for the measured joint motion, on average), the tracker has slipped onto
-#   the background, and servoing it would only drive the arm away: the controller holds still
-#   (``lost``) until the user gives a new self point. And the joints never move faster than
+#   the background, and servoing it would only drive the arm away: the controller returns to
+#   the start angles, where the tracker finds the point again (``return_home``), or holds
+#   still (``lost``) until the user gives a new self point. And the joints never move faster than
 #   the image gain measured while exploring allows for the image speed, whatever J says: a J
 #   estimated near zero (the background's) would otherwise command the largest increments.
 LAG_MARGIN = 0.6
