@@ -233,6 +233,7 @@ class ImageJacobianServo:
         self._homed = 0  # returns so far
         self._home_frames = self._home_still = 0
         self._home_target: np.ndarray | None = None  # the joint targets at the start, rad
+        self._last_q = np.zeros(self.n_joints)  # the joint angles of the last observation, rad
         self._last_point: np.ndarray | None = None
         self._predicted_speed = 0.0
         self._start_exploring()
@@ -306,14 +307,19 @@ class ImageJacobianServo:
         gain = max(self.image_gain, float(np.linalg.norm(J, 2)) if self._redefined else 0.0, 1e-6)
         return direction * self.excitation * self.image_width / gain
 
+    def _at_home(self, q: np.ndarray) -> bool:
+        """Whether the joints are within the loop closure's reach of the start angles (true
+        before the babbling moved them: no start recorded yet)."""
+        centre = self._babble.centre
+        return centre is None or bool(np.max(np.abs(centre - q)) < HOME_TOLERANCE)
+
     def _track_doubtful(self, obs: dict, J: np.ndarray) -> bool:
         """Whether the point's displacement from where it was given disagrees with what J
         predicts for the joints' (by more than ``home_check`` of the prediction and 1 % of
         the image width): a track a person took, which the return home would find again."""
-        centre = self._babble.centre
-        if centre is None:
+        if self._babble.centre is None:
             return False
-        predicted = J @ (np.asarray(obs["joint_pos"], np.float64) - centre)
+        predicted = J @ (self._last_q - self._babble.centre)
         seen = self.point(obs) - np.asarray(obs["self_point"], np.float64)
         bound = self.home_check * float(np.linalg.norm(predicted)) + 0.01 * self.image_width
         return float(np.linalg.norm(seen - predicted)) > bound
@@ -322,8 +328,7 @@ class ImageJacobianServo:
         """Head back to the start angles (``return_home``); whether the return began."""
         if not self.return_home or self._redefined or self._homed >= HOME_MAX_TIMES:
             return False
-        centre = self._babble.centre
-        if centre is None or np.max(np.abs(centre - self._last_q)) < HOME_TOLERANCE:
+        if self._at_home(self._last_q):
             return False  # never left
         self.homing, self._home_frames, self._home_still = True, 0, 0
         self._homed += 1
@@ -332,10 +337,8 @@ class ImageJacobianServo:
     def _home(self, obs: dict) -> np.ndarray | None:
         """This frame's action back to the joint targets of the start; None once the joints
         stand still within reach of the start angles, or the return is given up."""
-        q = np.asarray(obs["joint_pos"], np.float64)
-        there = np.max(np.abs(self._babble.centre - q)) < HOME_TOLERANCE
         still = np.max(np.abs(obs["joint_delta"])) < HOME_STILL_DQ
-        self._home_still = self._home_still + 1 if there and still else 0
+        self._home_still = self._home_still + 1 if still and self._at_home(self._last_q) else 0
         self._home_frames += 1
         if self._home_still >= HOME_STILL_FRAMES or self._home_frames > HOME_MAX:
             # Back where the point was given: it is tracked afresh from there.
@@ -414,7 +417,9 @@ class ImageJacobianServo:
                     self._rate *= self.max_image_speed / joint_speed
             self.lost = self.lost or (self.learns and self.response < LOST_RESPONSE)
             if self.lost and self._start_homing():
-                return self._home(obs)
+                action = self._home(obs)
+                if action is not None:
+                    return action
             if self.lost:
                 self._rate = np.zeros(self.n_joints)
         self._frame += 1
