@@ -27,7 +27,7 @@ from dije_gym.envs.gt_cache import DepthCache
 from dije_gym.envs.physics import ROBOT_JOINTS, FramePoses, HumanoidPhysics
 from dije_gym.envs.posture import fit_posture
 from dije_gym.envs.self_point import SelfPoint
-from dije_gym.envs.targets import in_margin, joint_space_target
+from dije_gym.envs.targets import DRAWS, in_margin, joint_space_target
 from dije_gym.envs.task_config import RENDER_MODES, TaskConfig
 from dije_gym.envs.tools import describe_direction, robot_contacts, tool_path
 from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
@@ -360,7 +360,8 @@ class ServoEnv(gym.Env, EzPickle):
     def _sample_target(self) -> np.ndarray:
         """Project the tracked point at a random joint configuration within
         ``target_joint_spread`` of the current one (so that it is reachable), or, where the arm
-        has wandered so far that none of those projects inside the margin, of the task posture."""
+        has wandered so far that none of those projects inside the margin, of the task posture,
+        or anywhere in the joints' range (``joint_space_target``)."""
         config = self.config
         if config.simulate_targets:
 
@@ -379,7 +380,8 @@ class ServoEnv(gym.Env, EzPickle):
         if uv is None:
             raise RuntimeError(
                 f"no reachable target for site {self.self_site!r} inside a {config.target_margin:.0%} "
-                "image margin in 200 draws: widen target_joint_spread or lower target_margin"
+                f"image margin in {3 * DRAWS} draws (around the current angles, the task posture and "
+                "anywhere in the joints' range): lower target_margin or min_target_distance"
             )
         return uv
 

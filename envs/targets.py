@@ -29,11 +29,17 @@ def joint_space_target(
     accept: Callable[[np.ndarray], bool],
 ) -> np.ndarray | None:
     """The pixel ``project(q)`` of joint angles q drawn uniformly within ``spread`` rad of
-    each centre in turn (clipped to ``joint_range`` (Nj, 2)), the first that ``accept``s;
-    None where no draw does."""
-    for centre in centres:
-        lo = np.maximum(joint_range[:, 0], centre - spread)
-        hi = np.minimum(joint_range[:, 1], centre + spread)
+    each centre in turn (clipped to ``joint_range`` (Nj, 2)), then anywhere in the range, the
+    first that ``accept``s; None where no draw does.
+
+    The whole range comes last because an arm can end up where nothing near it, nor near the
+    task posture, shows the point inside the margin: a redefined site that came into view at
+    the edge of the image, after the arm wandered far from a posture that does not show it."""
+    boxes = [
+        (np.maximum(joint_range[:, 0], centre - spread), np.minimum(joint_range[:, 1], centre + spread))
+        for centre in centres
+    ]
+    for lo, hi in [*boxes, (joint_range[:, 0], joint_range[:, 1])]:
         for _ in range(DRAWS):
             uv = project(rng.uniform(lo, hi))
             if accept(uv):

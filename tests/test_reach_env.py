@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 from conftest import rollout
 from dije_gym.envs import DISTRACTOR_MODES
 from dije_gym.envs.physics import ROBOT_JOINTS
+from dije_gym.envs.targets import joint_space_target
 
 
 def test_gymnasium_check_env_with_warnings_as_errors(make_reach):
@@ -328,3 +329,16 @@ def test_redefinition_draws_a_target_for_the_new_point(make_reach):
         obs, _, _, _, info = env.step(np.zeros(4, np.float32))
     assert info["self_site"] == "l_elbow"
     assert not np.array_equal(obs["target"], before)
+
+
+def test_a_target_is_drawn_from_the_whole_range_where_no_centre_shows_one():
+    # The point projects inside the margin only for the first joint above 2.5 rad: neither
+    # centre's box (0.5 rad around 0 and around 1) holds such angles, the joints' range does.
+    joint_range = np.array([[-3.0, 3.0], [-1.0, 1.0]])
+    accept = lambda uv: uv[0] > 2.5  # noqa: E731
+    project = lambda q: np.array([q[0], q[1]])  # noqa: E731
+    rng = np.random.default_rng(0)
+    uv = joint_space_target(rng, (np.zeros(2), np.ones(2)), joint_range, 0.5, project, accept)
+    assert uv is not None and uv[0] > 2.5 and uv.dtype == np.float32
+    # Where nothing in the range is accepted, None (the env's error then names what to change).
+    assert joint_space_target(rng, (np.zeros(2),), joint_range, 0.5, project, lambda uv: False) is None
