@@ -108,11 +108,9 @@ class VacuumEnv(ServoEnv):
             lambda point: self._gt.project_world(point, self.data)[0],
             self._acceptable_target,
         )
-        if uv is None:
-            raise RuntimeError(
-                f"no target on the head's line inside a {self.config.target_margin:.0%} image margin"
-            )
-        return uv
+        # Where neither line crosses the margin (the head rolled far off, or out of view), a
+        # target the joints can reach, as on the other tasks, instead of ending the episode.
+        return super()._sample_target() if uv is None else uv
 
     def _episode_state(self) -> tuple[str, ...]:
         return (*super()._episode_state(), "_home_line")
