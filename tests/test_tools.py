@@ -247,7 +247,6 @@ def test_vacuum_targets_keep_the_least_distance_from_the_head():
     assert near[0.075] == 0 and near[0.0] > 0, near
 
 
-
 def test_vacuum_falls_back_to_a_reachable_target_where_no_line_crosses_the_margin(vacuum, monkeypatch):
     """A head rolled off its lines must not end the episode: the joint-space target of the
     other tasks, inside the margin (it raised RuntimeError before)."""
@@ -258,6 +257,7 @@ def test_vacuum_falls_back_to_a_reachable_target_where_no_line_crosses_the_margi
     u = vacuum.unwrapped
     assert u._in_margin(obs["target"]) and np.all(np.isfinite(obs["target"]))
     assert info["distance_px"] > 0
+
 
 def test_the_vacuum_head_rolls_forwards_and_resists_sideways():
     from dije_gym.baselines.bench.vacuum import measure_resistance
