@@ -124,6 +124,8 @@ HOME_STILL_FRAMES = 2
 # px: a loop closure that moves the point further found it lost; what its own J learnt from
 # the lost track goes.
 HOME_LOST_PX = 2.0
+# px a frame: the point's motion from which a frame counts towards ``unconfirmed``.
+UNCONFIRMED_MOTION = 0.5
 
 
 class SelfPointTracker:
@@ -163,6 +165,15 @@ class SelfPointTracker:
             of the dense J alone (the paper's J_self). Off by default: three times closer to
             the true J on the generated tools, but the servo on it ran away further where
             the track was lost (docs/servo.md#tracking-p_self-dije_gymtrackingpy).
+
+    Attributes:
+        point: the tracked pixel (u, v).
+        accepted: whether the last frame's flow was accepted as a measurement.
+        unconfirmed: frames on which the point moved (at least ``UNCONFIRMED_MOTION`` px)
+            since its key last matched well: how long it has been carried by flow and
+            prediction alone. On a thin tool tip a lost track shows here first: it keeps
+            moving as the joints predict, but nothing that looks like the tip is found
+            under it (0 without images or with ``key_radius=0``).
     """
 
     def __init__(
@@ -210,6 +221,7 @@ class SelfPointTracker:
         self.fuse_jacobian = bool(fuse_jacobian)
         self.point = np.zeros(2)
         self.accepted = False
+        self.unconfirmed = 0
         self._local: _PointJacobian | None = None
         # What ``predict`` made for the next ``update``: the joint motion and the predictions.
         self._dq: np.ndarray | None = None
@@ -226,6 +238,7 @@ class SelfPointTracker:
             raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
         self.point = point.copy()
         self.accepted = False
+        self.unconfirmed = 0
         self._local = None  # a new point: its own J is learnt afresh
         self._key = None
         self._key_mask = None
@@ -329,6 +342,10 @@ class SelfPointTracker:
             moved = bool(np.linalg.norm(s) >= self.key_motion) and self.key_motion > 0
             rekey = self.accepted and (moved or not self.key_motion)
             matched = self._anchor(to_grey(image), rekey, label, (flow, s) if moved else None)
+            if matched:
+                self.unconfirmed = 0
+            elif np.linalg.norm(self.point - start) >= UNCONFIRMED_MOTION:
+                self.unconfirmed += 1
         dq, self._dq = self._dq, None
         # A still frame says nothing about J (and would shrink the residual).
         if self._local is not None and dq is not None and np.any(dq) and (self.accepted or matched):
@@ -353,6 +370,7 @@ class SelfPointTracker:
             self._local = None
         self.point = point
         self._key, self._key_mask, self._key_offset = self._home_key
+        self.unconfirmed = 0
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The (2 half + 1)^2 patch centred on the point's pixel, and that pixel; None at the

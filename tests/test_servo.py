@@ -9,7 +9,7 @@ import dije_gym
 from dije_gym.baselines import BroydenServo, DIJEServo, OracleServo, SparseKalmanServo
 from dije_gym.baselines.bench.servo import run_servo_episode
 from dije_gym.baselines.controllers import make_controller
-from dije_gym.baselines.controllers.servo import damped_pinv
+from dije_gym.baselines.controllers.servo import UNCONFIRMED_FRAMES, damped_pinv
 from dije_gym.tracking import HOME_STILL_FRAMES
 
 
@@ -149,6 +149,9 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
         ({"excitation": -0.01}, "excitation must be"),
         ({"excitation_period": (2.0, 1.0)}, "excitation_period must be"),
         ({"excitation_radius": float("inf")}, "excitation_radius must be"),
+        ({"max_unconfirmed": -1}, "max_unconfirmed must be"),
+        ({"max_unconfirmed": 2.5}, "max_unconfirmed must be"),
+        ({"home_speed": 0.0}, "home_speed must be"),
     ],
 )
 def test_bad_configuration_raises(wrapped, kwargs, match):
@@ -324,6 +327,47 @@ def test_after_exploring_a_doubtful_track_returns_to_the_start_before_servoing(
         assert servo.homing
     action = servo.act(obs)
     assert not servo.homing and action[0] > 0
+
+
+@pytest.mark.parametrize(
+    "unconfirmed, returns", [(UNCONFIRMED_FRAMES - 1, False), (UNCONFIRMED_FRAMES, True)]
+)
+def test_a_track_its_appearance_no_longer_confirms_is_lost_and_the_servo_returns(
+    wrapped, unconfirmed, returns
+):
+    """The point follows the joints as J predicts (the response test sees nothing wrong), but
+    the tracker has carried it ``UNCONFIRMED_FRAMES`` moving frames without its key matching:
+    the servo treats it as lost and heads back to the start angles; one frame fewer, it
+    servos on."""
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0)
+    obs = _obs(J, [1.0] * 3, (20.0, 20.0), (200.0, 100.0))
+    servo.act(obs)
+    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
+    servo.act(obs)
+    assert servo.act(obs)[0] > 0 and not servo.homing  # the track agrees: servoing
+    wrapped.tracker.unconfirmed = unconfirmed
+    action = servo.act(obs)
+    assert servo.homing == returns and servo.lost == returns
+    assert np.all(action < 0) if returns else action[0] > 0
+
+
+@pytest.mark.parametrize("home_speed", [None, 1.0])
+def test_the_return_goes_at_the_babblings_speed_or_at_home_speed(wrapped, home_speed):
+    """Exploring ended 0.05 rad (one max_dq) from the start's targets on every joint: the first
+    return action is the babbling's speed (sized from the measured gain, below 1) unless
+    ``home_speed`` sets it."""
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, home_speed=home_speed)
+    obs = _obs(J, [1.0] * 3, (100.0, 100.0), (200.0, 100.0))
+    servo.act(obs)
+    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
+    servo.act(obs)
+    action = servo.act(obs)
+    assert servo.homing
+    expected = servo._babble.speed if home_speed is None else home_speed
+    assert expected < 1.0 or home_speed == 1.0
+    np.testing.assert_allclose(action, -expected, rtol=1e-6)
 
 
 def test_the_joints_are_held_to_the_image_speed_the_measured_gain_allows(wrapped):

@@ -277,6 +277,33 @@ def test_the_point_is_put_back_where_it_was_given_when_the_joints_return(home_to
         assert error < bound, error
 
 
+def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched():
+    """A texture moving 1 px a frame, the flow right: the key matches every frame. Then the
+    tracked part is gone (a fresh texture under the point every frame, which no key matches)
+    while the flow and the prediction still move the point: each moving frame counts, a still
+    one does not, and a new point starts again from 0."""
+    rng = np.random.default_rng(5)
+
+    def fresh():
+        return cv2.GaussianBlur(rng.uniform(0, 255, (80, 100)).astype(np.float32), (0, 0), 1.5)
+
+    texture = fresh()
+    tracker = SelfPointTracker(100, 80)
+    tracker.reset((40.0, 40.0), texture.astype(np.uint8))
+    flow = np.zeros((80, 100, 2), np.float32)
+    flow[..., 0] = 1.0
+    for k in range(1, 6):
+        tracker.update(flow, np.array([1.0, 0.0]), 4.0, _shifted(texture, (float(k), 0.0)).astype(np.uint8))
+        assert tracker.unconfirmed == 0
+    for _ in range(5):
+        tracker.update(flow, np.array([1.0, 0.0]), 4.0, fresh().astype(np.uint8))
+    assert tracker.unconfirmed == 5
+    tracker.update(np.zeros_like(flow), np.zeros(2), 0.0, fresh().astype(np.uint8))
+    assert tracker.unconfirmed == 5
+    tracker.reset((40.0, 40.0), texture.astype(np.uint8))
+    assert tracker.unconfirmed == 0
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [

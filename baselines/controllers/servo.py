@@ -61,8 +61,11 @@ from dije_gym.validation import check_count, check_number
 #   and corrected by how fast the point was seen to move for the motion commanded (a J
 #   estimated low makes the point move faster than J predicts).
 # - a lost point: where the point stops following the joints (it moves less than a tenth of
-#   what J predicts for the measured joint motion, on average), the tracker has slipped onto
-#   the background, and servoing it would only drive the arm away: the controller returns to
+#   what J predicts for the measured joint motion, on average), or where it keeps moving but
+#   its appearance has not been found under it for UNCONFIRMED_FRAMES moving frames (the
+#   tracker's ``unconfirmed``: a track that slipped off a thin tool tip follows the predicted
+#   motion, so the first test does not see it), the tracker has lost it, and servoing it
+#   would only drive the arm away: the controller returns to
 #   the start angles, where the tracker finds the point again (``return_home``), or holds
 #   still (``lost``) until the user gives a new self point. And the joints never move faster than
 #   the image gain measured while exploring allows for the image speed, whatever J says: a J
@@ -70,6 +73,11 @@ from dije_gym.validation import check_count, check_number
 LAG_MARGIN = 0.6
 MAX_IMAGE_SPEED = 0.02  # of the image width per frame
 LOST_RESPONSE = 0.1  # seen / predicted image motion of the point below which it is lost
+# On 20 traced episodes of a generated tool family (family seed 200, the servo without this
+# test), no track within 5 px of the tip went 16 moving frames without a good match before it
+# was lost; 7 of the 9 tracks lost within the first target's 200 frames did, 6-30 frames
+# after the loss. 12 frames also fired on 2 good tracks (docs/servo.md#adapting-to-the-tool).
+UNCONFIRMED_FRAMES = 16
 # px/rad assumed before any motion is seen: above the |J| of the hands and tools here, so
 # that the first babbling frames are slow whatever the tool; the measured gain then takes
 # over within a few frames. The gain is measured on slower motion than the lag (GAIN_DQ).
@@ -138,6 +146,13 @@ class ImageJacobianServo:
             default, 0, returns unless the track agrees with J within that 1 % (a share of
             0.5 let the tracks a person took through: the dense J at a thin tip is too far
             off to tell them apart).
+        max_unconfirmed: the point counts as lost once the tracker has carried it this many
+            moving frames without its key matching (``SelfPointTracker.unconfirmed``; 0:
+            never: the former servo).
+        home_speed: the return's joint speed, as a fraction of max_dq (None: the babbling's,
+            sized from the measured image gain). On the family table 1.0 reached 46 first
+            targets of 60 against 44 (one run: within the seeds' noise), so it is not the
+            default.
         seed: seed of the exploration's generator (None: one from the env's seed, so that the
             env seed alone reproduces an episode).
     """
@@ -167,9 +182,17 @@ class ImageJacobianServo:
         excitation_radius: float = 0.05,
         return_home: bool = True,
         home_check: float = 0.0,
+        max_unconfirmed: int = UNCONFIRMED_FRAMES,
+        home_speed: float | None = None,
         seed: int | None = None,
     ) -> None:
         self.return_home = bool(return_home)
+        self.home_speed = (
+            None if home_speed is None else check_number("home_speed", home_speed, "fraction of max_dq")
+        )
+        self.max_unconfirmed = (
+            0 if max_unconfirmed == 0 else check_count("max_unconfirmed", max_unconfirmed, "frames")
+        )
         self.home_check = check_number("home_check", home_check, "relative", allow_low=True)
         self.gain = check_number("gain", gain, "fraction of the error per command")
         self.period = check_count("period", period, "frames")
@@ -324,6 +347,14 @@ class ImageJacobianServo:
         bound = self.home_check * float(np.linalg.norm(predicted)) + 0.01 * self.image_width
         return float(np.linalg.norm(seen - predicted)) > bound
 
+    def _unconfirmed(self) -> bool:
+        """Whether the wrapper's tracker has carried the point for ``max_unconfirmed``
+        moving frames without its appearance matching (every learning servo servos its
+        ``p_self_est``)."""
+        if not self.max_unconfirmed:
+            return False
+        return self.env.get_wrapper_attr("tracker").unconfirmed >= self.max_unconfirmed
+
     def _start_homing(self) -> bool:
         """Head back to the start angles (``return_home``); whether the return began."""
         if not self.return_home or self._redefined or self._homed >= HOME_MAX_TIMES:
@@ -347,7 +378,8 @@ class ImageJacobianServo:
             self._last_point = None
             return None
         step = (self._home_target - np.asarray(obs["joint_target"], np.float64)) / self.max_dq
-        return np.clip(step, -self._babble.speed, self._babble.speed).astype(self.action_space.dtype)
+        speed = self._babble.speed if self.home_speed is None else self.home_speed
+        return np.clip(step, -speed, speed).astype(self.action_space.dtype)
 
     def _measure(self, obs: dict, J: np.ndarray) -> None:
         """Update the lag and speed-ratio estimates from the frame just seen."""
@@ -415,7 +447,7 @@ class ImageJacobianServo:
                 joint_speed = float(np.linalg.norm(self._rate)) * self.image_gain
                 if joint_speed > self.max_image_speed:
                     self._rate *= self.max_image_speed / joint_speed
-            self.lost = self.lost or (self.learns and self.response < LOST_RESPONSE)
+            self.lost = self.lost or (self.learns and (self.response < LOST_RESPONSE or self._unconfirmed()))
             if self.lost and self._start_homing():
                 action = self._home(obs)
                 if action is not None:
