@@ -330,17 +330,22 @@ def test_after_exploring_a_doubtful_track_returns_to_the_start_before_servoing(
 
 
 @pytest.mark.parametrize(
-    "unconfirmed, returns", [(UNCONFIRMED_FRAMES - 1, False), (UNCONFIRMED_FRAMES, True)]
+    "unconfirmed, max_unconfirmed, returns",
+    [
+        (UNCONFIRMED_FRAMES - 1, UNCONFIRMED_FRAMES, False),
+        (UNCONFIRMED_FRAMES, UNCONFIRMED_FRAMES, True),
+        (UNCONFIRMED_FRAMES, 0, False),
+    ],
 )
 def test_a_track_its_appearance_no_longer_confirms_is_lost_and_the_servo_returns(
-    wrapped, unconfirmed, returns
+    wrapped, unconfirmed, max_unconfirmed, returns
 ):
     """The point follows the joints as J predicts (the response test sees nothing wrong), but
-    the tracker has carried it ``UNCONFIRMED_FRAMES`` moving frames without its key matching:
-    the servo treats it as lost and heads back to the start angles; one frame fewer, it
-    servos on."""
+    the tracker has carried it ``max_unconfirmed`` moving frames without its key matching:
+    the servo treats it as lost and heads back to the start angles; one frame fewer, or with
+    the test off (0), it servos on."""
     J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0)
+    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, max_unconfirmed=max_unconfirmed)
     obs = _obs(J, [1.0] * 3, (20.0, 20.0), (200.0, 100.0))
     servo.act(obs)
     obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
