@@ -243,6 +243,27 @@ def test_the_gain_follows_the_measured_lag(wrapped):
     np.testing.assert_allclose(action, expected, rtol=1e-3)
 
 
+def test_the_gain_follows_how_much_faster_the_point_moves_than_j_predicts(wrapped):
+    """The point moves twice what J predicts for the measured joint motion (a dense J at half
+    its size, as on a thin tool tip): the loop's gain would be twice the servo's, so the
+    command halves; where the point moves as J says, it is the lag's alone."""
+    from dije_gym.baselines.controllers.servo import LAG_MARGIN
+
+    J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
+    dq = np.array([0.01, 0.0, 0.0])
+    for speed in (1.0, 2.0):
+        servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
+        for k in range(80):
+            moved = speed * J @ dq * k
+            obs = _obs(J, [1.0] * 3, (10.0, 10.0) + moved, (12.0, 9.0) + moved)
+            obs["joint_delta"] = dq.astype(np.float32)
+            obs["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # a lag of 8 frames
+            action = servo.act(obs)
+        assert servo.speed_ratio == pytest.approx(speed, rel=1e-3)
+        expected = LAG_MARGIN / 8.0 / speed * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
+        np.testing.assert_allclose(action, expected, rtol=2e-3)
+
+
 def test_the_image_speed_is_capped(wrapped):
     from dije_gym.baselines.controllers.servo import MAX_IMAGE_SPEED
 
@@ -355,6 +376,35 @@ def test_a_track_its_appearance_no_longer_confirms_is_lost_and_the_servo_returns
     action = servo.act(obs)
     assert servo.homing == returns and servo.lost == returns
     assert np.all(action < 0) if returns else action[0] > 0
+
+
+def test_after_a_redefinition_a_lost_point_returns_to_where_the_new_point_was_given(wrapped):
+    """The user redefines the point at joint angles 0.05 (targets 0.06): a lost track of the
+    new point heads back there, where the tracker closes its loop for that point, not to the
+    start angles, and the new point has its own HOME_MAX_TIMES returns."""
+    from dije_gym.baselines.controllers.servo import HOME_MAX_TIMES
+
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0)
+    obs = _obs(J, [1.0] * 3, (20.0, 20.0), (200.0, 100.0))
+    servo.act(obs)
+    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
+    servo.act(obs)
+    servo.act(obs)  # explored; the track agrees: servoing
+    servo._homed = HOME_MAX_TIMES  # the first point used its returns
+    obs["self_point"] = np.array([30.0, 40.0], np.float32)
+    obs["joint_target"] = np.full(3, 0.06, np.float32)
+    assert servo.act(obs)[0] > 0 and not servo.homing  # the new point, servoed from here
+    obs["joint_pos"], obs["joint_target"] = np.full(3, 0.1, np.float32), np.full(3, 0.11, np.float32)
+    wrapped.tracker.unconfirmed = UNCONFIRMED_FRAMES
+    action = servo.act(obs)
+    assert servo.homing and servo._homed == 1
+    np.testing.assert_allclose(action, -servo._babble.speed, rtol=1e-6)  # towards 0.06
+    wrapped.tracker.unconfirmed = 0
+    obs["joint_pos"], obs["joint_target"] = np.full(3, 0.05, np.float32), np.full(3, 0.06, np.float32)
+    for _ in range(HOME_STILL_FRAMES):
+        action = servo.act(obs)
+    assert not servo.homing and not servo.lost and action[0] > 0  # back, servoing again
 
 
 @pytest.mark.parametrize("home_speed", [None, 1.0])

@@ -55,7 +55,12 @@ from dije_gym.validation import check_count, check_number
 # The servo adapts to what it measures instead of constants per tool:
 # - the lag: a position servo follows its target |lead| / |dq| frames late (lead = joint_target
 #   - joint_pos, dq the measured motion); an integrating command loop with gain g and lag d
-#   oscillates once g d is large, so the gain is held to g d <= LAG_MARGIN;
+#   oscillates once g d is large, so the gain is held to g d <= LAG_MARGIN. The loop's gain is
+#   g times how much faster the point moves than J predicts (the speed ratio below: the dense
+#   J at a thin tool tip comes out at about half its size, as DIS blends the tip with the
+#   background), so g is divided by that ratio: at twice the speed the point overshot the
+#   target by a few pixels every frame and did not stay within success_px for the ten frames
+#   of a success;
 # - the speed: the image motion stays below MAX_IMAGE_SPEED of the image width per frame,
 #   where flow and tracker keep hold of the point. The command's motion is predicted with J
 #   and corrected by how fast the point was seen to move for the motion commanded (a J
@@ -65,9 +70,10 @@ from dije_gym.validation import check_count, check_number
 #   its appearance has not been found under it for UNCONFIRMED_FRAMES moving frames (the
 #   tracker's ``unconfirmed``: a track that slipped off a thin tool tip follows the predicted
 #   motion, so the first test does not see it), the tracker has lost it, and servoing it
-#   would only drive the arm away: the controller returns to
-#   the start angles, where the tracker finds the point again (``return_home``), or holds
-#   still (``lost``) until the user gives a new self point. And the joints never move faster than
+#   would only drive the arm away: the controller returns to the angles at which the point
+#   was given (at reset or at the user's redefinition), where the tracker finds the point again
+#   (``return_home``), or, after HOME_MAX_TIMES returns, holds still (``lost``) until the user
+#   gives a new self point. And the joints never move faster than
 #   the image gain measured while exploring allows for the image speed, whatever J says: a J
 #   estimated near zero (the background's) would otherwise command the largest increments.
 LAG_MARGIN = 0.6
@@ -87,9 +93,9 @@ LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
 # The return home (``return_home``) ends where the tracker's loop closure puts the point back
-# (``dije_gym.tracking``: the joints within HOME_TOLERANCE of the start angles, still for
-# HOME_STILL_FRAMES); it is given up after HOME_MAX frames (a joint that cannot get back), and
-# the servo returns at most HOME_MAX_TIMES an episode.
+# (``dije_gym.tracking``: the joints within HOME_TOLERANCE of the angles at which the point was
+# given, still for HOME_STILL_FRAMES); it is given up after HOME_MAX frames (a joint that cannot
+# get back), and the servo returns at most HOME_MAX_TIMES for one point.
 HOME_MAX = 90
 HOME_MAX_TIMES = 3
 # The dither's size (``excitation``), in image widths per frame: measured on the estimator's
@@ -253,9 +259,13 @@ class ImageJacobianServo:
         self.response = 1.0  # seen / predicted image motion of the point, running, unclipped
         self.lost = False
         self.homing = False
-        self._homed = 0  # returns so far
+        self._homed = 0  # returns so far, for this point
         self._home_frames = self._home_still = 0
-        self._home_target: np.ndarray | None = None  # the joint targets at the start, rad
+        # Where the tracked point was given (at reset, or where the user redefined it): the
+        # joint angles and joint targets then, rad. The tracker's loop closure puts the point
+        # back when the joints stand there again.
+        self._home_q: np.ndarray | None = None
+        self._home_target: np.ndarray | None = None
         self._last_q = np.zeros(self.n_joints)  # the joint angles of the last observation, rad
         self._last_point: np.ndarray | None = None
         self._predicted_speed = 0.0
@@ -331,18 +341,17 @@ class ImageJacobianServo:
         return direction * self.excitation * self.image_width / gain
 
     def _at_home(self, q: np.ndarray) -> bool:
-        """Whether the joints are within the loop closure's reach of the start angles (true
-        before the babbling moved them: no start recorded yet)."""
-        centre = self._babble.centre
-        return centre is None or bool(np.max(np.abs(centre - q)) < HOME_TOLERANCE)
+        """Whether the joints are within the loop closure's reach of the angles at which the
+        point was given (true before any observation)."""
+        return self._home_q is None or bool(np.max(np.abs(self._home_q - q)) < HOME_TOLERANCE)
 
     def _track_doubtful(self, obs: dict, J: np.ndarray) -> bool:
         """Whether the point's displacement from where it was given disagrees with what J
         predicts for the joints' (by more than ``home_check`` of the prediction and 1 % of
         the image width): a track a person took, which the return home would find again."""
-        if self._babble.centre is None:
+        if self._home_q is None:
             return False
-        predicted = J @ (self._last_q - self._babble.centre)
+        predicted = J @ (self._last_q - self._home_q)
         seen = self.point(obs) - np.asarray(obs["self_point"], np.float64)
         bound = self.home_check * float(np.linalg.norm(predicted)) + 0.01 * self.image_width
         return float(np.linalg.norm(seen - predicted)) > bound
@@ -356,8 +365,9 @@ class ImageJacobianServo:
         return self.env.get_wrapper_attr("tracker").unconfirmed >= self.max_unconfirmed
 
     def _start_homing(self) -> bool:
-        """Head back to the start angles (``return_home``); whether the return began."""
-        if not self.return_home or self._redefined or self._homed >= HOME_MAX_TIMES:
+        """Head back to where the point was given (``return_home``); whether the return
+        began."""
+        if not self.return_home or self._homed >= HOME_MAX_TIMES:
             return False
         if self._at_home(self._last_q):
             return False  # never left
@@ -366,8 +376,8 @@ class ImageJacobianServo:
         return True
 
     def _home(self, obs: dict) -> np.ndarray | None:
-        """This frame's action back to the joint targets of the start; None once the joints
-        stand still within reach of the start angles, or the return is given up."""
+        """This frame's action back to the joint targets at which the point was given; None
+        once the joints stand still within reach of its angles, or the return is given up."""
         still = np.max(np.abs(obs["joint_delta"])) < HOME_STILL_DQ
         self._home_still = self._home_still + 1 if still and self._at_home(self._last_q) else 0
         self._home_frames += 1
@@ -406,11 +416,13 @@ class ImageJacobianServo:
         self._last_point = point
 
     def act(self, obs: dict) -> np.ndarray:
-        if self._home_target is None:
-            self._home_target = np.asarray(obs["joint_target"], np.float64).copy()
         self._last_q = np.asarray(obs["joint_pos"], np.float64)
         self_point = np.asarray(obs["self_point"])
         redefined = self._self_point is not None and not np.array_equal(self_point, self._self_point)
+        if self._home_q is None or redefined:  # the point's home: the tracker closes its loop there
+            self._home_q = self._last_q.copy()
+            self._home_target = np.asarray(obs["joint_target"], np.float64).copy()
+            self._homed = 0
         self._self_point = self_point.copy()
         self.observe(obs, redefined)
         if redefined:  # a new point, tracked afresh
@@ -438,7 +450,7 @@ class ImageJacobianServo:
         if self._frame % self.period == 0:
             error = np.asarray(obs["target"], np.float64) - self.point(obs)
             self._distance = float(np.linalg.norm(error))
-            gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9))
+            gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9)) / self.speed_ratio
             self._rate = gain * damped_pinv(J, self.damping) @ error / self.period
             image_speed = float(np.linalg.norm(J @ self._rate)) * self.speed_ratio
             if image_speed > self.max_image_speed:
