@@ -135,7 +135,8 @@ class SelfPointTracker:
         width, height: image size, px.
         gate: innovation gate, in standard deviations of the predicted displacement.
         rel_std: relative standard deviation of a predicted displacement J dq beyond what
-            its variance says (J's relative error), for the dense J and the point's own alike.
+            its variance says (J's relative error), for the dense J and the point's own alike
+            (of the larger of the two predicted motions).
         obs_var: variance of the observed flow at the point, px^2.
         consistency_px: largest residual |flow(p + s) - s| of an accepted measurement, px.
         iterations: fixed-point iterations for s_obs.
@@ -281,9 +282,8 @@ class SelfPointTracker:
         dq = np.asarray(dq, np.float64)
         self._near_home(J, dq)
         s_pred = self.field_at(J, self.point) @ dq
-        variance = float(self.field_at(p, self.point, 2) @ (dq * dq)) + (self.rel_std**2) * float(
-            s_pred @ s_pred
-        )
+        dense_var = float(self.field_at(p, self.point, 2) @ (dq * dq))
+        variance = dense_var + (self.rel_std**2) * float(s_pred @ s_pred)
         if self.local_memory:
             if self._local is None or self._local.J.shape[1] != dq.size:
                 self._local = _PointJacobian(
@@ -291,9 +291,14 @@ class SelfPointTracker:
                 )
             local = self._local
             s_local, var_local = local.predict(dq)
-            # J changes as the arm moves, which the forgetting does not model along a
-            # direction the motion keeps exciting: the same relative term as the dense J's.
-            var_local += (self.rel_std**2) * float(s_local @ s_local)
+            # J's relative error, for both predictions, of the larger of the two motions (the
+            # point's true motion is unknown). Each its own would make the prediction of the
+            # smaller motion the surer: the dense J at a thin tip comes out at half its size,
+            # and the fusion then leant on it just where the tip moved fastest, lagging the
+            # tip by 2-3 px a frame until the track was lost (the own J predicted within
+            # 0.5 px; docs/servo.md#tracking-p_self-dije_gymtrackingpy).
+            relative = (self.rel_std**2) * max(float(s_pred @ s_pred), float(s_local @ s_local))
+            variance, var_local = dense_var + relative, var_local + relative
             self._predictions = (s_pred, variance, s_local, var_local)
             # Each variance scaled by how far its errors on the point's own track exceeded it
             # (the dense J's variance says nothing of the flow it was learnt from).
