@@ -238,6 +238,31 @@ def test_the_points_own_jacobian_is_learnt_from_its_track():
     assert tracker._local is None  # a new point: learnt afresh
 
 
+def test_a_dense_jacobian_that_underestimates_the_motion_does_not_win_the_fusion():
+    """The point's own J is learnt while the dense J is right; then the dense J falls to half
+    the true one (DIS's flow at a thin tip blends it with the background). For a fast motion
+    the fused prediction must not lean on the smaller motion because it is smaller: each
+    prediction's relative error is of the larger motion, so the two weigh about alike here
+    (the old weighting put 0.2 on the own J and predicted 0.6 of the motion)."""
+    rng = np.random.default_rng(3)
+    J_true = rng.normal(0.0, 100.0, (2, 4))
+    tracker = SelfPointTracker(80, 60)
+    tracker.reset((40.0, 30.0))
+    flow = np.zeros((60, 80, 2), np.float32)
+    dense, p = np.broadcast_to(J_true, (60, 80, 2, 4)).copy(), np.full((60, 80, 4), 1e-3)
+    for _ in range(60):
+        dq = rng.normal(0.0, 0.005, 4)
+        flow[:] = J_true @ dq
+        tracker.update(flow, *tracker.predict(dense, p, dq))
+        tracker.point = np.array([40.0, 30.0])  # in the middle of the fields
+    dq = 0.03 * J_true[0] / np.linalg.norm(J_true[0])  # a fast motion (several px)
+    s_pred, _ = tracker.predict(0.5 * dense, p, dq)
+    true = J_true @ dq
+    assert np.linalg.norm(true) > 4.0
+    share = float(s_pred @ true) / float(true @ true)  # of the true motion, along it
+    assert 0.7 < share < 0.85, share
+
+
 def _lose_the_point_and_come_home(tracker, back_by: float):
     """The point at (40, 40) of a textured scene; the joints move it 1 px a frame to the right
     for 12 frames while the flow says 4 px (a person walking behind it, which the loose
