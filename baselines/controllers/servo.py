@@ -334,10 +334,6 @@ class ImageJacobianServo:
         row = damped_pinv(J, self.damping) @ J
         radius = self.excitation_radius * self.image_width
         share = min(1.0, self._distance / radius) if radius > 0 else 1.0
-        # The part that moves the point no faster than the loop can take it back: a servo that
-        # lags d frames has its gain cut to LAG_MARGIN / d, and the full dither then kept the
-        # point wandering 10-25 px about its target (Rake, d = 10-15 frames).
-        share *= min(1.0, LAG_MARGIN / (max(self.lag, 1e-9) * self.gain))
         direction = direction - (1.0 - share) * (row @ direction)
         # The image gain is the explored point's: a point the user redefined may move further
         # per radian (a wrist after a vacuum head), and its own J is then the measure too.
