@@ -225,43 +225,27 @@ def test_servo_summary_counts_successes_worst_seed_and_runaways():
     assert "| 2/3 (67%) |" in format_summary([row])
 
 
-def test_the_gain_follows_the_measured_lag(wrapped):
-    """A servo whose joints trail their targets by 8 frames holds k_p d to LAG_MARGIN."""
+@pytest.mark.parametrize("speed", [1.0, 2.0])
+def test_the_gain_follows_the_measured_lag_and_speed_ratio(wrapped, speed):
+    """A servo whose joints trail their targets by 8 frames holds k_p d to LAG_MARGIN. Where
+    the point moves twice what J predicts for the measured joint motion (a dense J at half its
+    size, as on a thin tool tip), the loop's gain would be twice the servo's, so the command
+    halves as well."""
     from dije_gym.baselines.controllers.servo import LAG_MARGIN
 
     J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
     servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
     dq = np.array([0.01, 0.0, 0.0])
-    for k in range(80):  # the point moves as J says for the joints' motion; the error stays
-        moved = J @ dq * k
+    for k in range(80):  # the point moves speed times what J says; the error stays
+        moved = speed * J @ dq * k
         lagging = _obs(J, [1.0] * 3, (10.0, 10.0) + moved, (12.0, 9.0) + moved)
         lagging["joint_delta"] = dq.astype(np.float32)
         lagging["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # 8 frames of motion ahead
         action = servo.act(lagging)
     assert servo.lag == pytest.approx(8.0, rel=0.01)
-    expected = LAG_MARGIN / 8.0 * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
+    assert servo.speed_ratio == pytest.approx(speed, rel=1e-3)
+    expected = LAG_MARGIN / 8.0 / speed * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
     np.testing.assert_allclose(action, expected, rtol=1e-3)
-
-
-def test_the_gain_follows_how_much_faster_the_point_moves_than_j_predicts(wrapped):
-    """The point moves twice what J predicts for the measured joint motion (a dense J at half
-    its size, as on a thin tool tip): the loop's gain would be twice the servo's, so the
-    command halves; where the point moves as J says, it is the lag's alone."""
-    from dije_gym.baselines.controllers.servo import LAG_MARGIN
-
-    J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
-    dq = np.array([0.01, 0.0, 0.0])
-    for speed in (1.0, 2.0):
-        servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
-        for k in range(80):
-            moved = speed * J @ dq * k
-            obs = _obs(J, [1.0] * 3, (10.0, 10.0) + moved, (12.0, 9.0) + moved)
-            obs["joint_delta"] = dq.astype(np.float32)
-            obs["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # a lag of 8 frames
-            action = servo.act(obs)
-        assert servo.speed_ratio == pytest.approx(speed, rel=1e-3)
-        expected = LAG_MARGIN / 8.0 / speed * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
-        np.testing.assert_allclose(action, expected, rtol=2e-3)
 
 
 def test_the_image_speed_is_capped(wrapped):
@@ -319,6 +303,19 @@ def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wra
     assert np.any(servo.act(obs) != 0) and not servo.lost
 
 
+def _explored_away(wrapped, point, **kwargs):
+    """A servo (``kwargs``) whose two frames of exploration, with J = 400 px/rad on two joints,
+    ended 0.05 rad (one max_dq) from the start angles and targets (0) on every joint, the point
+    tracked at ``point`` and its target at (200, 100); and the observation of that frame."""
+    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, **kwargs)
+    obs = _obs(J, [1.0] * 3, point, (200.0, 100.0))
+    servo.act(obs)  # the start: these angles and targets
+    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
+    servo.act(obs)
+    return servo, obs
+
+
 @pytest.mark.parametrize(
     "return_home, point, returns",
     [(True, (100.0, 100.0), True), (False, (100.0, 100.0), False), (True, (20.0, 20.0), False)],
@@ -331,12 +328,7 @@ def test_after_exploring_a_doubtful_track_returns_to_the_start_before_servoing(
     the point disagrees: the joint targets go back to those of the start and, once the joints
     stand still at the start angles (where the tracker puts the point back where it was
     given), the servo law takes over. Tracked at (20, 20), it agrees: no return."""
-    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, return_home=return_home)
-    obs = _obs(J, [1.0] * 3, point, (200.0, 100.0))
-    servo.act(obs)  # the start: these angles and targets
-    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
-    servo.act(obs)
+    servo, obs = _explored_away(wrapped, point, return_home=return_home)
     action = servo.act(obs)  # the exploration is over
     if not returns:
         assert not servo.homing and action[0] > 0  # towards the target (+u)
@@ -365,12 +357,7 @@ def test_a_track_its_appearance_no_longer_confirms_is_lost_and_the_servo_returns
     the tracker has carried it ``max_unconfirmed`` moving frames without its key matching:
     the servo treats it as lost and heads back to the start angles; one frame fewer, or with
     the test off (0), it servos on."""
-    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, max_unconfirmed=max_unconfirmed)
-    obs = _obs(J, [1.0] * 3, (20.0, 20.0), (200.0, 100.0))
-    servo.act(obs)
-    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
-    servo.act(obs)
+    servo, obs = _explored_away(wrapped, (20.0, 20.0), max_unconfirmed=max_unconfirmed)
     assert servo.act(obs)[0] > 0 and not servo.homing  # the track agrees: servoing
     wrapped.tracker.unconfirmed = unconfirmed
     action = servo.act(obs)
@@ -384,12 +371,7 @@ def test_after_a_redefinition_a_lost_point_returns_to_where_the_new_point_was_gi
     start angles, and the new point has its own HOME_MAX_TIMES returns."""
     from dije_gym.baselines.controllers.servo import HOME_MAX_TIMES
 
-    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0)
-    obs = _obs(J, [1.0] * 3, (20.0, 20.0), (200.0, 100.0))
-    servo.act(obs)
-    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
-    servo.act(obs)
+    servo, obs = _explored_away(wrapped, (20.0, 20.0))
     servo.act(obs)  # explored; the track agrees: servoing
     servo._homed = HOME_MAX_TIMES  # the first point used its returns
     obs["self_point"] = np.array([30.0, 40.0], np.float32)
@@ -412,12 +394,7 @@ def test_the_return_goes_at_the_babblings_speed_or_at_home_speed(wrapped, home_s
     """Exploring ended 0.05 rad (one max_dq) from the start's targets on every joint: the first
     return action is the babbling's speed (sized from the measured gain, below 1) unless
     ``home_speed`` sets it."""
-    J = np.array([[400.0, 0.0, 0.0], [0.0, 400.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=2, excitation=0.0, home_speed=home_speed)
-    obs = _obs(J, [1.0] * 3, (100.0, 100.0), (200.0, 100.0))
-    servo.act(obs)
-    obs["joint_pos"] = obs["joint_target"] = np.full(3, 0.05, np.float32)
-    servo.act(obs)
+    servo, obs = _explored_away(wrapped, (100.0, 100.0), home_speed=home_speed)
     action = servo.act(obs)
     assert servo.homing
     expected = servo._babble.speed if home_speed is None else home_speed

@@ -44,11 +44,6 @@ class MotorBabbling:
         self._center: np.ndarray | None = None
         self._frame = 0
 
-    @property
-    def centre(self) -> np.ndarray | None:
-        """The joint angles the box is centred on (those at the first ``act``), rad."""
-        return self._center
-
     def recentre(self) -> None:
         """Head back to the start angles until the next draw (where a point nears the image
         border, say)."""
