@@ -356,11 +356,13 @@ def step(
     evidence_ratio,
     evidence_max,
     evidence_decay,
+    keep_entering,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
     that is not finite or longer than ``max_flow`` px leaves the pixel's state as it was (and
-    its ``innovation`` 0); elsewhere ``innovation`` is u - J_{k|k-1} dq."""
+    its ``innovation`` 0), and so does, with ``keep_entering``, a pixel whose predicted source
+    x - J(x) dq lies outside the image; elsewhere ``innovation`` is u - J_{k|k-1} dq."""
     nj = len(dq)
     m = 2 * nj
     height = p.shape[0] // (nj * width)
@@ -409,11 +411,22 @@ def step(
                 shift_y[u] = flow[2 * (row0 + u) + 1]
         if mode != NONE:
             _corners_row(shift_x, shift_y, v, width, corner_x, corner_y, weights)
+        # The predicted flow C = J(x) dq: the hybrid transport left it in work[0:2], the
+        # predicted one uses it as the shift.
+        cx, cy = (shift_x, shift_y) if mode == PREDICTED else (work[0], work[1])
+        if keep_entering and mode != HYBRID and mode != PREDICTED:
+            for u in range(width):
+                cx[u], cy[u] = _motion(J, row0 + u, dq)
         for u in range(width):
             i = row0 + u
             fx = flow[2 * i]
             fy = flow[2 * i + 1]
-            if not (abs(fx) <= max_flow and abs(fy) <= max_flow):  # NaN fails too: keep the state
+            entering = keep_entering and not (
+                np.float32(0.0) <= u - cx[u] <= np.float32(width - 1)
+                and np.float32(0.0) <= v - cy[u] <= np.float32(height - 1)
+            )
+            # NaN fails too: keep the state
+            if entering or not (abs(fx) <= max_flow and abs(fy) <= max_flow):
                 for k in range(m):
                     J_out[m * i + k] = J[m * i + k]
                 for j in range(nj):

@@ -36,6 +36,7 @@ from dije_gym import _kernels
 from dije_gym.validation import check_count, check_number
 
 TRANSPORTS = ("hybrid", "fixed_point", "predicted", "observed", "none")
+ENTERING = ("keep", "prior")
 _MODES = {
     "none": _kernels.NONE,
     "observed": _kernels.OBSERVED,
@@ -77,7 +78,8 @@ class DenseJacobianEstimator:
             (it lets J leak onto moving background: kept to reproduce that); ``"none"``.
         q: process noise variance per frame, (px/rad)^2.
         r: observation noise variance of the flow, px^2.
-        p0: initial variance, (px/rad)^2; also the variance of content entering the view.
+        p0: initial variance, (px/rad)^2; also the variance of content entering the view with
+            ``entering="prior"``.
         p_max: upper bound of p, (px/rad)^2: p grows by q every still frame.
         transport_p: move p with J (True) or leave it in place; measured on Reach
             (docs/estimator_history.md), the J error is the same either way and labels differ
@@ -95,6 +97,15 @@ class DenseJacobianEstimator:
             contradicted. It removes the ghosts a servo's hold leaves, and costs the arm's
             label over long holds, so it is off by default (docs/estimator.md#ghosts-at-a-hold;
             0.2 at 320 px wide was measured there; scale it with the width squared).
+        entering: content that enters the view, where the transport's source lies outside the
+            image. ``"keep"`` (default): a pixel whose predicted source x - J(x) dq lies outside
+            keeps its J, p and evidence, as for invalid flow (the exact flow marks those pixels
+            invalid): the arm entering across the image's edge is the arm the pixel showed.
+            ``"prior"``: the transport samples outside, where J reads 0, p reads p0 and the
+            evidence 0 (the paper's equations as written, and the only rule up to version 0.2.0): there the arm
+            entered with J = 0 and negative evidence, a band of the arm along the edge as wide
+            as its motion a frame lost its label, and that band's J error was its whole J
+            (docs/estimator.md#the-arm-entering-the-view).
         min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
             treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
 
@@ -122,6 +133,7 @@ class DenseJacobianEstimator:
         evidence_max: float = 30.0,
         min_dq: float = 0.0,
         evidence_decay: float = 0.0,
+        entering: str = "keep",
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -130,9 +142,12 @@ class DenseJacobianEstimator:
             raise ValueError(f"{height}x{width} exceeds the {MAX_PIXELS} pixels the estimator allows")
         if transport not in _MODES:
             raise ValueError(f"unknown transport {transport!r}; valid: {', '.join(TRANSPORTS)}")
+        if entering not in ENTERING:
+            raise ValueError(f"unknown entering {entering!r}; valid: {', '.join(ENTERING)}")
         check_count("fixed_point_iterations", fixed_point_iterations, "iterations")
         self.height, self.width, self.n_joints = int(height), int(width), int(n_joints)
         self.transport = transport
+        self.entering = entering
         self.q = check_number("q", q, "(px/rad)^2 per frame", allow_low=True)
         self.r = check_number("r", r, "px^2")
         self.p0 = check_number("p0", p0, "(px/rad)^2")
@@ -225,6 +240,7 @@ class DenseJacobianEstimator:
             np.float32(self.evidence_ratio),
             np.float32(self.evidence_max),
             np.float32(self.decay_for(dq)),
+            self.entering == "keep" and mode != _kernels.NONE,
         )
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J

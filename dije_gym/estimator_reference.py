@@ -10,7 +10,8 @@ III of the paper, per pixel i, with flow u_k, joint displacement dq and the stat
 
 Interpolation is bilinear; outside the image J reads 0 and p reads p0 (the prior of content
 that enters the view). Pixels whose flow is not finite, or longer than ``max_flow``, keep their
-J and p.
+J and p, and so do, with ``keep_entering``, pixels whose predicted source x - J(x) dq lies
+outside the image (content entering the view).
 """
 
 from __future__ import annotations
@@ -132,6 +133,7 @@ def reference_step(
     evidence_ratio: float = 0.25,
     evidence_max: float = 30.0,
     evidence_decay: float = 0.0,
+    keep_entering: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
@@ -163,10 +165,17 @@ def reference_step(
     explained = np.sum((flow_safe - innovation) ** 2, axis=-1)
     e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio - evidence_decay
     e_new = np.clip(e_new, -evidence_max, evidence_max)
-    J_new = np.where(finite[..., None, None], J_new, J)
-    p_new = np.where(finite[..., None], p_new, p)
-    e_new = np.where(finite, e_new, evidence)
-    return J_new, p_new, np.where(finite[..., None], innovation, 0.0), e_new
+    update = finite
+    if keep_entering and transport != "none":
+        height, width = J.shape[:2]
+        y, x = np.mgrid[0:height, 0:width].astype(np.float64)
+        predicted = J @ dq
+        sx, sy = x - predicted[..., 0], y - predicted[..., 1]
+        update = finite & (sx >= 0) & (sx <= width - 1) & (sy >= 0) & (sy <= height - 1)
+    J_new = np.where(update[..., None, None], J_new, J)
+    p_new = np.where(update[..., None], p_new, p)
+    e_new = np.where(update, e_new, evidence)
+    return J_new, p_new, np.where(update[..., None], innovation, 0.0), e_new
 
 
 def reference_step_for(
@@ -191,4 +200,5 @@ def reference_step_for(
         est.evidence_ratio,
         est.evidence_max,
         est.decay_for(dq),
+        est.entering == "keep",
     )

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import rollout
-from dije_gym.estimator import TRANSPORTS, DenseJacobianEstimator
+from dije_gym.estimator import ENTERING, TRANSPORTS, DenseJacobianEstimator
 from dije_gym.estimator_reference import bilinear, reference_step_for
 from dije_gym.flow import make_flow
 
@@ -50,8 +50,15 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
     rng = np.random.default_rng(seed)
     height, width, nj = 48, 64, 3
     decay = 0.3 if seed % 2 else 0.0  # the decaying record, on half the draws
+    entering = ENTERING[seed // 2]  # each border rule on half the draws
     est = DenseJacobianEstimator(
-        height, width, nj, transport=transport, transport_p=transport_p, evidence_decay=decay
+        height,
+        width,
+        nj,
+        transport=transport,
+        transport_p=transport_p,
+        evidence_decay=decay,
+        entering=entering,
     )
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
@@ -64,6 +71,40 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
     assert_matches_reference(est, J0, p0, flow, dq)
     np.testing.assert_array_equal(est.J[3, 4], J0[3, 4])
     np.testing.assert_array_equal(est.p[10, 10], p0[10, 10])
+
+
+@pytest.mark.parametrize("transport", ["hybrid", "predicted"])
+def test_a_limb_entering_across_the_image_edge_keeps_its_jacobian_and_record(transport):
+    # The lower half of the view is a limb with a learned J moving up 3 px a frame: its next
+    # rows come from below the image. Kept, they hold the limb's J and record; with the
+    # paper's rule they read J = 0 outside and start over with no record.
+    height, width, nj = 32, 40, 2
+    J_limb = np.array([[0.0, 100.0], [-300.0, 50.0]], np.float32)  # px/rad
+    dq = np.array([0.01, 0.0], np.float32)  # J dq = (0, -3) px: upwards
+    limb = np.zeros((height, width), bool)
+    limb[height // 2 :] = True
+    flow = np.where(limb[..., None], J_limb @ dq, 0.0).astype(np.float32)
+    results = {}
+    for entering in ENTERING:
+        est = DenseJacobianEstimator(height, width, nj, transport=transport, entering=entering)
+        est.J[limb] = J_limb
+        est.p[limb] = 100.0
+        est.evidence[limb] = 20.0
+        est.step(flow, dq)
+        results[entering] = (est.J[-3:].copy(), est.evidence[-3:].copy(), est.J[-6:-3].copy())
+    J_kept, evidence_kept, J_inside = results["keep"]
+    np.testing.assert_allclose(J_kept, np.broadcast_to(J_limb, J_kept.shape), atol=1e-3)
+    assert np.all(evidence_kept >= 20.0)
+    J_prior, evidence_prior, _ = results["prior"]
+    assert np.all(np.abs(J_prior[..., 0, 1] - J_limb[0, 1]) > 50)  # the unexcited column is lost
+    assert np.all(evidence_prior <= 0.0)
+    # Rows whose source is inside the image are transported alike by both rules.
+    np.testing.assert_allclose(J_inside, results["prior"][2], atol=1e-4)
+
+
+def test_an_unknown_entering_rule_is_refused():
+    with pytest.raises(ValueError, match="unknown entering 'zero'; valid: keep, prior"):
+        DenseJacobianEstimator(8, 8, 2, entering="zero")
 
 
 @pytest.mark.parametrize("iterations", [2, 3])

@@ -44,6 +44,13 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "recognizer": {},
         "gate": True,
     },
+    # the defaults with the paper's rule for content entering the view (before version 0.4)
+    "dije_enter_prior": {
+        "transport": "hybrid",
+        "estimator": {"entering": "prior"},
+        "recognizer": {},
+        "gate": True,
+    },
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)): a quarter of the pixels
     "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
     # the defaults without the flow's still test
@@ -57,7 +64,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
     "fixed_point": {
         "transport": "fixed_point",
-        "estimator": {},
+        "estimator": {"entering": "prior"},
         "recognizer": {"evaluation": "consistency"},
         "gate": True,
         "still_test": False,
@@ -73,7 +80,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
     # the paper: eq. (10) with a slow filter (q = 10, r = 1), Algorithms 1 and 2 alone
     "paper": {
         "transport": "predicted",
-        "estimator": {"q": 10.0, "r": 1.0},
+        "estimator": {"q": 10.0, "r": 1.0, "entering": "prior"},
         "recognizer": {"evaluation": "consistency"},
         "gate": False,
         "still_test": False,
@@ -81,7 +88,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
     # the paper's naive eq. (9), which it shows leaking onto moving background
     "paper_observed": {
         "transport": "observed",
-        "estimator": {"q": 10.0, "r": 1.0},
+        "estimator": {"q": 10.0, "r": 1.0, "entering": "prior"},
         "recognizer": {"evaluation": "consistency"},
         "gate": False,
         "still_test": False,
