@@ -417,16 +417,26 @@ def step(
         if keep_entering and mode != HYBRID and mode != PREDICTED:
             for u in range(width):
                 cx[u], cy[u] = _motion(J, row0 + u, dq)
+        # Which pixels keep their state, in a loop of its own that the compiler vectorises:
+        # flow that is not finite (NaN fails the test too) or too long, and with
+        # keep_entering a predicted source outside the image. work[2] is free by now.
+        keep = work[2]
+        last_u = np.float32(width - 1)
+        last_v = np.float32(height - 1)
+        for u in range(width):
+            fx = flow[2 * (row0 + u)]
+            fy = flow[2 * (row0 + u) + 1]
+            ok = (abs(fx) <= max_flow) & (abs(fy) <= max_flow)
+            if keep_entering:
+                ax = np.float32(u) - cx[u]
+                ay = np.float32(v) - cy[u]
+                ok = ok & (ax >= np.float32(0.0)) & (ax <= last_u) & (ay >= np.float32(0.0)) & (ay <= last_v)
+            keep[u] = np.float32(0.0) if ok else np.float32(1.0)
         for u in range(width):
             i = row0 + u
             fx = flow[2 * i]
             fy = flow[2 * i + 1]
-            entering = keep_entering and not (
-                np.float32(0.0) <= u - cx[u] <= np.float32(width - 1)
-                and np.float32(0.0) <= v - cy[u] <= np.float32(height - 1)
-            )
-            # NaN fails too: keep the state
-            if entering or not (abs(fx) <= max_flow and abs(fy) <= max_flow):
+            if keep[u] > np.float32(0.5):
                 for k in range(m):
                     J_out[m * i + k] = J[m * i + k]
                 for j in range(nj):

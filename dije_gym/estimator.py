@@ -102,9 +102,9 @@ class DenseJacobianEstimator:
             keeps its J, p and evidence, as for invalid flow (the exact flow marks those pixels
             invalid): the arm entering across the image's edge is the arm the pixel showed.
             ``"prior"``: the transport samples outside, where J reads 0, p reads p0 and the
-            evidence 0 (the paper's equations as written, and the only rule up to version 0.2.0): there the arm
-            entered with J = 0 and negative evidence, a band of the arm along the edge as wide
-            as its motion a frame lost its label, and that band's J error was its whole J
+            evidence 0 (the paper's equations as written, the only rule up to version 0.2.0):
+            the arm entered with J = 0 and negative evidence, so a band of the arm along the
+            edge, as wide as its motion a frame, lost its label and learned J anew
             (docs/estimator.md#the-arm-entering-the-view).
         min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
             treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
