@@ -48,9 +48,15 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from dije_gym.validation import check_number
+
 # The still test's window, px of the camera's frame: large enough to hold texture, small beside
 # a limb.
 STILL_BOX = 7
+# Predicted motion, px a frame, above which a guided backend also runs DIS from the prediction.
+# DIS medium follows a limb on its own up to ~20 px a frame at 320 x 240; the second run costs a
+# DIS call, so slower frames skip it.
+GUIDE_PX = 8.0
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -119,7 +125,13 @@ class OpenCVFlow:
     ``scale``: the frames are the camera's averaged over s x s cells; ``still_test``: zero
     the flow where the zero flow explains the frames at least as well; ``dis_settings``: DIS
     parameters over the backend's own (``{"PatchStride": 6}``; ``DIS_SETTING_TYPES``;
-    ``FinestScale`` counts the camera's pyramid levels, as ``scale`` leaves it)."""
+    ``FinestScale`` counts the camera's pyramid levels, as ``scale`` leaves it); ``still_box``:
+    the still test's window, odd, px of the camera's frame; ``guided`` (DIS only): where the
+    caller's predicted flow moves more than ``guide_px`` px somewhere, DIS also runs started from
+    it, and each pixel keeps the flow of the two that explains the frames better (the same
+    windowed residual as the still test's). At ~20 px a frame DIS's coarsest level loses a thin
+    limb and reports it still; started from the prediction it follows it
+    (docs/estimator.md#a-limb-faster-than-the-flow)."""
 
     def __init__(
         self,
@@ -127,6 +139,9 @@ class OpenCVFlow:
         scale: int = 1,
         still_test: bool = True,
         dis_settings: dict | None = None,
+        still_box: int = STILL_BOX,
+        guided: bool = False,
+        guide_px: float = GUIDE_PX,
     ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
@@ -135,9 +150,21 @@ class OpenCVFlow:
             raise ValueError(
                 f"dis_settings apply to the DIS backends ({', '.join(DIS_BACKENDS)}), not {name!r}"
             )
+        if (
+            isinstance(still_box, bool)
+            or not isinstance(still_box, numbers.Integral)
+            or still_box < 1
+            or still_box % 2 == 0
+        ):
+            raise ValueError(f"still_box must be an odd number of pixels >= 1, got {still_box!r}")
+        if guided and name not in DIS_BACKENDS:
+            raise ValueError(f"guided flow needs a DIS backend ({', '.join(DIS_BACKENDS)}), not {name!r}")
         self.name = name
         self.still_test = bool(still_test)
-        self._box = max(STILL_BOX // int(scale), 1) | 1  # odd, in the frames' own pixels
+        self.still_box = int(still_box)
+        self.guided = bool(guided)
+        self.guide_px = check_number("guide_px", guide_px, "px a frame", allow_low=True)
+        self._box = max(self.still_box // int(scale), 1) | 1  # odd, in the frames' own pixels
         self._pixels: tuple[np.ndarray, np.ndarray] | None = None
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in DIS_BACKENDS else None
         if self._dis is not None:
@@ -150,8 +177,20 @@ class OpenCVFlow:
                 )
             levels = int(scale).bit_length() - 1  # pyramid levels the averaging already did
             self._dis.setFinestScale(max(self._dis.getFinestScale() - levels, 0))
+        # The guided run has a DIS of its own: after a call with an initial flow, OpenCV's DIS
+        # does not give the same flow for a call without one.
+        self._guided_dis = None
+        if self.guided:
+            self._guided_dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name])
+            for setting in DIS_SETTING_TYPES:
+                getattr(self._guided_dis, f"set{setting}")(getattr(self._dis, f"get{setting}")())
 
-    def __call__(self, previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+    def __call__(
+        self, previous: np.ndarray, current: np.ndarray, predicted: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The flow from ``previous`` to ``current``; ``predicted`` (H, W, 2) px, the flow the
+        estimator expects (``DenseJacobianEstimator.predict_flow``), guides a ``guided`` backend
+        and is ignored otherwise."""
         prev_grey, grey = to_grey(previous), to_grey(current)
         if prev_grey.shape != grey.shape:
             raise ValueError(f"frames differ in shape: {prev_grey.shape} and {grey.shape}")
@@ -160,15 +199,23 @@ class OpenCVFlow:
         else:
             backward = cv2.calcOpticalFlowFarneback(grey, prev_grey, None, 0.5, 3, 15, 3, 5, 1.2, 0)
         flow = np.negative(backward, out=backward).astype(np.float32, copy=False)
+        if self.guided and predicted is not None:
+            predicted = np.asarray(predicted, np.float32)
+            if predicted.shape != flow.shape:
+                raise ValueError(f"predicted flow must have shape {flow.shape}, got {predicted.shape}")
+            if np.abs(predicted).max(initial=0.0) > self.guide_px:
+                guided = self._guided_dis.calc(grey, prev_grey, np.negative(predicted))
+                np.negative(guided, out=guided)
+                better = self._residual(prev_grey, grey, guided) < self._residual(prev_grey, grey, flow)
+                flow.view(np.complex64)[..., 0][better] = guided.view(np.complex64)[..., 0][better]
         if self.still_test:
             # Through a complex view, one (H, W) boolean assignment zeroes both components of a
             # pixel: several times cheaper than flow[mask] = 0 broadcast over (H, W, 2).
             flow.view(np.complex64)[..., 0][self._still(prev_grey, grey, flow)] = 0.0
         return flow
 
-    def _still(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
-        """(H, W) bool: where |I_k - I_{k-1}| is at most |I_k(x) - I_{k-1}(x - u)|, both
-        averaged over the box."""
+    def _residual(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
+        """(H, W) float32: |I_k(x) - I_{k-1}(x - u)| averaged over the box."""
         if self._pixels is None or self._pixels[0].shape != grey.shape:
             rows, cols = np.indices(grey.shape, dtype=np.float32)
             self._pixels = (cols, rows)
@@ -180,10 +227,14 @@ class OpenCVFlow:
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         )
-        box = (self._box, self._box)
+        return cv2.boxFilter(cv2.absdiff(grey, source), cv2.CV_32F, (self._box, self._box))
+
+    def _still(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
+        """(H, W) bool: where |I_k - I_{k-1}| is at most |I_k(x) - I_{k-1}(x - u)|, both
+        averaged over the box."""
         change = cv2.absdiff(grey, prev_grey)
-        moved = cv2.boxFilter(cv2.absdiff(grey, source), cv2.CV_32F, box)
-        still = cv2.boxFilter(change, cv2.CV_32F, box)
+        moved = self._residual(prev_grey, grey, flow)
+        still = cv2.boxFilter(change, cv2.CV_32F, (self._box, self._box))
         # A pixel whose 3 x 3 neighbourhood is exactly unchanged did not move, whatever the box
         # beside a limb says.
         unchanged = cv2.dilate(change, np.ones((3, 3), np.uint8)) == 0
@@ -199,7 +250,12 @@ class GroundTruthFlow:
     def __init__(self, ground_truth: Callable[[], object]) -> None:
         self._ground_truth = ground_truth
 
-    def __call__(self, previous: np.ndarray | None = None, current: np.ndarray | None = None) -> np.ndarray:
+    def __call__(
+        self,
+        previous: np.ndarray | None = None,
+        current: np.ndarray | None = None,
+        predicted: np.ndarray | None = None,
+    ) -> np.ndarray:
         gt = self._ground_truth()
         flow = gt.flow.copy()
         flow[~gt.flow_valid] = np.nan
@@ -212,6 +268,8 @@ def make_flow(
     scale: int = 1,
     still_test: bool = True,
     dis_settings: dict | None = None,
+    still_box: int = STILL_BOX,
+    guided: bool = False,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no
@@ -219,7 +277,7 @@ def make_flow(
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
-        if dis_settings:
-            raise ValueError("dis_settings apply to the DIS backends, not to 'gt'")
+        if dis_settings or guided:
+            raise ValueError("dis_settings and guided apply to the DIS backends, not to 'gt'")
         return GroundTruthFlow(ground_truth)
-    return OpenCVFlow(name, scale, still_test, dis_settings)
+    return OpenCVFlow(name, scale, still_test, dis_settings, still_box, guided)

@@ -76,7 +76,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     Args:
         env: a DIJE task (observations with ``image``, ``joint_delta`` and ``self_point``).
         flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
-        flow_kwargs: more ``OpenCVFlow`` arguments (``still_test``, on by default).
+        flow_kwargs: more ``OpenCVFlow`` arguments (``still_test``, on by default; ``guided``,
+            off: DIS also started from the estimator's predicted flow on fast frames).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).
@@ -239,10 +240,11 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         obs, reward, terminated, truncated, info = self.env.step(action)
         grey = to_grey(obs["image"])
         image = downsample_image(grey, self.scale)
-        flow = self._flow(self._image, image)
+        dq = obs["joint_delta"]
+        guide = self.estimator.predict_flow(dq) if getattr(self._flow, "guided", False) else None
+        flow = self._flow(self._image, image, guide)
         if self.flow_name == "gt":  # the exact flow comes at the camera's pixels
             flow = downsample_flow(flow, self.scale)
-        dq = obs["joint_delta"]
         redefined = not np.array_equal(obs["self_point"], self._self_point)
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
         self.estimator.step(flow, dq)

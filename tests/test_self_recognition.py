@@ -1,5 +1,6 @@
 """Self-recognition (Algorithms 1 and 2), the motion-magnitude baseline, and the flow backends."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -323,6 +324,44 @@ def test_bad_dis_settings_raise(name, settings, message):
         make_flow(name, dis_settings=settings)
 
 
+def test_a_guided_flow_follows_a_thin_limb_that_dis_alone_loses():
+    # A textured bar 14 px wide moves 16 px a frame over textured background: DIS's coarsest
+    # level loses it; started from the predicted flow it follows it.
+    rng = np.random.default_rng(0)
+    height, width, speed = 240, 320, 16
+
+    def texture(shape, sigma):
+        return cv2.GaussianBlur(rng.uniform(0, 255, shape).astype(np.float32), (0, 0), sigma)
+
+    background, bar = texture((height, width), 2.0), texture((height, 14), 1.5) * 0.5 + 60
+
+    def frame(x0):
+        image = background.copy()
+        image[20:220, x0 : x0 + 14] = bar[20:220]
+        return np.clip(image, 0, 255).astype(np.uint8)
+
+    previous, current = frame(100), frame(100 + speed)
+    inside = np.zeros((height, width), bool)
+    inside[30:210, 102 + speed : 112 + speed] = True
+    predicted = np.zeros((height, width, 2), np.float32)
+    predicted[20:220, 100 + speed : 114 + speed, 0] = speed
+    plain = make_flow("dis_medium")(previous, current)
+    guided_backend = make_flow("dis_medium", guided=True)
+    guided = guided_backend(previous, current, predicted)
+
+    def error(flow):
+        return float(np.median(np.abs(flow[inside] - (speed, 0)).max(axis=-1)))
+
+    assert error(plain) > 10
+    assert error(guided) < 2
+    np.testing.assert_array_equal(guided[:, 200:], 0)  # the still background stays still
+    # no prediction, or a slow one: the plain flow, bit for bit
+    np.testing.assert_array_equal(guided_backend(previous, current), plain)
+    np.testing.assert_array_equal(guided_backend(previous, current, predicted * 0.4), plain)
+    with pytest.raises(ValueError, match="predicted flow must have shape"):
+        guided_backend(previous, current, predicted[:10])
+
+
 def test_flow_backend_errors():
     with pytest.raises(ValueError, match="farneback"):
         make_flow("raft")
@@ -332,4 +371,11 @@ def test_flow_backend_errors():
         make_flow("gt", lambda: None, dis_settings={"PatchStride": 6})
     with pytest.raises(ValueError, match="uint8"):
         make_flow("dis")(np.zeros((4, 4, 3)), np.zeros((4, 4, 3)))
+    with pytest.raises(ValueError, match="guided flow needs a DIS backend"):
+        make_flow("farneback", guided=True)
+    with pytest.raises(ValueError, match="not to 'gt'"):
+        make_flow("gt", lambda: None, guided=True)
+    for box in (0, 4, 2.0, True):
+        with pytest.raises(ValueError, match="still_box must be an odd number of pixels >= 1"):
+            make_flow("dis", still_box=box)
     assert "dis_medium" in FLOW_BACKENDS

@@ -33,7 +33,7 @@ from dije_gym.baselines.metrics import iou, j_error, moving_mask
 
 # Named configurations: transport, estimator and recognizer arguments, the motion gate, the
 # working resolution's cell size (``scale``, 1 where absent; DIJEWrapper's ``scale``) and the
-# flow's still test (``still_test``, on where absent; ``dije_gym.flow``).
+# flow's still test (``still_test``, on where absent; ``still_box``, its window; ``dije_gym.flow``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
@@ -51,6 +51,10 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "recognizer": {},
         "gate": True,
     },
+    # the defaults with the still test on a 3 x 3 window
+    "dije_box3": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "still_box": 3},
+    # the defaults with DIS also started from the predicted flow on fast frames
+    "dije_guided": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "guided": True},
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)): a quarter of the pixels
     "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
     # the defaults without the flow's still test
@@ -101,9 +105,12 @@ METRICS = ("j_error", "iou", "leak")
 SERVO_RETARGET = 90
 
 
-def _flow_variant(config: str) -> tuple[int, bool]:
-    """(cell size, still test) of a configuration's flow."""
-    return CONFIGS[config].get("scale", 1), CONFIGS[config].get("still_test", True)
+def _flow_variant(config: str) -> tuple[int, bool, int]:
+    """(cell size, still test, its window) of a configuration's flow."""
+    from dije_gym.flow import STILL_BOX
+
+    config = CONFIGS[config]
+    return config.get("scale", 1), config.get("still_test", True), config.get("still_box", STILL_BOX)
 
 
 def estimator_episode(
@@ -131,7 +138,7 @@ def estimator_episode(
     from dije_gym import LABEL_DISTRACTOR
     from dije_gym.baselines.controllers.motions import WRAPPED_MOTIONS, make_motion
     from dije_gym.estimator import DenseJacobianEstimator
-    from dije_gym.flow import DIS_BACKENDS, make_flow, to_grey
+    from dije_gym.flow import DIS_BACKENDS, STILL_BOX, make_flow, to_grey
     from dije_gym.resolution import downsample_flow, downsample_image, grid_kwargs, upsample
     from dije_gym.self_recognition import MotionGate, SelfRecognizer, motion_magnitude_label
 
@@ -149,14 +156,22 @@ def estimator_episode(
     policy = make_motion(motion, env, seed, **(motion_kwargs or {}))
     policy.reset()
     # One flow backend per flow, cell size and still test the configurations ask for.
-    variants = sorted({_flow_variant(c) for c in configs} | {(1, True)})
+    default = (1, True, STILL_BOX)  # the camera's pixels, with the still test
+    variants = sorted({_flow_variant(c) for c in configs} | {default})
     backends = {
-        (name, v): make_flow(name, u.ground_truth, *v, dis_settings if name in DIS_BACKENDS else None)
+        (name, v): make_flow(
+            name, u.ground_truth, v[0], v[1], dis_settings if name in DIS_BACKENDS else None, v[2]
+        )
         for name in flows
         for v in variants
     }
     nj = len(u.active_joints)
     keys = [(f, c) for f in flows for c in configs]
+    guided = {
+        (f, c): make_flow(f, None, 1, True, dis_settings, STILL_BOX, guided=True)
+        for f, c in keys
+        if CONFIGS[c].get("guided") and f in DIS_BACKENDS
+    }
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
         config = CONFIGS[key[1]]
@@ -187,7 +202,6 @@ def estimator_episode(
             moving = moving_mask(gt)
             person = gt.labels == LABEL_DISTRACTOR
         for name in flows:
-            default = (1, True)  # the camera's pixels, with the still test
             flows_at = {default: backends[name, default](previous, obs["image"])}  # once each
             if measure:
                 baseline[name]["frame"].append(k)
@@ -197,7 +211,12 @@ def estimator_episode(
                 key = (name, config)
                 variant = _flow_variant(config)
                 cell = variant[0]
-                if variant not in flows_at:
+                if key in guided:  # its own flow: guided by its own estimator's prediction
+                    flows_at[key] = guided[key](
+                        previous, obs["image"], estimators[key].predict_flow(obs["joint_delta"])
+                    )
+                    variant = key
+                elif variant not in flows_at:
                     flows_at[variant] = (
                         downsample_flow(flows_at[default], cell)
                         if name == "gt"
