@@ -126,12 +126,13 @@ class OpenCVFlow:
     the flow where the zero flow explains the frames at least as well; ``dis_settings``: DIS
     parameters over the backend's own (``{"PatchStride": 6}``; ``DIS_SETTING_TYPES``;
     ``FinestScale`` counts the camera's pyramid levels, as ``scale`` leaves it); ``still_box``:
-    the still test's window, odd, px of the camera's frame; ``guided`` (DIS only): where the
-    caller's predicted flow moves more than ``guide_px`` px somewhere, DIS also runs started from
-    it, and each pixel keeps the flow of the two that explains the frames better (the same
-    windowed residual as the still test's). At ~20 px a frame DIS's coarsest level loses a thin
-    limb and reports it still; started from the prediction it follows it
-    (docs/estimator.md#a-limb-faster-than-the-flow)."""
+    the still test's window, odd, px of the camera's frame; ``guided`` (on for the DIS backends
+    unless False; True for another is an error): where the caller's predicted flow moves more
+    than ``guide_px`` px somewhere, DIS also runs started from it, and each pixel keeps the flow
+    of the two that explains the frames better (the same windowed residual as the still
+    test's). A call without a prediction gives the unguided flow. At ~20 px a frame DIS's
+    coarsest level loses a thin limb and reports it still; started from the prediction it
+    follows it (docs/estimator.md#a-limb-faster-than-the-flow)."""
 
     def __init__(
         self,
@@ -140,7 +141,7 @@ class OpenCVFlow:
         still_test: bool = True,
         dis_settings: dict | None = None,
         still_box: int = STILL_BOX,
-        guided: bool = False,
+        guided: bool | None = None,
         guide_px: float = GUIDE_PX,
     ) -> None:
         if name not in FLOW_BACKENDS:
@@ -162,7 +163,7 @@ class OpenCVFlow:
         self.name = name
         self.still_test = bool(still_test)
         self.still_box = int(still_box)
-        self.guided = bool(guided)
+        self.guided = name in DIS_BACKENDS if guided is None else bool(guided)
         self.guide_px = check_number("guide_px", guide_px, "px a frame", allow_low=True)
         self._box = max(self.still_box // int(scale), 1) | 1  # odd, in the frames' own pixels
         self._pixels: tuple[np.ndarray, np.ndarray] | None = None
@@ -269,7 +270,7 @@ def make_flow(
     still_test: bool = True,
     dis_settings: dict | None = None,
     still_box: int = STILL_BOX,
-    guided: bool = False,
+    guided: bool | None = None,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no
@@ -277,7 +278,7 @@ def make_flow(
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
-        if dis_settings or guided:
+        if dis_settings or guided:  # None (the default) is fine
             raise ValueError("dis_settings and guided apply to the DIS backends, not to 'gt'")
         return GroundTruthFlow(ground_truth)
     return OpenCVFlow(name, scale, still_test, dis_settings, still_box, guided)

@@ -371,6 +371,7 @@ def test_flow_backend_errors():
         make_flow("gt", lambda: None, dis_settings={"PatchStride": 6})
     with pytest.raises(ValueError, match="uint8"):
         make_flow("dis")(np.zeros((4, 4, 3)), np.zeros((4, 4, 3)))
+    assert make_flow("dis").guided and make_flow("dis_lean").guided and not make_flow("farneback").guided
     with pytest.raises(ValueError, match="guided flow needs a DIS backend"):
         make_flow("farneback", guided=True)
     with pytest.raises(ValueError, match="not to 'gt'"):

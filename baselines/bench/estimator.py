@@ -36,13 +36,16 @@ from dije_gym.baselines.metrics import iou, j_error, moving_mask
 # flow's still test (``still_test``, on where absent; ``still_box``, its window; ``dije_gym.flow``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
-    "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
+    "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "guided": True},
+    # the defaults with DIS alone, not also started from the predicted flow on fast frames
+    "dije_unguided": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
     # the defaults with the evidence record decaying while the joints move (docs/estimator.md)
     "dije_decay": {
         "transport": "hybrid",
         "estimator": {"evidence_decay": 0.2},
         "recognizer": {},
         "gate": True,
+        "guided": True,
     },
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {
@@ -50,12 +53,18 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "estimator": {"entering": "prior"},
         "recognizer": {},
         "gate": True,
+        "guided": True,
     },
     # the defaults with the still test on a 3 x 3 window
-    "dije_box3": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "still_box": 3},
-    # the defaults with DIS also started from the predicted flow on fast frames
-    "dije_guided": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "guided": True},
-    # the same on 2 x 2 cells (DIJEWrapper(scale=2)): a quarter of the pixels
+    "dije_box3": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {},
+        "gate": True,
+        "still_box": 3,
+        "guided": True,
+    },
+    # the same on 2 x 2 cells (DIJEWrapper(scale=2)), unguided: a quarter of the pixels
     "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
     # the defaults without the flow's still test
     "dije_raw_flow": {
@@ -64,6 +73,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "recognizer": {},
         "gate": True,
         "still_test": False,
+        "guided": True,
     },
     # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
     "fixed_point": {
@@ -160,18 +170,20 @@ def estimator_episode(
     variants = sorted({_flow_variant(c) for c in configs} | {default})
     backends = {
         (name, v): make_flow(
-            name, u.ground_truth, v[0], v[1], dis_settings if name in DIS_BACKENDS else None, v[2]
+            name, u.ground_truth, v[0], v[1], dis_settings if name in DIS_BACKENDS else None, v[2], False
         )
         for name in flows
         for v in variants
     }
     nj = len(u.active_joints)
     keys = [(f, c) for f in flows for c in configs]
-    guided = {
-        (f, c): make_flow(f, None, 1, True, dis_settings, STILL_BOX, guided=True)
-        for f, c in keys
-        if CONFIGS[c].get("guided") and f in DIS_BACKENDS
-    }
+    guided = {}  # the guided configurations' own backends: each follows its own estimator
+    for f, c in keys:
+        if CONFIGS[c].get("guided") and f in DIS_BACKENDS:
+            cell, still_test, still_box = _flow_variant(c)
+            if cell != 1:
+                raise ValueError(f"configuration {c!r}: a guided flow is measured at the camera's pixels")
+            guided[f, c] = make_flow(f, None, 1, still_test, dis_settings, still_box, guided=True)
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
         config = CONFIGS[key[1]]
