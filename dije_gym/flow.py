@@ -34,6 +34,13 @@ keeps its flow.) A
 flat-coloured surface's interior does not change either when it moves: it gets no flow,
 which is one reason the tools get a texture (docs/tools.md).
 
+**The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
+thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
+among the background's patches and reports it still. Given the estimator's predicted flow
+J dq, a DIS backend whose prediction exceeds ``GUIDE_PX`` somewhere runs DIS again started
+from it, and keeps per pixel the flow whose warp explains the frames better (the still test's
+windowed residual), so a wrong prediction wins only where it fits the images better.
+
 ``scale`` (``DIJEWrapper``'s working resolution) says the frames come averaged over s x s
 cells: the DIS backends then stop log2(s) pyramid levels lower, so that they search on the
 same grid as on the camera's frames (the quarter-resolution search that DIS medium does on
@@ -202,8 +209,10 @@ class OpenCVFlow:
         flow = np.negative(backward, out=backward).astype(np.float32, copy=False)
         if self.guided and predicted is not None:
             predicted = np.asarray(predicted, np.float32)
-            if predicted.shape != flow.shape:
-                raise ValueError(f"predicted flow must have shape {flow.shape}, got {predicted.shape}")
+            if predicted.shape != flow.shape or not np.all(np.isfinite(predicted)):
+                raise ValueError(
+                    f"predicted flow must be finite of shape {flow.shape}, got shape {predicted.shape}"
+                )
             if np.abs(predicted).max(initial=0.0) > self.guide_px:
                 guided = self._guided_dis.calc(grey, prev_grey, np.negative(predicted))
                 np.negative(guided, out=guided)

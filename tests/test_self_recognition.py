@@ -358,8 +358,10 @@ def test_a_guided_flow_follows_a_thin_limb_that_dis_alone_loses():
     # no prediction, or a slow one: the plain flow, bit for bit
     np.testing.assert_array_equal(guided_backend(previous, current), plain)
     np.testing.assert_array_equal(guided_backend(previous, current, predicted * 0.4), plain)
-    with pytest.raises(ValueError, match="predicted flow must have shape"):
+    with pytest.raises(ValueError, match="predicted flow must be finite of shape"):
         guided_backend(previous, current, predicted[:10])
+    with pytest.raises(ValueError, match="predicted flow must be finite"):
+        guided_backend(previous, current, np.full_like(predicted, np.nan))
 
 
 def test_flow_backend_errors():
