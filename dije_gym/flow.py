@@ -55,7 +55,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from dije_gym.validation import check_number
+from dije_gym.validation import check_count, check_number
 
 # The still test's window, px of the camera's frame: large enough to hold texture, small beside
 # a limb.
@@ -158,13 +158,8 @@ class OpenCVFlow:
             raise ValueError(
                 f"dis_settings apply to the DIS backends ({', '.join(DIS_BACKENDS)}), not {name!r}"
             )
-        if (
-            isinstance(still_box, bool)
-            or not isinstance(still_box, numbers.Integral)
-            or still_box < 1
-            or still_box % 2 == 0
-        ):
-            raise ValueError(f"still_box must be an odd number of pixels >= 1, got {still_box!r}")
+        if check_count("still_box", still_box, "pixels") % 2 == 0:
+            raise ValueError(f"still_box must be an odd number of pixels, got {still_box!r}")
         if guided and name not in DIS_BACKENDS:
             raise ValueError(f"guided flow needs a DIS backend ({', '.join(DIS_BACKENDS)}), not {name!r}")
         self.name = name

@@ -77,7 +77,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         env: a DIJE task (observations with ``image``, ``joint_delta`` and ``self_point``).
         flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
         flow_kwargs: more ``OpenCVFlow`` arguments (``still_test``, on by default; ``guided``,
-            off: DIS also started from the estimator's predicted flow on fast frames).
+            on by default for DIS: DIS also started from the estimator's predicted flow on fast
+            frames, which the wrapper passes each step).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).

@@ -379,6 +379,6 @@ def test_flow_backend_errors():
     with pytest.raises(ValueError, match="not to 'gt'"):
         make_flow("gt", lambda: None, guided=True)
     for box in (0, 4, 2.0, True):
-        with pytest.raises(ValueError, match="still_box must be an odd number of pixels >= 1"):
+        with pytest.raises(ValueError, match="still_box must be (an odd|a positive int) number of pixels"):
             make_flow("dis", still_box=box)
     assert "dis_medium" in FLOW_BACKENDS
