@@ -599,12 +599,13 @@ def nearest_centre_weighted(data, evidence, inv_full, centres, out):
 
 @_jit
 def motion_gate(
-    flow, innovation, label, motion, predicted, unexplained, alpha, ratio, min_motion, first, out
+    flow, innovation, label, motion, predicted, unexplained, alpha, ratio, min_motion, first, moving_now, out
 ):
     """``self_recognition.MotionGate.update`` in one pass over the pixels (flat views): the
     energies |u|^2, |u - innovation|^2 and |innovation|^2 folded into their exponential
     averages (``first``: the averages start at this frame's), then the label with rejected
-    pixels set to 0. Non-finite flow counts as no motion."""
+    pixels set to 0; with ``moving_now`` a pixel is judged only while this frame's own energy
+    is above ``min_motion`` too. Non-finite flow counts as no motion."""
     for i in range(label.shape[0]):
         fx = flow[2 * i]
         fy = flow[2 * i + 1]
@@ -617,6 +618,7 @@ def motion_gate(
         m = fx * fx + fy * fy
         pr = ex * ex + ey * ey
         un = ix * ix + iy * iy
+        now = (m > min_motion) | (pr > min_motion) | (not moving_now)
         if not first:
             m = motion[i] + alpha * (m - motion[i])
             pr = predicted[i] + alpha * (pr - predicted[i])
@@ -625,4 +627,4 @@ def motion_gate(
         predicted[i] = pr
         unexplained[i] = un
         energy = m if m > pr else pr
-        out[i] = 0 if (energy > min_motion and un > ratio * energy) else label[i]
+        out[i] = 0 if (now and energy > min_motion and un > ratio * energy) else label[i]

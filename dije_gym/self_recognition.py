@@ -280,18 +280,28 @@ class MotionGate:
     ``ratio`` times it, the pixel is not self. Pixels that neither move nor are expected to keep
     the clustering's label. Defaults measured on Reach (docs/estimator_history.md).
 
+    With ``moving_now`` (default) a pixel is judged only while this frame's own energy is above
+    ``min_motion`` as well: when the arm stops, the averages take ~1 / alpha ln(energy /
+    min_motion) frames (~30) to decay, and they keep rejecting what the last frames of motion
+    rejected, so the label lost ~10 % of the arm for a second after each stop
+    (docs/estimator.md#when-the-arm-stops). ``moving_now=False`` is the gate before version 0.4.
+
     Args:
         ratio: largest share of the motion energy the prediction may miss on a self pixel.
         alpha: weight of the newest frame in the averages, in (0, 1].
         min_motion: motion energy, px^2 per frame^2, below which the gate does not judge.
+        moving_now: judge only pixels that move (or are predicted to) this frame as well.
     """
 
-    def __init__(self, ratio: float = 0.25, alpha: float = 0.2, min_motion: float = 0.05) -> None:
+    def __init__(
+        self, ratio: float = 0.25, alpha: float = 0.2, min_motion: float = 0.05, moving_now: bool = True
+    ) -> None:
         self.ratio = check_number("ratio", ratio, "share of the motion energy")
         if not 0 < check_number("alpha", alpha, "weight") <= 1:
             raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")
         self.alpha = float(alpha)
         self.min_motion = check_number("min_motion", min_motion, "px^2", allow_low=True)
+        self.moving_now = bool(moving_now)
         self.reset()
 
     def reset(self) -> None:
@@ -328,6 +338,7 @@ class MotionGate:
             np.float32(self.ratio),
             np.float32(self.min_motion),
             first,
+            self.moving_now,
             out.reshape(-1),
         )
         return out

@@ -14,7 +14,7 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
         0,
         "walk",
         "sines",
-        seconds=1.0,
+        seconds=2.0,
         still_seconds=0.5,
         flows=("gt",),
         configs=("paper", "dije"),
@@ -22,7 +22,8 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
         record=tmp_path / "figure",
     )
     series = result["series"]["gt/paper"]
-    assert series["frame"] == [10, 20, 30, 40, 45]
+    # every 10th frame, then every frame from the last second of motion on
+    assert series["frame"] == [10, 20, 30, *range(31, 76)]
     assert all(0 <= v <= 1 for v in series["iou"] + series["leak"])
     # with exact flow, one second of motion already beats the zero initial J (error 1.0)
     assert result["series"]["gt/dije"]["j_error"][-1] < 0.9
@@ -32,6 +33,30 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
     table = format_summary(rows)
     assert "| sines | walk | gt/paper | 1 |" in table
     json.dumps(result)  # what bench_estimator writes
+
+
+def test_the_summary_weighs_the_regular_samples_and_compares_the_stillness_by_the_second():
+    """A hand-made episode: 60 frames of motion at 30 fps sampled every 10 frames, then every
+    frame from frame 31; the IoU is 0.8 while moving, 0.5 for the first second still, 0.7 after."""
+    frames = [10, 20, 30, *range(31, 121)]
+    iou = [0.8 if f <= 60 else 0.5 if f <= 90 else 0.7 for f in frames]
+    error = [1.0 if f % 10 == 0 else 100.0 for f in frames]  # the dense samples must not count
+    series = {"frame": frames, "iou": iou, "j_error": error, "leak": [0.0] * len(frames)}
+    result = {
+        "motion": "babble",
+        "distractor": "walk",
+        "moving_frames": 60,
+        "fps": 30,
+        "every": 10,
+        "series": {"gt/dije": series},
+        "baseline": {"gt": {"frame": frames, "iou": iou}},
+    }
+    (row,) = summarize([result], measure_from=0.0)
+    assert row["j_error"] == (1.0, 1.0)
+    np.testing.assert_allclose(row["iou"], (0.8, 0.8))
+    np.testing.assert_allclose(row["still_dip"], (0.3, 0.3))
+    np.testing.assert_allclose(row["still_drop"], (0.1, 0.1))
+    assert "| 0.30 (0.30) | 0.10 (0.10) |" in format_summary([row])
 
 
 def test_estimator_bench_rejects_unknown_names():

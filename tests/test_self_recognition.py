@@ -161,18 +161,29 @@ def test_motion_gate_rejects_a_still_patch_whose_J_predicts_motion():
     assert gated[~robot & ~statue].all()
 
 
-def test_motion_gate_averages_by_hand():
-    gate = MotionGate(ratio=0.5, alpha=0.5, min_motion=0.1)
+@pytest.mark.parametrize("moving_now", [True, False])
+def test_motion_gate_averages_by_hand(moving_now):
+    gate = MotionGate(ratio=0.5, alpha=0.5, min_motion=0.1, moving_now=moving_now)
     label = np.ones((1, 2), np.uint8)
     flow = np.array([[[1.0, 0.0], [1.0, 0.0]]], np.float32)
     # pixel 0: innovation 0.6 (energy 0.36 < 0.5), pixel 1: 0.8 (0.64 > 0.5)
     out = gate.update(label, flow, np.array([[[0.6, 0.0], [0.8, 0.0]]], np.float32))
     np.testing.assert_array_equal(out, [[1, 0]])
-    # averages: motion (1 + 0) / 2 = 0.5; pixel 1's innovation energy (0.64 + 0) / 2 = 0.32 > 0.25
+    # averages: motion (1 + 0) / 2 = 0.5; pixel 1's innovation energy (0.64 + 0) / 2 = 0.32 > 0.25.
+    # The pixels stopped: judged on the averages alone, pixel 1 stays rejected; judged only
+    # while it moves, it gets the clustering's label back at once.
     out = gate.update(label, np.zeros_like(flow), np.zeros_like(flow))
     np.testing.assert_allclose(gate.motion, [[0.5, 0.5]])
     np.testing.assert_allclose(gate.unexplained, [[0.18, 0.32]])
-    np.testing.assert_array_equal(out, [[1, 0]])
+    np.testing.assert_array_equal(out, [[1, 1]] if moving_now else [[1, 0]])
+    # moving again (this frame's energy 0.25 > 0.1) with the motion explained: the averages
+    # (motion 0.375, pixel 1's innovation 0.16 < 0.1875) let it through either way
+    out = gate.update(label, flow * 0.5, np.zeros_like(flow))
+    np.testing.assert_allclose(gate.unexplained, [[0.09, 0.16]])
+    np.testing.assert_array_equal(out, [[1, 1]])
+    # a pixel predicted to move that does not (energy of J dq alone) is judged this frame
+    out = gate.update(label, np.zeros_like(flow), -flow)
+    np.testing.assert_array_equal(out, [[0, 0]])
     gate.reset()
     assert gate.update(label, np.zeros_like(flow), np.zeros_like(flow)).all()
 

@@ -31,9 +31,10 @@ import numpy as np
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.metrics import iou, j_error, moving_mask
 
-# Named configurations: transport, estimator and recognizer arguments, the motion gate, the
-# working resolution's cell size (``scale``, 1 where absent; DIJEWrapper's ``scale``) and the
-# flow's still test (``still_test``, on where absent; ``still_box``, its window; ``dije_gym.flow``).
+# Named configurations: transport, estimator and recognizer arguments, the motion gate (True, a
+# dict of MotionGate's arguments, or False), the working resolution's cell size (``scale``, 1
+# where absent; DIJEWrapper's ``scale``) and the flow's still test (``still_test``, on where
+# absent; ``still_box``, its window; ``dije_gym.flow``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "guided": True},
@@ -55,13 +56,21 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "gate": True,
         "guided": True,
     },
-    # the defaults with the still test on a 3 x 3 window
-    "dije_box3": {
+    # the defaults with the still test on a 7 x 7 window (before version 0.4)
+    "dije_box7": {
         "transport": "hybrid",
         "estimator": {},
         "recognizer": {},
         "gate": True,
-        "still_box": 3,
+        "still_box": 7,
+        "guided": True,
+    },
+    # the defaults with the motion gate judging on its averages alone (before version 0.4)
+    "dije_gate_avg": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {},
+        "gate": {"moving_now": False},
         "guided": True,
     },
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)), unguided: a quarter of the pixels
@@ -197,7 +206,12 @@ def estimator_episode(
         recognizers[key] = SelfRecognizer(
             seed=seed, **grid_kwargs(SelfRecognizer, config["recognizer"], cell)
         )
-        gates[key] = MotionGate(**(gate_kwargs or {})) if config["gate"] else None
+        gate = config["gate"]
+        gates[key] = (
+            MotionGate(**{**(gate if isinstance(gate, dict) else {}), **(gate_kwargs or {})})
+            if gate
+            else None
+        )
     series: dict = {f"{f}/{c}": {m: [] for m in ("frame", *METRICS)} for f, c in keys}
     baseline: dict = {f: {"frame": [], "iou": []} for f in flows}
     fps = u.metadata["render_fps"]
@@ -208,7 +222,9 @@ def estimator_episode(
     previous = obs["image"]
     for k in range(1, frames + 1):
         obs, *_ = env.step(policy.act(obs) if k <= moving_frames else still)
-        measure = k % every == 0 or k in (moving_frames, frames)
+        # every frame from the last second of motion on: the stillness columns compare means
+        # over a second of a label that varies with the motion's phase
+        measure = k % every == 0 or k > moving_frames - fps
         if measure:
             gt = u.ground_truth()
             moving = moving_mask(gt)
@@ -275,6 +291,7 @@ def estimator_episode(
         "motion": motion if isinstance(motion, str) else getattr(motion, "__name__", "custom"),
         "moving_frames": moving_frames,
         "fps": fps,
+        "every": every,
         "series": series,
         "baseline": baseline,
     }
@@ -395,27 +412,43 @@ def _window_mean(frames: list[int], values: list[float], start: float, end: floa
 
 def summarize(results: list[dict], measure_from: float = 10.0) -> list[dict]:
     """Per motion, distractor and configuration: each metric averaged per seed over the frames
-    from ``measure_from`` s to the end of the motion, then the mean and the worst seed over
-    seeds; the IoU over the last second of motion and of stillness."""
+    from ``measure_from`` s to the end of the motion (every ``every``-th), then the mean and the
+    worst seed over seeds; the IoU over the last second of motion against the first and the
+    last second of stillness (every frame)."""
     rows = []
     for family in _families(results):
         for distractor in dict.fromkeys(r["distractor"] for r in results if r["motion"] == family):
             runs = [r for r in results if r["motion"] == family and r["distractor"] == distractor]
             for key in runs[0]["series"]:
-                per_seed: dict[str, list[float]] = {m: [] for m in (*METRICS, "before", "after", "baseline")}
+                per_seed: dict[str, list[float]] = {
+                    m: [] for m in (*METRICS, "before", "first", "after", "baseline")
+                }
                 for r in runs:
                     s, fps, end = r["series"][key], r["fps"], r["moving_frames"]
                     last = max(s["frame"])
+                    grid = [f % r.get("every", 1) == 0 for f in s["frame"]]  # the regular samples
+                    frames = [f for f, g in zip(s["frame"], grid, strict=True) if g]
                     for metric in METRICS:
-                        per_seed[metric].append(_window_mean(s["frame"], s[metric], measure_from * fps, end))
+                        values = [v for v, g in zip(s[metric], grid, strict=True) if g]
+                        per_seed[metric].append(_window_mean(frames, values, measure_from * fps, end))
                     per_seed["before"].append(_window_mean(s["frame"], s["iou"], end - fps, end))
-                    per_seed["after"].append(
-                        _window_mean(s["frame"], s["iou"], last - fps, last) if last > end else float("nan")
-                    )
+                    for name, start in (("first", end), ("after", last - fps)):
+                        per_seed[name].append(
+                            _window_mean(s["frame"], s["iou"], start, start + fps)
+                            if last > end
+                            else float("nan")
+                        )
                     b = r["baseline"][key.split("/")[0]]
-                    per_seed["baseline"].append(_window_mean(b["frame"], b["iou"], measure_from * fps, end))
+                    grid = [f % r.get("every", 1) == 0 for f in b["frame"]]
+                    per_seed["baseline"].append(
+                        _window_mean(
+                            [f for f, g in zip(b["frame"], grid, strict=True) if g],
+                            [v for v, g in zip(b["iou"], grid, strict=True) if g],
+                            measure_from * fps,
+                            end,
+                        )
+                    )
                 values = {m: np.asarray(v, float) for m, v in per_seed.items()}
-                drop = values["before"] - values["after"]
                 rows.append(
                     {
                         "motion": family,
@@ -423,7 +456,8 @@ def summarize(results: list[dict], measure_from: float = 10.0) -> list[dict]:
                         "config": key,
                         "seeds": len(runs),
                         **{m: _mean_worst(values[m], worst_is_max=m != "iou") for m in METRICS},
-                        "still_drop": _mean_worst(drop, worst_is_max=True),
+                        "still_dip": _mean_worst(values["before"] - values["first"], worst_is_max=True),
+                        "still_drop": _mean_worst(values["before"] - values["after"], worst_is_max=True),
                         "baseline": _mean_worst(values["baseline"], worst_is_max=False),
                     }
                 )
@@ -441,12 +475,12 @@ def format_summary(rows: list[dict]) -> str:
     """A Markdown table: mean (worst seed) of each metric."""
     lines = [
         "| motion | distractor | flow / configuration | seeds | median J rel. error | self IoU | "
-        "person labelled self | IoU drop after 2 s still | motion-magnitude IoU |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "person labelled self | IoU drop, first s still | IoU drop after 2 s still | motion-magnitude IoU |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = []
-        for m in (*METRICS, "still_drop", "baseline"):
+        for m in (*METRICS, "still_dip", "still_drop", "baseline"):
             mean, worst = r[m]
             cells.append("-" if np.isnan(mean) else f"{mean:.2f} ({worst:.2f})")
         lines.append(
