@@ -61,9 +61,10 @@ from dije_gym.validation import check_count, check_number
 # the limb's change, which kept DIS's smeared flow on a 10-15 px band of a person next to the
 # arm; 3 x 3 halved that share (docs/estimator.md#what-limits-it).
 STILL_BOX = 3
-# Predicted motion, px a frame, above which a guided backend also runs DIS from the prediction.
-# DIS medium follows a limb on its own up to ~20 px a frame at 320 x 240; the second run costs a
-# DIS call, so slower frames skip it.
+# Predicted motion, px a frame of the camera's frame, above which a guided backend also runs DIS
+# from the prediction. DIS medium follows a limb on its own up to ~20 px a frame at 320 x 240 (on
+# 2 x 2 cells too, since ``scale`` lowers its pyramid); the second run costs a DIS call, so
+# slower frames skip it.
 GUIDE_PX = 8.0
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
@@ -136,11 +137,11 @@ class OpenCVFlow:
     ``FinestScale`` counts the camera's pyramid levels, as ``scale`` leaves it); ``still_box``:
     the still test's window, odd, px of the camera's frame; ``guided`` (on for the DIS backends
     unless False; True for another is an error): where the caller's predicted flow moves more
-    than ``guide_px`` px somewhere, DIS also runs started from it, and each pixel keeps the flow
-    of the two that explains the frames better (the same windowed residual as the still
-    test's). A call without a prediction gives the unguided flow. At ~20 px a frame DIS's
-    coarsest level loses a thin limb and reports it still; started from the prediction it
-    follows it (docs/estimator.md#a-limb-faster-than-the-flow)."""
+    than ``guide_px`` px of the camera's frame somewhere, DIS also runs started from it, and
+    each pixel keeps the flow of the two that explains the frames better (the same windowed
+    residual as the still test's). A call without a prediction gives the unguided flow. At ~20
+    px a frame DIS's coarsest level loses a thin limb and reports it still; started from the
+    prediction it follows it (docs/estimator.md#a-limb-faster-than-the-flow)."""
 
     def __init__(
         self,
@@ -168,6 +169,7 @@ class OpenCVFlow:
         self.still_box = int(still_box)
         self.guided = name in DIS_BACKENDS if guided is None else bool(guided)
         self.guide_px = check_number("guide_px", guide_px, "px a frame", allow_low=True)
+        self._guide = self.guide_px / int(scale)  # in the frames' own pixels, as the prediction
         self._box = max(self.still_box // int(scale), 1) | 1  # odd, in the frames' own pixels
         self._pixels: tuple[np.ndarray, np.ndarray] | None = None
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in DIS_BACKENDS else None
@@ -209,7 +211,7 @@ class OpenCVFlow:
                 raise ValueError(
                     f"predicted flow must be finite of shape {flow.shape}, got shape {predicted.shape}"
                 )
-            if np.abs(predicted).max(initial=0.0) > self.guide_px:
+            if np.abs(predicted).max(initial=0.0) > self._guide:
                 guided = self._guided_dis.calc(grey, prev_grey, np.negative(predicted))
                 np.negative(guided, out=guided)
                 better = self._residual(prev_grey, grey, guided) < self._residual(prev_grey, grey, flow)

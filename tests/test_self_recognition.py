@@ -369,6 +369,14 @@ def test_a_guided_flow_follows_a_thin_limb_that_dis_alone_loses():
     # no prediction, or a slow one: the plain flow, bit for bit
     np.testing.assert_array_equal(guided_backend(previous, current), plain)
     np.testing.assert_array_equal(guided_backend(previous, current, predicted * 0.4), plain)
+    # On 2 x 2 cells (DIJEWrapper(scale=2)) a frame's pixel is two of the camera's: the same
+    # 6.4 px prediction is 12.8 camera px, above GUIDE_PX, and the guided run takes part.
+    half_plain = make_flow("dis_medium", scale=2)(previous, current)
+    half_guided = make_flow("dis_medium", scale=2, guided=True)(previous, current, predicted * 0.4)
+    assert not np.array_equal(half_guided, half_plain)
+    assert make_flow("dis_medium", scale=2, guided=True)(previous, current, predicted * 0.2).tobytes() == (
+        half_plain.tobytes()
+    )  # 3.2 px, 6.4 camera px: below it
     with pytest.raises(ValueError, match="predicted flow must be finite of shape"):
         guided_backend(previous, current, predicted[:10])
     with pytest.raises(ValueError, match="predicted flow must be finite"):
