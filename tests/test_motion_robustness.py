@@ -179,6 +179,8 @@ def test_a_short_episode_of_each_motion_family(motion):
     assert row["j_error"][0] < max_error
     assert row["iou"][0] > min_iou
     assert row["leak"][0] < 0.2
+    # the label stays when the arm stops: the second still against the last second of motion
+    assert row["still_dip"][0] < 0.1 and row["still_drop"][0] < 0.1, row
 
 
 def test_the_servos_dither_lets_the_estimate_learn_every_direction_of_J():
