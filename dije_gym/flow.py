@@ -58,9 +58,10 @@ import numpy as np
 from dije_gym.validation import check_count, check_number
 
 # The still test's window, px of the camera's frame. Beside a limb a 7 x 7 window holds part of
-# the limb's change, which kept DIS's smeared flow on a 10-15 px band of a person next to the
-# arm; 3 x 3 halved that share (docs/estimator.md#what-limits-it).
-STILL_BOX = 3
+# the limb's change, which keeps DIS's smeared flow on a band of a person next to the arm; 3 x 3
+# halves that share but zeroes the flow on a thin tool's weakly textured parts, which costs the
+# rake's self label 0.07 IoU (docs/estimator.md#what-limits-it).
+STILL_BOX = 7
 # Predicted motion, px a frame of the camera's frame, above which a guided backend also runs DIS
 # from the prediction. DIS medium follows a limb on its own up to ~20 px a frame at 320 x 240 (on
 # 2 x 2 cells too, since ``scale`` lowers its pyramid); the second run costs a DIS call, so

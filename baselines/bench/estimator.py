@@ -56,13 +56,13 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "gate": True,
         "guided": True,
     },
-    # the defaults with the still test on a 7 x 7 window (before version 0.4)
-    "dije_box7": {
+    # the defaults with the still test on a 3 x 3 window
+    "dije_box3": {
         "transport": "hybrid",
         "estimator": {},
         "recognizer": {},
         "gate": True,
-        "still_box": 7,
+        "still_box": 3,
         "guided": True,
     },
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
