@@ -45,6 +45,8 @@ before the servo drives it.
 
 from __future__ import annotations
 
+from collections import deque
+
 import gymnasium as gym
 import numpy as np
 
@@ -92,6 +94,13 @@ GAIN_DQ = 2e-4  # rad/frame
 LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
+LAG_MODELS = ("slope", "ratio")
+LAG_FORGET = 0.95
+LAG_SPREAD = 1.0
+OVERSHOOT_FRAMES = 5
+OVERSHOOT_PX = 3.0
+GAIN_CUT = 0.7
+GAIN_RECOVER = 1.02
 # The return home (``return_home``) ends where the tracker's loop closure puts the point back
 # (``dije_gym.tracking``: the joints within HOME_TOLERANCE of the angles at which the point was
 # given, still for HOME_STILL_FRAMES); it is given up after HOME_MAX frames (a joint that cannot
@@ -191,7 +200,13 @@ class ImageJacobianServo:
         max_unconfirmed: int = UNCONFIRMED_FRAMES,
         home_speed: float | None = None,
         seed: int | None = None,
+        lag_model: str = "slope",
+        adapt_gain: bool = True,
     ) -> None:
+        self.adapt_gain = bool(adapt_gain)
+        if lag_model not in LAG_MODELS:
+            raise ValueError(f"unknown lag_model {lag_model!r}; valid: {', '.join(LAG_MODELS)}")
+        self.lag_model = lag_model
         self.return_home = bool(return_home)
         self.home_speed = (
             None if home_speed is None else check_number("home_speed", home_speed, "fraction of max_dq")
@@ -253,6 +268,10 @@ class ImageJacobianServo:
         self._rate = np.zeros(self.n_joints)
         self._frame = 0
         self.lag = 1.0  # frames: the running estimate of the servos' lag
+        # Forgetting sums of the lead l_j and the joint motion v_j of each joint over moving
+        # frames (weight, v, l, v^2, v l): the slope of l on v is the lag, the intercept the
+        # joint's static offset under load.
+        self._lag_sums = np.zeros((5, self.n_joints))
         self.speed_ratio = 1.0  # measured / predicted image speed of the point, running
         self.image_gain = PRIOR_IMAGE_GAIN  # px/rad: the point's measured motion per joint motion
         self._gain_seen = False
@@ -278,6 +297,10 @@ class ImageJacobianServo:
         self._dither_phase = rng.uniform(0.0, 2 * np.pi, self.n_joints)
         self._dither_frame = 0
         self._distance = np.inf  # px from the target at the last command
+        self._gain_scale = 1.0  # cut where the distance grew under the servo's own command
+        self._last_target: np.ndarray | None = None
+        self._errors: deque = deque(maxlen=OVERSHOOT_FRAMES)
+        self._cooldown = 0
         self._redefined = False  # whether the user has redefined the explored point
 
     def _start_exploring(self) -> None:
@@ -397,8 +420,17 @@ class ImageJacobianServo:
         point = self.point(obs)
         moved = float(np.linalg.norm(dq))
         if moved > MOVING_DQ and not self.homing:  # the return's slow settling is no servo lag
-            lead = np.linalg.norm(np.asarray(obs["joint_target"], np.float64) - obs["joint_pos"])
-            self.lag += LAG_SMOOTHING * (min(lead / moved, MAX_LAG) - self.lag)
+            lead = np.asarray(obs["joint_target"], np.float64) - obs["joint_pos"]
+            if self.lag_model == "ratio":
+                self.lag += LAG_SMOOTHING * (min(float(np.linalg.norm(lead)) / moved, MAX_LAG) - self.lag)
+            else:
+                self._lag_sums *= LAG_FORGET
+                self._lag_sums += np.stack([np.ones_like(dq), dq, lead, dq * dq, dq * lead])
+                w, v, l, vv, vl = self._lag_sums
+                spread = float(np.sum(vv - v * v / w))
+                if spread > LAG_SPREAD * float(w[0]) * MOVING_DQ**2:
+                    slope = float(np.sum(vl - v * l / w)) / spread
+                    self.lag = float(np.clip(slope, 1.0, MAX_LAG))
             predicted = float(np.linalg.norm(J @ dq))
             if self._last_point is not None and predicted > 0.5:  # px: enough motion to compare
                 seen = float(np.linalg.norm(point - self._last_point))
@@ -414,6 +446,22 @@ class ImageJacobianServo:
             self.image_gain += weight * (gain - self.image_gain)
             self._gain_seen = True
         self._last_point = point
+
+    def _adapt(self, target: np.ndarray, error: np.ndarray) -> None:
+        """Cut the gain where the point overshot its target (the error reversed within
+        OVERSHOOT_FRAMES commands, further than OVERSHOOT_PX), let it recover while it does not."""
+        if self._last_target is None or not np.array_equal(target, self._last_target):
+            self._errors.clear()
+        self._cooldown = max(0, self._cooldown - 1)
+        if len(self._errors) == OVERSHOOT_FRAMES:
+            before = self._errors[0]
+            reversed_ = float(error @ before) < 0 and np.linalg.norm(error) > OVERSHOOT_PX
+            if reversed_ and self._cooldown == 0:
+                self._gain_scale *= GAIN_CUT
+                self._cooldown = OVERSHOOT_FRAMES
+            elif not reversed_:
+                self._gain_scale = min(1.0, self._gain_scale * GAIN_RECOVER)
+        self._errors.append(error.copy())
 
     def act(self, obs: dict) -> np.ndarray:
         self._last_q = np.asarray(obs["joint_pos"], np.float64)
@@ -448,9 +496,14 @@ class ImageJacobianServo:
             if action is not None:
                 return action
         if self._frame % self.period == 0:
-            error = np.asarray(obs["target"], np.float64) - self.point(obs)
-            self._distance = float(np.linalg.norm(error))
-            gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9)) / self.speed_ratio
+            target = np.asarray(obs["target"], np.float64)
+            error = target - self.point(obs)
+            distance = float(np.linalg.norm(error))
+            if self.adapt_gain:
+                self._adapt(target, error)
+            self._last_target = target
+            self._distance = distance
+            gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9)) * self._gain_scale / self.speed_ratio
             self._rate = gain * damped_pinv(J, self.damping) @ error / self.period
             image_speed = float(np.linalg.norm(J @ self._rate)) * self.speed_ratio
             if image_speed > self.max_image_speed:
