@@ -152,6 +152,7 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
         ({"max_unconfirmed": -1}, "max_unconfirmed must be"),
         ({"max_unconfirmed": 2.5}, "max_unconfirmed must be"),
         ({"home_speed": 0.0}, "home_speed must be"),
+        ({"lag_model": "fixed"}, "unknown lag_model .fixed.; valid: slope, ratio"),
     ],
 )
 def test_bad_configuration_raises(wrapped, kwargs, match):
@@ -226,26 +227,68 @@ def test_servo_summary_counts_successes_worst_seed_and_runaways():
 
 
 @pytest.mark.parametrize("speed", [1.0, 2.0])
-def test_the_gain_follows_the_measured_lag_and_speed_ratio(wrapped, speed):
-    """A servo whose joints trail their targets by 8 frames holds k_p d to LAG_MARGIN. Where
-    the point moves twice what J predicts for the measured joint motion (a dense J at half its
-    size, as on a thin tool tip), the loop's gain would be twice the servo's, so the command
-    halves as well."""
+@pytest.mark.parametrize("lag_model", ["slope", "ratio"])
+def test_the_gain_follows_the_measured_lag_and_speed_ratio(wrapped, speed, lag_model):
+    """A servo whose joints trail their targets by 8 frames of their motion, plus a static
+    offset of 0.03 rad (a held load), holds k_p d to LAG_MARGIN: the slope of the lead on the
+    motion reads d = 8, the ratio |lead| / |dq| reads the offset as lag too (8 + 0.03 / |dq|).
+    Where the point moves twice what J predicts for the measured joint motion (a dense J at
+    half its size, as on a thin tool tip), the loop's gain would be twice the servo's, so the
+    command halves as well."""
     from dije_gym.baselines.controllers.servo import LAG_MARGIN
 
     J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
-    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0)
-    dq = np.array([0.01, 0.0, 0.0])
+    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0, lag_model=lag_model)
+    point = np.array([10.0, 10.0])
+    ratios = []
     for k in range(80):  # the point moves speed times what J says; the error stays
-        moved = speed * J @ dq * k
-        lagging = _obs(J, [1.0] * 3, (10.0, 10.0) + moved, (12.0, 9.0) + moved)
-        lagging["joint_delta"] = dq.astype(np.float32)
-        lagging["joint_target"] = np.array([0.08, 0.0, 0.0], np.float32)  # 8 frames of motion ahead
+        dq = np.array([0.01 * (1.0 + 0.5 * np.sin(0.7 * k)), 0.0, 0.0], np.float32)
+        point = point + speed * J @ dq
+        lagging = _obs(J, [1.0] * 3, point, point + (2.0, -1.0))
+        lagging["joint_delta"] = dq
+        lagging["joint_target"] = np.array([0.03 + 8.0 * dq[0], 0.0, 0.0], np.float32)
+        ratios.append(float(lagging["joint_target"][0]) / float(dq[0]))
         action = servo.act(lagging)
-    assert servo.lag == pytest.approx(8.0, rel=0.01)
+    if lag_model == "slope":
+        assert servo.lag == pytest.approx(8.0, rel=1e-3)
+    else:
+        assert min(ratios) <= servo.lag <= max(ratios) and servo.lag > 10.0
     assert servo.speed_ratio == pytest.approx(speed, rel=1e-3)
-    expected = LAG_MARGIN / 8.0 / speed * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
+    expected = LAG_MARGIN / servo.lag / speed * damped_pinv(J, 0.05) @ np.array([2.0, -1.0]) / servo.max_dq
     np.testing.assert_allclose(action, expected, rtol=1e-3)
+
+
+def test_the_gain_is_cut_where_the_point_overshoots_and_recovers_after(wrapped):
+    """The error reverses beyond OVERSHOOT_PX: the gain is cut once by GAIN_CUT (not again
+    while the reversal is within OVERSHOOT_FRAMES), then recovers by GAIN_RECOVER a command
+    once the error keeps its direction. A reversal within OVERSHOOT_PX of the target is the
+    tracker's noise at a hold and cuts nothing; with ``adapt_gain=False`` nothing is cut."""
+    from dije_gym.baselines.controllers.servo import (
+        GAIN_CUT,
+        GAIN_RECOVER,
+        OVERSHOOT_FRAMES,
+        OVERSHOOT_PX,
+    )
+
+    J = np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]])
+    target = np.array([100.0, 100.0])
+    for adapt, beyond in (
+        (True, OVERSHOOT_PX + 3.0),
+        (True, OVERSHOOT_PX - 1.0),
+        (False, OVERSHOOT_PX + 3.0),
+    ):
+        servo = DIJEServo(wrapped, explore_min=0, excitation=0.0, adapt_gain=adapt)
+        scales, actions = [], []
+        for k in range(2 * OVERSHOOT_FRAMES + 1):
+            point = target - (10.0, 0.0) if k < OVERSHOOT_FRAMES else target + (beyond, 0.0)
+            actions.append(servo.act(_obs(J, [1.0] * 3, point, target)))
+            scales.append(servo._gain_scale)
+        cut = adapt and beyond > OVERSHOOT_PX
+        assert scales[:OVERSHOOT_FRAMES] == [1.0] * OVERSHOOT_FRAMES
+        assert scales[OVERSHOOT_FRAMES:-1] == [GAIN_CUT if cut else 1.0] * OVERSHOOT_FRAMES
+        assert scales[-1] == pytest.approx(GAIN_CUT * GAIN_RECOVER if cut else 1.0)
+        full = 0.3 * damped_pinv(J, 0.05) @ np.array([-beyond, 0.0]) / servo.max_dq
+        np.testing.assert_allclose(actions[OVERSHOOT_FRAMES], full * (GAIN_CUT if cut else 1.0), rtol=1e-4)
 
 
 def test_the_image_speed_is_capped(wrapped):

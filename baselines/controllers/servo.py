@@ -56,8 +56,23 @@ from dije_gym.validation import check_count, check_number
 
 # The servo adapts to what it measures instead of constants per tool:
 # - the lag: a position servo follows its target |lead| / |dq| frames late (lead = joint_target
-#   - joint_pos, dq the measured motion); an integrating command loop with gain g and lag d
-#   oscillates once g d is large, so the gain is held to g d <= LAG_MARGIN. The loop's gain is
+#   - joint_pos, dq the measured motion; ``lag_model="ratio"``); an integrating command loop
+#   with gain g and lag d oscillates once g d is large, so the gain is held to g d <=
+#   LAG_MARGIN. Under a load the ratio also counts the joints' static offset (3-4 times the
+#   response's true lag on Rake and the heavy generated tools), and more so as the arm slows
+#   near its target, so the gain falls there: a gain schedule by accident, which the DIJE
+#   servo's imperfect J needs on most generated tools and which starves Rake's (its dither
+#   then wanders the point). ``lag_model="slope"`` measures the true lag, the slope of a
+#   least-squares line of each joint's lead on its dq over the recent moving frames with an
+#   intercept (the offset) per joint; with it the heavy tools' arm, an underdamped
+#   oscillator on its position servos, swings, which ``adapt_gain`` damps: where the error
+#   to the target reversed its direction within OVERSHOOT_FRAMES commands, further than
+#   OVERSHOOT_PX beyond it, the gain is cut by GAIN_CUT (once in OVERSHOOT_FRAMES), and it
+#   recovers by GAIN_RECOVER a command while the error keeps its direction. Together they
+#   reached Rake's first target on 10 of 10 seeds (7 with the ratio) but Vacuum's on 8 (10)
+#   and the generated family's on fewer episodes, so they are options
+#   (docs/servo.md#adapting-to-the-tool).
+# - the loop's gain is
 #   g times how much faster the point moves than J predicts (the speed ratio below: the dense
 #   J at a thin tool tip comes out at about half its size, as DIS blends the tip with the
 #   background), so g is divided by that ratio: at twice the speed the point overshot the
@@ -95,7 +110,9 @@ LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
 LAG_MODELS = ("slope", "ratio")
-LAG_FORGET = 0.95
+LAG_FORGET = 0.95  # per moving frame (slope): the line fits about the last 20 moving frames
+# The line is fitted once the joints' motion varied by MOVING_DQ (its standard deviation) or
+# more: a constant speed tells the slope from the offset apart no better than the ratio.
 LAG_SPREAD = 1.0
 OVERSHOOT_FRAMES = 5
 OVERSHOOT_PX = 3.0
@@ -170,6 +187,11 @@ class ImageJacobianServo:
             default.
         seed: seed of the exploration's generator (None: one from the env's seed, so that the
             env seed alone reproduces an episode).
+        lag_model: how the servos' lag is measured: ``"ratio"`` (|lead| / |dq|, the
+            default) or ``"slope"`` (the lead's slope on the joint motion, the static offset
+            under load apart; module comments).
+        adapt_gain: cut the gain where the point overshoots its target (module comments;
+            measured with ``lag_model="slope"``, which needs it on heavy tools).
     """
 
     learns = True
@@ -200,8 +222,8 @@ class ImageJacobianServo:
         max_unconfirmed: int = UNCONFIRMED_FRAMES,
         home_speed: float | None = None,
         seed: int | None = None,
-        lag_model: str = "slope",
-        adapt_gain: bool = True,
+        lag_model: str = "ratio",
+        adapt_gain: bool = False,
     ) -> None:
         self.adapt_gain = bool(adapt_gain)
         if lag_model not in LAG_MODELS:
@@ -426,10 +448,10 @@ class ImageJacobianServo:
             else:
                 self._lag_sums *= LAG_FORGET
                 self._lag_sums += np.stack([np.ones_like(dq), dq, lead, dq * dq, dq * lead])
-                w, v, l, vv, vl = self._lag_sums
-                spread = float(np.sum(vv - v * v / w))
-                if spread > LAG_SPREAD * float(w[0]) * MOVING_DQ**2:
-                    slope = float(np.sum(vl - v * l / w)) / spread
+                weight, motion, led, motion2, product = self._lag_sums
+                spread = float(np.sum(motion2 - motion * motion / weight))
+                if spread > LAG_SPREAD * float(weight[0]) * MOVING_DQ**2:
+                    slope = float(np.sum(product - motion * led / weight)) / spread
                     self.lag = float(np.clip(slope, 1.0, MAX_LAG))
             predicted = float(np.linalg.norm(J @ dq))
             if self._last_point is not None and predicted > 0.5:  # px: enough motion to compare
