@@ -152,7 +152,7 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
         ({"max_unconfirmed": -1}, "max_unconfirmed must be"),
         ({"max_unconfirmed": 2.5}, "max_unconfirmed must be"),
         ({"home_speed": 0.0}, "home_speed must be"),
-        ({"lag_model": "fixed"}, "unknown lag_model .fixed.; valid: slope, ratio"),
+        ({"lag_model": "fixed"}, "unknown lag_model .fixed.; valid: ratio, slope"),
     ],
 )
 def test_bad_configuration_raises(wrapped, kwargs, match):

@@ -70,7 +70,7 @@ from dije_gym.validation import check_count, check_number
 #   OVERSHOOT_PX beyond it, the gain is cut by GAIN_CUT (once in OVERSHOOT_FRAMES), and it
 #   recovers by GAIN_RECOVER a command while the error keeps its direction. Together they
 #   reached Rake's first target on 10 of 10 seeds (7 with the ratio) but Vacuum's on 8 (10)
-#   and the generated family's on fewer episodes, so they are options
+#   and the generated family's on 43 of 60 episodes (48), so they are options
 #   (docs/servo.md#adapting-to-the-tool).
 # - the loop's gain is
 #   g times how much faster the point moves than J predicts (the speed ratio below: the dense
@@ -109,7 +109,7 @@ GAIN_DQ = 2e-4  # rad/frame
 LAG_SMOOTHING = 0.1  # weight of a new lag measurement in the running estimate
 MOVING_DQ = 1e-3  # rad/frame: slower motion gives no lag measurement
 MAX_LAG = 30.0  # frames
-LAG_MODELS = ("slope", "ratio")
+LAG_MODELS = ("ratio", "slope")
 LAG_FORGET = 0.95  # per moving frame (slope): the line fits about the last 20 moving frames
 # The line is fitted once the joints' motion varied by MOVING_DQ (its standard deviation) or
 # more: a constant speed tells the slope from the offset apart no better than the ratio.
@@ -319,7 +319,7 @@ class ImageJacobianServo:
         self._dither_phase = rng.uniform(0.0, 2 * np.pi, self.n_joints)
         self._dither_frame = 0
         self._distance = np.inf  # px from the target at the last command
-        self._gain_scale = 1.0  # cut where the distance grew under the servo's own command
+        self._gain_scale = 1.0  # the overshoot cut's share of the gain (adapt_gain)
         self._last_target: np.ndarray | None = None
         self._errors: deque = deque(maxlen=OVERSHOOT_FRAMES)
         self._cooldown = 0
@@ -473,7 +473,8 @@ class ImageJacobianServo:
         """Cut the gain where the point overshot its target (the error reversed within
         OVERSHOOT_FRAMES commands, further than OVERSHOOT_PX), let it recover while it does not."""
         if self._last_target is None or not np.array_equal(target, self._last_target):
-            self._errors.clear()
+            self._errors.clear()  # a new target: the error's direction starts afresh
+        self._last_target = target
         self._cooldown = max(0, self._cooldown - 1)
         if len(self._errors) == OVERSHOOT_FRAMES:
             before = self._errors[0]
@@ -520,11 +521,9 @@ class ImageJacobianServo:
         if self._frame % self.period == 0:
             target = np.asarray(obs["target"], np.float64)
             error = target - self.point(obs)
-            distance = float(np.linalg.norm(error))
             if self.adapt_gain:
                 self._adapt(target, error)
-            self._last_target = target
-            self._distance = distance
+            self._distance = float(np.linalg.norm(error))
             gain = min(self.gain, LAG_MARGIN / max(self.lag, 1e-9)) * self._gain_scale / self.speed_ratio
             self._rate = gain * damped_pinv(J, self.damping) @ error / self.period
             image_speed = float(np.linalg.norm(J @ self._rate)) * self.speed_ratio
