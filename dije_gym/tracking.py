@@ -175,6 +175,10 @@ class SelfPointTracker:
             prediction alone. On a thin tool tip a lost track shows here first: it keeps
             moving as the joints predict, but nothing that looks like the tip is found
             under it (0 without images or with ``key_radius=0``).
+        unconfirmed_rejected: of those frames, the ones whose flow was not accepted. A good
+            track on a thin tip turning against a changing background can go many frames
+            without a good match while its flow keeps agreeing with the joints; a track that
+            slid onto the background or a person sees flow the joints do not explain.
     """
 
     def __init__(
@@ -222,7 +226,7 @@ class SelfPointTracker:
         self.fuse_jacobian = bool(fuse_jacobian)
         self.point = np.zeros(2)
         self.accepted = False
-        self.unconfirmed = 0
+        self.unconfirmed = self.unconfirmed_rejected = 0
         self._local: _PointJacobian | None = None
         # What ``predict`` made for the next ``update``: the joint motion and the predictions.
         self._dq: np.ndarray | None = None
@@ -239,7 +243,7 @@ class SelfPointTracker:
             raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
         self.point = point.copy()
         self.accepted = False
-        self.unconfirmed = 0
+        self.unconfirmed = self.unconfirmed_rejected = 0
         self._local = None  # a new point: its own J is learnt afresh
         self._key = None
         self._key_mask = None
@@ -348,9 +352,10 @@ class SelfPointTracker:
             rekey = self.accepted and (moved or not self.key_motion)
             matched = self._anchor(to_grey(image), rekey, label, (flow, s) if moved else None)
             if matched:
-                self.unconfirmed = 0
+                self.unconfirmed = self.unconfirmed_rejected = 0
             elif np.linalg.norm(self.point - start) >= UNCONFIRMED_MOTION:
                 self.unconfirmed += 1
+                self.unconfirmed_rejected += not self.accepted
         dq, self._dq = self._dq, None
         # A still frame says nothing about J (and would shrink the residual).
         if self._local is not None and dq is not None and np.any(dq) and (self.accepted or matched):
@@ -375,7 +380,7 @@ class SelfPointTracker:
             self._local = None
         self.point = point
         self._key, self._key_mask, self._key_offset = self._home_key
-        self.unconfirmed = 0
+        self.unconfirmed = self.unconfirmed_rejected = 0
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The (2 half + 1)^2 patch centred on the point's pixel, and that pixel; None at the

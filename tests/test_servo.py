@@ -9,7 +9,7 @@ import dije_gym
 from dije_gym.baselines import BroydenServo, DIJEServo, OracleServo, SparseKalmanServo
 from dije_gym.baselines.bench.servo import run_servo_episode
 from dije_gym.baselines.controllers import make_controller
-from dije_gym.baselines.controllers.servo import UNCONFIRMED_FRAMES, damped_pinv
+from dije_gym.baselines.controllers.servo import UNCONFIRMED_FRAMES, UNCONFIRMED_REJECTED, damped_pinv
 from dije_gym.tracking import HOME_STILL_FRAMES
 
 
@@ -151,6 +151,8 @@ def test_sparse_servos_start_again_when_p_self_is_redefined(wrapped):
         ({"excitation_radius": float("inf")}, "excitation_radius must be"),
         ({"max_unconfirmed": -1}, "max_unconfirmed must be"),
         ({"max_unconfirmed": 2.5}, "max_unconfirmed must be"),
+        ({"unconfirmed_rejected": 1.5}, "unconfirmed_rejected must be"),
+        ({"unconfirmed_rejected": float("nan")}, "unconfirmed_rejected must be"),
         ({"home_speed": 0.0}, "home_speed must be"),
         ({"lag_model": "fixed"}, "unknown lag_model .fixed.; valid: ratio, slope"),
     ],
@@ -386,23 +388,29 @@ def test_after_exploring_a_doubtful_track_returns_to_the_start_before_servoing(
 
 
 @pytest.mark.parametrize(
-    "unconfirmed, max_unconfirmed, returns",
+    "unconfirmed, rejected, kwargs, returns",
     [
-        (UNCONFIRMED_FRAMES - 1, UNCONFIRMED_FRAMES, False),
-        (UNCONFIRMED_FRAMES, UNCONFIRMED_FRAMES, True),
-        (UNCONFIRMED_FRAMES, 0, False),
+        (UNCONFIRMED_FRAMES - 1, UNCONFIRMED_FRAMES - 1, {}, False),
+        (UNCONFIRMED_FRAMES, UNCONFIRMED_FRAMES, {}, True),
+        (UNCONFIRMED_FRAMES, 3, {}, True),  # 3 of 16 rejected: at least UNCONFIRMED_REJECTED
+        (UNCONFIRMED_FRAMES, 2, {}, False),  # the flow agreed on 14 of 16: a good track
+        (UNCONFIRMED_FRAMES, 0, {"unconfirmed_rejected": 0.0}, True),  # the count alone
+        (UNCONFIRMED_FRAMES, UNCONFIRMED_FRAMES, {"max_unconfirmed": 0}, False),
     ],
 )
 def test_a_track_its_appearance_no_longer_confirms_is_lost_and_the_servo_returns(
-    wrapped, unconfirmed, max_unconfirmed, returns
+    wrapped, unconfirmed, rejected, kwargs, returns
 ):
     """The point follows the joints as J predicts (the response test sees nothing wrong), but
-    the tracker has carried it ``max_unconfirmed`` moving frames without its key matching:
-    the servo treats it as lost and heads back to the start angles; one frame fewer, or with
-    the test off (0), it servos on."""
-    servo, obs = _explored_away(wrapped, (20.0, 20.0), max_unconfirmed=max_unconfirmed)
+    the tracker has carried it ``max_unconfirmed`` moving frames without its key matching,
+    its flow rejected on ``UNCONFIRMED_REJECTED`` of them or more: the servo treats it as lost
+    and heads back to the start angles; one frame fewer, fewer rejections, or with the test
+    off (0), it servos on."""
+    assert 2 < UNCONFIRMED_REJECTED * UNCONFIRMED_FRAMES <= 3
+    servo, obs = _explored_away(wrapped, (20.0, 20.0), **kwargs)
     assert servo.act(obs)[0] > 0 and not servo.homing  # the track agrees: servoing
     wrapped.tracker.unconfirmed = unconfirmed
+    wrapped.tracker.unconfirmed_rejected = rejected
     action = servo.act(obs)
     assert servo.homing == returns and servo.lost == returns
     assert np.all(action < 0) if returns else action[0] > 0
@@ -421,11 +429,11 @@ def test_after_a_redefinition_a_lost_point_returns_to_where_the_new_point_was_gi
     obs["joint_target"] = np.full(3, 0.06, np.float32)
     assert servo.act(obs)[0] > 0 and not servo.homing  # the new point, servoed from here
     obs["joint_pos"], obs["joint_target"] = np.full(3, 0.1, np.float32), np.full(3, 0.11, np.float32)
-    wrapped.tracker.unconfirmed = UNCONFIRMED_FRAMES
+    wrapped.tracker.unconfirmed = wrapped.tracker.unconfirmed_rejected = UNCONFIRMED_FRAMES
     action = servo.act(obs)
     assert servo.homing and servo._homed == 1
     np.testing.assert_allclose(action, -servo._babble.speed, rtol=1e-6)  # towards 0.06
-    wrapped.tracker.unconfirmed = 0
+    wrapped.tracker.unconfirmed = wrapped.tracker.unconfirmed_rejected = 0
     obs["joint_pos"], obs["joint_target"] = np.full(3, 0.05, np.float32), np.full(3, 0.06, np.float32)
     for _ in range(HOME_STILL_FRAMES):
         action = servo.act(obs)

@@ -302,11 +302,12 @@ def test_the_point_is_put_back_where_it_was_given_when_the_joints_return(home_to
         assert error < bound, error
 
 
-def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched():
+def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_those_rejected():
     """A texture moving 1 px a frame, the flow right: the key matches every frame. Then the
     tracked part is gone (a fresh texture under the point every frame, which no key matches)
-    while the flow and the prediction still move the point: each moving frame counts, a still
-    one does not, and a new point starts again from 0."""
+    while the flow and the prediction still move the point: each moving frame counts, those
+    whose flow the gate rejected count apart too, a still one does not, and a new point starts
+    again from 0."""
     rng = np.random.default_rng(5)
 
     def fresh():
@@ -322,11 +323,15 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched():
         assert tracker.unconfirmed == 0
     for _ in range(5):
         tracker.update(flow, np.array([1.0, 0.0]), 4.0, fresh().astype(np.uint8))
-    assert tracker.unconfirmed == 5
+    assert tracker.unconfirmed == 5 and tracker.unconfirmed_rejected == 0  # the flow agreed
+    for _ in range(3):  # flow 9 px off the prediction, beyond the gate: the prediction carries it
+        tracker.update(flow * 10, np.array([1.0, 0.0]), 4.0, fresh().astype(np.uint8))
+        assert not tracker.accepted
+    assert tracker.unconfirmed == 8 and tracker.unconfirmed_rejected == 3
     tracker.update(np.zeros_like(flow), np.zeros(2), 0.0, fresh().astype(np.uint8))
-    assert tracker.unconfirmed == 5
+    assert tracker.unconfirmed == 8 and tracker.unconfirmed_rejected == 3
     tracker.reset((40.0, 40.0), texture.astype(np.uint8))
-    assert tracker.unconfirmed == 0
+    assert tracker.unconfirmed == 0 and tracker.unconfirmed_rejected == 0
 
 
 @pytest.mark.parametrize(

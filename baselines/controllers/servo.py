@@ -101,6 +101,14 @@ LOST_RESPONSE = 0.1  # seen / predicted image motion of the point below which it
 # was lost; 7 of the 9 tracks lost within the first target's 200 frames did, 6-30 frames
 # after the loss. 12 frames also fired on 2 good tracks (docs/servo.md#adapting-to-the-tool).
 UNCONFIRMED_FRAMES = 16
+# ...and only where the flow was rejected on at least this share of those frames: a good track
+# on a thin tip turning against a changing background goes 16 frames without a good key match
+# while its flow keeps agreeing with the joints. On the 21 traced episodes of the family
+# (family seed 0, 13 of them the misses), 6 of the 14 returns the count alone set off while
+# servoing came on good tracks (1-4 px from the tip, one 4 px from its target), and those
+# tracks' flow was rejected on at most 2 of their last 17 frames; the 8 on lost tracks (8-97 px
+# off) on 4 to 16 (docs/servo.md#adapting-to-the-tool).
+UNCONFIRMED_REJECTED = 0.15
 # px/rad assumed before any motion is seen: above the |J| of the hands and tools here, so
 # that the first babbling frames are slow whatever the tool; the measured gain then takes
 # over within a few frames. The gain is measured on slower motion than the lag (GAIN_DQ).
@@ -181,6 +189,9 @@ class ImageJacobianServo:
         max_unconfirmed: the point counts as lost once the tracker has carried it this many
             moving frames without its key matching (``SelfPointTracker.unconfirmed``; 0:
             never: the former servo).
+        unconfirmed_rejected: ...and the tracker rejected the flow on at least this share of
+            those frames (``SelfPointTracker.unconfirmed_rejected``; 0: the count alone, the
+            servo of 0.2.0's successors up to this option).
         home_speed: the return's joint speed, as a fraction of max_dq (None: the babbling's,
             sized from the measured image gain). On the family table 1.0 reached 46 first
             targets of 60 against 44 (one run: within the seeds' noise), so it is not the
@@ -220,6 +231,7 @@ class ImageJacobianServo:
         return_home: bool = True,
         home_check: float = 0.0,
         max_unconfirmed: int = UNCONFIRMED_FRAMES,
+        unconfirmed_rejected: float = UNCONFIRMED_REJECTED,
         home_speed: float | None = None,
         seed: int | None = None,
         lag_model: str = "ratio",
@@ -236,6 +248,11 @@ class ImageJacobianServo:
         self.max_unconfirmed = (
             0 if max_unconfirmed == 0 else check_count("max_unconfirmed", max_unconfirmed, "frames")
         )
+        self.unconfirmed_rejected = check_number(
+            "unconfirmed_rejected", unconfirmed_rejected, "share of the unconfirmed frames", allow_low=True
+        )
+        if self.unconfirmed_rejected > 1:
+            raise ValueError(f"unconfirmed_rejected must be in [0, 1], got {unconfirmed_rejected!r}")
         self.home_check = check_number("home_check", home_check, "relative", allow_low=True)
         self.gain = check_number("gain", gain, "fraction of the error per command")
         self.period = check_count("period", period, "frames")
@@ -403,11 +420,13 @@ class ImageJacobianServo:
 
     def _unconfirmed(self) -> bool:
         """Whether the wrapper's tracker has carried the point for ``max_unconfirmed``
-        moving frames without its appearance matching (every learning servo servos its
-        ``p_self_est``)."""
+        moving frames without its appearance matching, its flow rejected on at least
+        ``unconfirmed_rejected`` of them (every learning servo servos its ``p_self_est``)."""
         if not self.max_unconfirmed:
             return False
-        return self.env.get_wrapper_attr("tracker").unconfirmed >= self.max_unconfirmed
+        tracker = self.env.get_wrapper_attr("tracker")
+        carried = tracker.unconfirmed >= self.max_unconfirmed
+        return carried and tracker.unconfirmed_rejected >= self.unconfirmed_rejected * tracker.unconfirmed
 
     def _start_homing(self) -> bool:
         """Head back to where the point was given (``return_home``); whether the return
