@@ -124,6 +124,14 @@ HOME_STILL_FRAMES = 2
 # px: a loop closure that moves the point further found it lost; what its own J learnt from
 # the lost track goes.
 HOME_LOST_PX = 2.0
+# The point's own J's relative error beyond its variance (``local_rel_std``), half the dense
+# J's 0.3. The own J is learnt from the point's own track and predicted a thin tip's 4-8 px a
+# frame within 0.5 px in traced episodes, where the dense J, learnt from DIS's flow blended with
+# the background, predicted half of it. With the dense J's 0.3 for both, the two weighed alike,
+# the fused prediction fell 1-2 px a frame behind the tip, and the gate (3 standard deviations
+# of it, about 5 px at 5 px a frame) accepted DIS's lagging flow, near 0 at the tip, until the
+# key lost it. Measured on three generated families (docs/servo.md#tracking-p_self-dije_gymtrackingpy).
+LOCAL_REL_STD = 0.15
 # px a frame: the point's motion from which a frame counts towards ``unconfirmed``.
 UNCONFIRMED_MOTION = 0.5
 
@@ -134,9 +142,11 @@ class SelfPointTracker:
     Args:
         width, height: image size, px.
         gate: innovation gate, in standard deviations of the predicted displacement.
-        rel_std: relative standard deviation of a predicted displacement J dq beyond what
-            its variance says (J's relative error), for the dense J and the point's own alike
-            (of the larger of the two predicted motions).
+        rel_std: relative standard deviation of the dense J's predicted displacement J dq
+            beyond what its variance says (J's relative error), of the larger of the two
+            predicted motions.
+        local_rel_std: the same for the point's own J (``LOCAL_REL_STD``; set to ``rel_std``
+            for the former tracker, one term for both).
         obs_var: variance of the observed flow at the point, px^2.
         consistency_px: largest residual |flow(p + s) - s| of an accepted measurement, px.
         iterations: fixed-point iterations for s_obs.
@@ -200,6 +210,7 @@ class SelfPointTracker:
         local_prior: float = 1e6,
         home_tolerance: float = HOME_TOLERANCE,
         fuse_jacobian: bool = False,
+        local_rel_std: float = LOCAL_REL_STD,
     ) -> None:
         self.width = check_count("width", width, "pixels")
         self.scale = check_count("scale", scale, "pixels")
@@ -224,6 +235,7 @@ class SelfPointTracker:
         self.local_prior = check_number("local_prior", local_prior, "(px/rad)^2")
         self.home_tolerance = check_number("home_tolerance", home_tolerance, "rad", allow_low=True)
         self.fuse_jacobian = bool(fuse_jacobian)
+        self.local_rel_std = check_number("local_rel_std", local_rel_std, "relative", allow_low=True)
         self.point = np.zeros(2)
         self.accepted = False
         self.unconfirmed = self.unconfirmed_rejected = 0
@@ -300,9 +312,11 @@ class SelfPointTracker:
             # smaller motion the surer: the dense J at a thin tip comes out at half its size,
             # and the fusion then leant on it just where the tip moved fastest, lagging the
             # tip by 2-3 px a frame until the track was lost (the own J predicted within
-            # 0.5 px; docs/servo.md#tracking-p_self-dije_gymtrackingpy).
-            relative = (self.rel_std**2) * max(float(s_pred @ s_pred), float(s_local @ s_local))
-            variance, var_local = dense_var + relative, var_local + relative
+            # 0.5 px; docs/servo.md#tracking-p_self-dije_gymtrackingpy). The own J's share of
+            # it is smaller (LOCAL_REL_STD).
+            larger = max(float(s_pred @ s_pred), float(s_local @ s_local))
+            variance = dense_var + self.rel_std**2 * larger
+            var_local = var_local + self.local_rel_std**2 * larger
             self._predictions = (s_pred, variance, s_local, var_local)
             # Each variance scaled by how far its errors on the point's own track exceeded it
             # (the dense J's variance says nothing of the flow it was learnt from).

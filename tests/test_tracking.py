@@ -177,12 +177,12 @@ def test_flow_zeroed_where_the_joints_move_the_point_is_no_measurement(key_motio
     assert tracker.accepted  # below key_motion: the point may have stood still
 
 
-def _track_with_a_wrong_dense_jacobian(local_memory: float, seed: int = 5) -> list[float]:
+def _track_with_a_wrong_dense_jacobian(local_memory: float, seed: int = 5) -> tuple[float, int]:
     """The point moves J dq, with random joint motion for 40 frames (exploring), then along
     one direction for 10 (reaching). The dense J the tracker is given is another one, with a
     wide variance: what the estimator learns at a thin tool's tip where a person walks
-    behind it. The flow is the point's while exploring, then the person's. The tracker's
-    error at the end, px, and how many of the person's frames it accepted."""
+    behind it. The flow is the point's while exploring, then the person's. How far the
+    tracker's error grew over the person's frames, px, and how many of them it accepted."""
     rng = np.random.default_rng(seed)
     height, width, nj = 480, 640, 3
     J_true = rng.normal(0.0, 400.0, (2, nj))
@@ -196,6 +196,8 @@ def _track_with_a_wrong_dense_jacobian(local_memory: float, seed: int = 5) -> li
     accepted = 0
     reach = rng.normal(0.0, 0.006, nj)
     for k in range(50):
+        if k == 40:  # the person arrives
+            before = float(np.linalg.norm(tracker.point - truth))
         dq = rng.normal(0.0, 0.006, nj) if k < 40 else reach
         s_true = J_true @ dq
         truth = truth + s_true
@@ -203,15 +205,15 @@ def _track_with_a_wrong_dense_jacobian(local_memory: float, seed: int = 5) -> li
         s_pred, variance = tracker.predict(dense, p, dq)
         tracker.update(flow, s_pred, variance)
         accepted += k >= 40 and tracker.accepted
-    return float(np.linalg.norm(tracker.point - truth)), accepted
+    return float(np.linalg.norm(tracker.point - truth)) - before, accepted
 
 
 @pytest.mark.parametrize("seed", [5, 6])
 def test_the_points_own_jacobian_keeps_a_person_from_capturing_it(seed):
-    dense_error, dense_accepted = _track_with_a_wrong_dense_jacobian(0, seed)
-    assert dense_accepted == 10 and dense_error > 40.0  # it followed the person
-    own_error, own_accepted = _track_with_a_wrong_dense_jacobian(30.0, seed)
-    assert own_accepted == 0 and own_error < 0.5 * dense_error, (own_error, own_accepted)
+    dense_growth, dense_accepted = _track_with_a_wrong_dense_jacobian(0, seed)
+    assert dense_accepted == 10 and dense_growth > 20.0  # it followed the person
+    own_growth, own_accepted = _track_with_a_wrong_dense_jacobian(30.0, seed)
+    assert own_accepted == 0 and own_growth < 0.25 * dense_growth, (own_growth, own_accepted)
 
 
 def test_the_points_own_jacobian_is_learnt_from_its_track():
@@ -238,15 +240,19 @@ def test_the_points_own_jacobian_is_learnt_from_its_track():
     assert tracker._local is None  # a new point: learnt afresh
 
 
-def test_a_dense_jacobian_that_underestimates_the_motion_does_not_win_the_fusion():
+@pytest.mark.parametrize("local_rel_std, low, high", [(0.3, 0.7, 0.85), (None, 0.85, 0.95)])
+def test_a_dense_jacobian_that_underestimates_the_motion_does_not_win_the_fusion(local_rel_std, low, high):
     """The point's own J is learnt while the dense J is right; then the dense J falls to half
     the true one (DIS's flow at a thin tip blends it with the background). For a fast motion
     the fused prediction must not lean on the smaller motion because it is smaller: each
-    prediction's relative error is of the larger motion, so the two weigh about alike here
-    (the old weighting put 0.2 on the own J and predicted 0.6 of the motion)."""
+    prediction's relative error is of the larger motion. With one relative term for both (the
+    dense J's 0.3) the two weigh about alike (the weighting before that put 0.2 on the own J
+    and predicted 0.6 of the motion); with the own J's smaller one (the default) the
+    prediction is mostly the own J's."""
     rng = np.random.default_rng(3)
     J_true = rng.normal(0.0, 100.0, (2, 4))
-    tracker = SelfPointTracker(80, 60)
+    kwargs = {} if local_rel_std is None else {"local_rel_std": local_rel_std}
+    tracker = SelfPointTracker(80, 60, **kwargs)
     tracker.reset((40.0, 30.0))
     flow = np.zeros((60, 80, 2), np.float32)
     dense, p = np.broadcast_to(J_true, (60, 80, 2, 4)).copy(), np.full((60, 80, 4), 1e-3)
@@ -260,7 +266,7 @@ def test_a_dense_jacobian_that_underestimates_the_motion_does_not_win_the_fusion
     true = J_true @ dq
     assert np.linalg.norm(true) > 4.0
     share = float(s_pred @ true) / float(true @ true)  # of the true motion, along it
-    assert 0.7 < share < 0.85, share
+    assert low < share < high, share
 
 
 def _lose_the_point_and_come_home(tracker, back_by: float):
@@ -295,7 +301,10 @@ def test_the_point_is_put_back_where_it_was_given_when_the_joints_return(home_to
     """Loop closure: a track lost while the joints moved is found again once they stand still
     at the angles the point was given at; without it (``home_tolerance=0``), or with the
     joints short of those angles, the point stays where the lost track left it."""
-    error = _lose_the_point_and_come_home(SelfPointTracker(120, 80, home_tolerance=home_tolerance), back_by)
+    # The point's own J off: the lost track here moves with the joints, 4 px for their 1 both
+    # ways, and an own J learnt from it would bring the point back by itself.
+    tracker = SelfPointTracker(120, 80, home_tolerance=home_tolerance, local_memory=0)
+    error = _lose_the_point_and_come_home(tracker, back_by)
     if bound is None:
         assert error > 20.0, error
     else:
@@ -343,6 +352,8 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_tho
         ({"local_memory": 0.5}, "local_memory must be 0"),
         ({"local_memory": -3}, "local_memory must be"),
         ({"local_prior": 0}, "local_prior must be"),
+        ({"local_rel_std": -0.1}, "local_rel_std must be"),
+        ({"local_rel_std": float("inf")}, "local_rel_std must be"),
     ],
 )
 def test_bad_tracker_arguments_raise(kwargs, match):
