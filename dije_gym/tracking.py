@@ -130,7 +130,9 @@ HOME_LOST_PX = 2.0
 # the background, predicted half of it. With the dense J's 0.3 for both, the two weighed alike,
 # the fused prediction fell 1-2 px a frame behind the tip, and the gate (3 standard deviations
 # of it, about 5 px at 5 px a frame) accepted DIS's lagging flow, near 0 at the tip, until the
-# key lost it. Measured on three generated families (docs/servo.md#tracking-p_self-dije_gymtrackingpy).
+# key lost it. Measured on three generated families (151 first targets of 180 against 144); it
+# cost Vacuum one of 10, its rolling head's motion not the joints' alone
+# (docs/servo.md#tracking-p_self-dije_gymtrackingpy).
 LOCAL_REL_STD = 0.15
 # px a frame: the point's motion from which a frame counts towards ``unconfirmed``.
 UNCONFIRMED_MOTION = 0.5

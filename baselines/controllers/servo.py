@@ -191,7 +191,7 @@ class ImageJacobianServo:
             never: the former servo).
         unconfirmed_rejected: ...and the tracker rejected the flow on at least this share of
             those frames (``SelfPointTracker.unconfirmed_rejected``; 0: the count alone, the
-            servo of 0.2.0's successors up to this option).
+            former servo).
         home_speed: the return's joint speed, as a fraction of max_dq (None: the babbling's,
             sized from the measured image gain). On the family table 1.0 reached 46 first
             targets of 60 against 44 (one run: within the seeds' noise), so it is not the
