@@ -34,6 +34,15 @@ keeps its flow.) A
 flat-coloured surface's interior does not change either when it moves: it gets no flow,
 which is one reason the tools get a texture (docs/tools.md).
 
+**The refute test** (``refute_box``, off by default): beside a limb the window holds the limb's
+change, so DIS's flow smeared onto a person swaying next to the arm survives the still test,
+the estimator learns the arm's motion there and labels the person self. Given the estimator's
+predicted flow J dq, the flow is also zeroed where, over a ``refute_box`` window, the zero
+flow explains the frames at least as well as the flow and strictly better than the
+prediction: the pixel's own J claims a motion the frames refute. A pixel whose J is still
+0 ties with the zero flow and keeps its flow, so a limb's motion is learnt first; a thin
+tool's part whose learnt J predicts its motion explains the frames better than no motion.
+
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
 among the background's patches and reports it still. Given the estimator's predicted flow
@@ -142,7 +151,9 @@ class OpenCVFlow:
     each pixel keeps the flow of the two that explains the frames better (the same windowed
     residual as the still test's). A call without a prediction gives the unguided flow. At ~20
     px a frame DIS's coarsest level loses a thin limb and reports it still; started from the
-    prediction it follows it (docs/estimator.md#a-limb-faster-than-the-flow)."""
+    prediction it follows it (docs/estimator.md#a-limb-faster-than-the-flow). ``refute_box``:
+    the refute test's window, odd, px of the camera's frame (0: off; needs the still test and
+    a prediction, which a call without one skips)."""
 
     def __init__(
         self,
@@ -153,6 +164,7 @@ class OpenCVFlow:
         still_box: int = STILL_BOX,
         guided: bool | None = None,
         guide_px: float = GUIDE_PX,
+        refute_box: int = 0,
     ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
@@ -165,8 +177,14 @@ class OpenCVFlow:
             raise ValueError(f"still_box must be an odd number of pixels, got {still_box!r}")
         if guided and name not in DIS_BACKENDS:
             raise ValueError(f"guided flow needs a DIS backend ({', '.join(DIS_BACKENDS)}), not {name!r}")
+        if refute_box and check_count("refute_box", refute_box, "pixels") % 2 == 0:
+            raise ValueError(f"refute_box must be 0 (off) or an odd number of pixels, got {refute_box!r}")
+        if refute_box and not still_test:
+            raise ValueError("refute_box needs the still test (still_test=True)")
         self.name = name
         self.still_test = bool(still_test)
+        self.refute_box = int(refute_box)
+        self._refute = max(self.refute_box // int(scale), 1) | 1 if refute_box else 0
         self.still_box = int(still_box)
         self.guided = name in DIS_BACKENDS if guided is None else bool(guided)
         self.guide_px = check_number("guide_px", guide_px, "px a frame", allow_low=True)
@@ -206,12 +224,13 @@ class OpenCVFlow:
         else:
             backward = cv2.calcOpticalFlowFarneback(grey, prev_grey, None, 0.5, 3, 15, 3, 5, 1.2, 0)
         flow = np.negative(backward, out=backward).astype(np.float32, copy=False)
-        if self.guided and predicted is not None:
+        if predicted is not None and self.uses_prediction:
             predicted = np.asarray(predicted, np.float32)
             if predicted.shape != flow.shape or not np.all(np.isfinite(predicted)):
                 raise ValueError(
                     f"predicted flow must be finite of shape {flow.shape}, got shape {predicted.shape}"
                 )
+        if self.guided and predicted is not None:
             if np.abs(predicted).max(initial=0.0) > self._guide:
                 guided = self._guided_dis.calc(grey, prev_grey, np.negative(predicted))
                 np.negative(guided, out=guided)
@@ -220,11 +239,17 @@ class OpenCVFlow:
         if self.still_test:
             # Through a complex view, one (H, W) boolean assignment zeroes both components of a
             # pixel: several times cheaper than flow[mask] = 0 broadcast over (H, W, 2).
-            flow.view(np.complex64)[..., 0][self._still(prev_grey, grey, flow)] = 0.0
+            still = self._still(prev_grey, grey, flow, predicted if self.refute_box else None)
+            flow.view(np.complex64)[..., 0][still] = 0.0
         return flow
 
-    def _residual(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
-        """(H, W) float32: |I_k(x) - I_{k-1}(x - u)| averaged over the box."""
+    @property
+    def uses_prediction(self) -> bool:
+        """Whether a call should pass the estimator's predicted flow (guided or refute test)."""
+        return bool(self.guided or self.refute_box)
+
+    def _warped_difference(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
+        """(H, W) uint8: |I_k(x) - I_{k-1}(x - u)|."""
         if self._pixels is None or self._pixels[0].shape != grey.shape:
             rows, cols = np.indices(grey.shape, dtype=np.float32)
             self._pixels = (cols, rows)
@@ -236,18 +261,35 @@ class OpenCVFlow:
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         )
-        return cv2.boxFilter(cv2.absdiff(grey, source), cv2.CV_32F, (self._box, self._box))
+        return cv2.absdiff(grey, source)
 
-    def _still(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
+    def _residual(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
+        """(H, W) float32: |I_k(x) - I_{k-1}(x - u)| averaged over the still test's box."""
+        return _box(self._warped_difference(prev_grey, grey, flow), self._box)
+
+    def _still(
+        self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray, predicted: np.ndarray | None
+    ) -> np.ndarray:
         """(H, W) bool: where |I_k - I_{k-1}| is at most |I_k(x) - I_{k-1}(x - u)|, both
-        averaged over the box."""
+        averaged over the box; with ``predicted``, also where over the refute box it is at
+        most the flow's and below the predicted flow's."""
         change = cv2.absdiff(grey, prev_grey)
-        moved = self._residual(prev_grey, grey, flow)
-        still = cv2.boxFilter(change, cv2.CV_32F, (self._box, self._box))
+        moved = self._warped_difference(prev_grey, grey, flow)
+        still = _box(change, self._box) <= _box(moved, self._box)
         # A pixel whose 3 x 3 neighbourhood is exactly unchanged did not move, whatever the box
         # beside a limb says.
-        unchanged = cv2.dilate(change, np.ones((3, 3), np.uint8)) == 0
-        return (still <= moved) | unchanged
+        still |= cv2.dilate(change, np.ones((3, 3), np.uint8)) == 0
+        if predicted is not None:
+            box = self._refute
+            zero = _box(change, box)
+            claimed = _box(self._warped_difference(prev_grey, grey, predicted), box)
+            still |= (zero < claimed) & (zero <= _box(moved, box))
+        return still
+
+
+def _box(image: np.ndarray, size: int) -> np.ndarray:
+    """float32 mean of ``image`` over a size x size window (OpenCV's default border)."""
+    return cv2.boxFilter(image, cv2.CV_32F, (size, size))
 
 
 class GroundTruthFlow:
@@ -279,6 +321,7 @@ def make_flow(
     dis_settings: dict | None = None,
     still_box: int = STILL_BOX,
     guided: bool | None = None,
+    refute_box: int = 0,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no
@@ -286,7 +329,7 @@ def make_flow(
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
-        if dis_settings or guided:  # None (the default) is fine
-            raise ValueError("dis_settings and guided apply to the DIS backends, not to 'gt'")
+        if dis_settings or guided or refute_box:  # None (the default) is fine
+            raise ValueError("dis_settings, guided and refute_box apply to the DIS backends, not to 'gt'")
         return GroundTruthFlow(ground_truth)
-    return OpenCVFlow(name, scale, still_test, dis_settings, still_box, guided)
+    return OpenCVFlow(name, scale, still_test, dis_settings, still_box, guided, refute_box=refute_box)

@@ -242,7 +242,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         grey = to_grey(obs["image"])
         image = downsample_image(grey, self.scale)
         dq = obs["joint_delta"]
-        guide = self.estimator.predict_flow(dq) if getattr(self._flow, "guided", False) else None
+        guide = self.estimator.predict_flow(dq) if getattr(self._flow, "uses_prediction", False) else None
         flow = self._flow(self._image, image, guide)
         if self.flow_name == "gt":  # the exact flow comes at the camera's pixels
             flow = downsample_flow(flow, self.scale)

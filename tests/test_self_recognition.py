@@ -293,6 +293,63 @@ def test_the_still_test_zeroes_every_pixel_whose_neighbourhood_did_not_change(ma
     assert (np.linalg.norm(flow[robot], axis=-1) > 0.5).mean() > 0.9
 
 
+def _arm_beside_a_swaying_person() -> tuple[np.ndarray, np.ndarray]:
+    """Textured frames: the columns left of 120 (an arm) move 3 px right, the rest (a seated
+    person) sways 0.3 px."""
+    rng = np.random.default_rng(0)
+    texture = cv2.GaussianBlur(rng.integers(0, 256, (240, 400)).astype(np.float32), (0, 0), 1.5)
+    texture = cv2.normalize(texture, None, 0, 255, cv2.NORM_MINMAX)
+
+    def shifted(dx: float) -> np.ndarray:
+        return cv2.warpAffine(
+            texture, np.float32([[1, 0, dx], [0, 1, 0]]), (400, 240), borderMode=cv2.BORDER_REFLECT
+        )
+
+    def frame(arm: float, person: float) -> np.ndarray:
+        image = shifted(person)
+        image[:, :160] = shifted(arm)[:, :160]
+        return np.clip(image[:, 40:360], 0, 255).astype(np.uint8)
+
+    return frame(0.0, 0.0), frame(3.0, 0.3)
+
+
+def test_the_refute_test_zeroes_the_arms_motion_spread_onto_a_person_whose_J_claims_it():
+    """DIS spreads the arm's 3 px onto the swaying person beside it, and the 7 x 7 still test
+    keeps it (its window holds the arm's change). Where the person's J predicts the arm's
+    motion (as it does once learnt from that flow), the refute test zeroes most of it; the arm,
+    whose J predicts its motion, keeps its flow; a J of 0 (nothing learnt) refutes nothing."""
+    previous, current = _arm_beside_a_swaying_person()
+    claim = np.zeros((240, 320, 2), np.float32)
+    claim[..., 0] = 3.0
+    plain = make_flow("dis_medium")(previous, current, claim)
+    refuted = make_flow("dis_medium", refute_box=3)(previous, current, claim)
+    band, arm = np.s_[:, 120:125], np.s_[:, :115]
+
+    def moving(flow: np.ndarray) -> float:
+        return float((np.linalg.norm(flow, axis=-1) > 0.5).mean())
+
+    assert moving(plain[band]) > 0.5 and moving(refuted[band]) < 0.6 * moving(plain[band])
+    assert moving(refuted[arm]) > 0.99
+    np.testing.assert_allclose(np.median(refuted[arm], axis=(0, 1)), [3.0, 0.0], atol=0.05)
+    unlearnt = make_flow("dis_medium", refute_box=3)(previous, current, np.zeros_like(claim))
+    np.testing.assert_array_equal(unlearnt, plain)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"refute_box": 2}, "refute_box must be 0 .off. or an odd number of pixels, got 2"),
+        ({"refute_box": -1}, "refute_box must be a positive int"),
+        ({"refute_box": 3, "still_test": False}, r"refute_box needs the still test"),
+    ],
+)
+def test_bad_refute_boxes_raise(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        make_flow("dis_medium", **kwargs)
+    with pytest.raises(ValueError, match="refute_box apply to the DIS backends"):
+        make_flow("gt", lambda: None, refute_box=3)
+
+
 def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):
     env = make_reach(distractor="walk")
     rollout(env, seed=0, steps=5)

@@ -196,6 +196,31 @@ def test_the_raw_flow_is_kept_on_request(make_wrapped):
     assert moving[True] < 0.5 * moving[False], moving
 
 
+class _Recording:
+    """A flow backend that keeps the prediction each call was given."""
+
+    def __init__(self, backend):
+        self.backend, self.uses_prediction, self.given = backend, backend.uses_prediction, []
+
+    def __call__(self, previous, current, predicted=None):
+        self.given.append(predicted)
+        return self.backend(previous, current, predicted)
+
+
+@pytest.mark.parametrize(("guided", "refute_box"), [(False, 0), (True, 0), (False, 3)])
+def test_a_flow_that_uses_the_prediction_gets_the_estimators(make_wrapped, guided, refute_box):
+    """The guided flow and the refute test judge the flow against the estimator's predicted
+    flow J dq: the wrapper passes it (on its grid) exactly to the backends that use it."""
+    env = make_wrapped({"scale": 2, "flow_kwargs": {"guided": guided, "refute_box": refute_box}})
+    assert env._flow.uses_prediction == (guided or bool(refute_box))
+    env._flow = recording = _Recording(env._flow)
+    _babble(env, seed=0, steps=3)
+    if recording.uses_prediction:
+        assert all(p is not None and p.shape == (120, 160, 2) for p in recording.given)
+    else:
+        assert recording.given == [None] * 3
+
+
 def test_wrapping_an_env_without_the_needed_keys_raises():
     env = gym.make("Pendulum-v1")
     with pytest.raises(ValueError, match="Dict observation space with keys"):

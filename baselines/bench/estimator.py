@@ -34,7 +34,7 @@ from dije_gym.baselines.metrics import iou, j_error, moving_mask
 # Named configurations: transport, estimator and recognizer arguments, the motion gate (True, a
 # dict of MotionGate's arguments, or False), the working resolution's cell size (``scale``, 1
 # where absent; DIJEWrapper's ``scale``) and the flow's still test (``still_test``, on where
-# absent; ``still_box``, its window; ``dije_gym.flow``).
+# absent; ``still_box``, its window; ``refute_box``, the refute test's; ``dije_gym.flow``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
     "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "guided": True},
@@ -64,6 +64,15 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "gate": True,
         "still_box": 3,
         "guided": True,
+    },
+    # the defaults with the refute test on a 3 x 3 window (dije_gym.flow)
+    "dije_refute3": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {},
+        "gate": True,
+        "guided": True,
+        "refute_box": 3,
     },
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {
@@ -188,11 +197,14 @@ def estimator_episode(
     keys = [(f, c) for f in flows for c in configs]
     guided = {}  # the guided configurations' own backends: each follows its own estimator
     for f, c in keys:
-        if CONFIGS[c].get("guided") and f in DIS_BACKENDS:
+        refute_box = CONFIGS[c].get("refute_box", 0)
+        if (CONFIGS[c].get("guided") or refute_box) and f in DIS_BACKENDS:
             cell, still_test, still_box = _flow_variant(c)
             if cell != 1:
                 raise ValueError(f"configuration {c!r}: a guided flow is measured at the camera's pixels")
-            guided[f, c] = make_flow(f, None, 1, still_test, dis_settings, still_box, guided=True)
+            guided[f, c] = make_flow(
+                f, None, 1, still_test, dis_settings, still_box, bool(CONFIGS[c].get("guided")), refute_box
+            )
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
         config = CONFIGS[key[1]]
@@ -239,7 +251,7 @@ def estimator_episode(
                 key = (name, config)
                 variant = _flow_variant(config)
                 cell = variant[0]
-                if key in guided:  # its own flow: guided by its own estimator's prediction
+                if key in guided:  # its own flow: guided (or refuted) by its own estimator's prediction
                     flows_at[key] = guided[key](
                         previous, obs["image"], estimators[key].predict_flow(obs["joint_delta"])
                     )
