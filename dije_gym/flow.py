@@ -40,8 +40,10 @@ the estimator learns the arm's motion there and labels the person self. Given th
 predicted flow J dq, the flow is also zeroed where, over a ``refute_box`` window, the zero
 flow explains the frames at least as well as the flow and strictly better than the
 prediction: the pixel's own J claims a motion the frames refute. A pixel whose J is still
-0 ties with the zero flow and keeps its flow, so a limb's motion is learnt first; a thin
-tool's part whose learnt J predicts its motion explains the frames better than no motion.
+0 ties with the zero flow and keeps its flow, so a limb's motion is learnt first. Off by
+default: it meets the seated person's target on Reach, but a thin rod's J, learnt from DIS's
+blended flow, predicts the rod worse than no motion explains it, so the rod's flow is refuted
+too, and the generated tools lost first targets (docs/estimator.md#what-limits-it).
 
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
