@@ -195,16 +195,18 @@ def estimator_episode(
     }
     nj = len(u.active_joints)
     keys = [(f, c) for f in flows for c in configs]
-    guided = {}  # the guided configurations' own backends: each follows its own estimator
+    # The guided (DIS) and refuting (any OpenCV flow) configurations' own backends: each judges
+    # the flow against its own estimator's prediction.
+    guided = {}
     for f, c in keys:
-        refute_box = CONFIGS[c].get("refute_box", 0)
-        if (CONFIGS[c].get("guided") or refute_box) and f in DIS_BACKENDS:
+        is_guided = bool(CONFIGS[c].get("guided")) and f in DIS_BACKENDS
+        refute_box = CONFIGS[c].get("refute_box", 0) if f != "gt" else 0
+        if is_guided or refute_box:
             cell, still_test, still_box = _flow_variant(c)
             if cell != 1:
                 raise ValueError(f"configuration {c!r}: a guided flow is measured at the camera's pixels")
-            guided[f, c] = make_flow(
-                f, None, 1, still_test, dis_settings, still_box, bool(CONFIGS[c].get("guided")), refute_box
-            )
+            settings = dis_settings if f in DIS_BACKENDS else None
+            guided[f, c] = make_flow(f, None, 1, still_test, settings, still_box, is_guided, refute_box)
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
         config = CONFIGS[key[1]]
@@ -251,7 +253,7 @@ def estimator_episode(
                 key = (name, config)
                 variant = _flow_variant(config)
                 cell = variant[0]
-                if key in guided:  # its own flow: guided (or refuted) by its own estimator's prediction
+                if key in guided:  # its own flow, judged against its own estimator's prediction
                     flows_at[key] = guided[key](
                         previous, obs["image"], estimators[key].predict_flow(obs["joint_delta"])
                     )
