@@ -43,7 +43,10 @@ prediction: the pixel's own J claims a motion the frames refute. A pixel whose J
 0 ties with the zero flow and keeps its flow, so a limb's motion is learnt first. Off by
 default: it meets the seated person's target on Reach, but a thin rod's J, learnt from DIS's
 blended flow, predicts the rod worse than no motion explains it, so the rod's flow is refuted
-too, and the generated tools lost first targets (docs/estimator.md#what-limits-it).
+too, and the generated tools lost first targets (docs/estimator.md#what-limits-it). The
+test judges what a pixel's J claims, so it is for the estimator's input: the flow before it
+stays on ``OpenCVFlow.unrefuted``, which ``DIJEWrapper`` gives the self-point tracker (the
+tracker judges the flow at the point against its own J).
 
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
@@ -155,7 +158,8 @@ class OpenCVFlow:
     px a frame DIS's coarsest level loses a thin limb and reports it still; started from the
     prediction it follows it (docs/estimator.md#a-limb-faster-than-the-flow). ``refute_box``:
     the refute test's window, odd, px of the camera's frame (0: off; needs the still test and
-    a prediction, which a call without one skips)."""
+    a prediction, which a call without one skips). ``unrefuted``: the last call's flow
+    before the refute test (the returned array itself when no pixel was refuted)."""
 
     def __init__(
         self,
@@ -193,6 +197,7 @@ class OpenCVFlow:
         self._guide = self.guide_px / int(scale)  # in the frames' own pixels, as the prediction
         self._box = max(self.still_box // int(scale), 1) | 1  # odd, in the frames' own pixels
         self._pixels: tuple[np.ndarray, np.ndarray] | None = None
+        self.unrefuted: np.ndarray | None = None
         self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in DIS_BACKENDS else None
         if self._dis is not None:
             for setting, value in {**_DIS_SETTINGS.get(name, {}), **settings}.items():
@@ -238,11 +243,15 @@ class OpenCVFlow:
                 np.negative(guided, out=guided)
                 better = self._residual(prev_grey, grey, guided) < self._residual(prev_grey, grey, flow)
                 flow.view(np.complex64)[..., 0][better] = guided.view(np.complex64)[..., 0][better]
+        self.unrefuted = flow
         if self.still_test:
             # Through a complex view, one (H, W) boolean assignment zeroes both components of a
             # pixel: several times cheaper than flow[mask] = 0 broadcast over (H, W, 2).
-            still = self._still(prev_grey, grey, flow, predicted if self.refute_box else None)
+            still, refuted = self._still(prev_grey, grey, flow, predicted if self.refute_box else None)
             flow.view(np.complex64)[..., 0][still] = 0.0
+            if refuted is not None:
+                self.unrefuted = flow.copy()
+                flow.view(np.complex64)[..., 0][refuted] = 0.0
         return flow
 
     @property
@@ -271,22 +280,22 @@ class OpenCVFlow:
 
     def _still(
         self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray, predicted: np.ndarray | None
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """(H, W) bool: where |I_k - I_{k-1}| is at most |I_k(x) - I_{k-1}(x - u)|, both
-        averaged over the box; with ``predicted``, also where over the refute box it is at
-        most the flow's and below the predicted flow's."""
+        averaged over the box; and with ``predicted``, (H, W) bool where over the refute box it
+        is at most the flow's and below the predicted flow's (None without)."""
         change = cv2.absdiff(grey, prev_grey)
         moved = self._warped_difference(prev_grey, grey, flow)
         still = _box(change, self._box) <= _box(moved, self._box)
         # A pixel whose 3 x 3 neighbourhood is exactly unchanged did not move, whatever the box
         # beside a limb says.
         still |= cv2.dilate(change, np.ones((3, 3), np.uint8)) == 0
-        if predicted is not None:
-            box = self._refute
-            zero = _box(change, box)
-            claimed = _box(self._warped_difference(prev_grey, grey, predicted), box)
-            still |= (zero < claimed) & (zero <= _box(moved, box))
-        return still
+        if predicted is None:
+            return still, None
+        box = self._refute
+        zero = _box(change, box)
+        claimed = _box(self._warped_difference(prev_grey, grey, predicted), box)
+        return still, (zero < claimed) & (zero <= _box(moved, box))
 
 
 def _box(image: np.ndarray, size: int) -> np.ndarray:

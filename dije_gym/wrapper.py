@@ -78,7 +78,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
         flow_kwargs: more ``OpenCVFlow`` arguments (``still_test``, on by default; ``guided``,
             on by default for DIS: DIS also started from the estimator's predicted flow on fast
-            frames, which the wrapper passes each step).
+            frames, which the wrapper passes each step; ``refute_box``, off by default: the
+            estimator, the labels and the gate get the refuted flow, the tracker the flow
+            before the refute test).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).
@@ -243,9 +245,11 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         image = downsample_image(grey, self.scale)
         dq = obs["joint_delta"]
         guide = self.estimator.predict_flow(dq) if getattr(self._flow, "uses_prediction", False) else None
-        flow = self._flow(self._image, image, guide)
+        flow = tracked = self._flow(self._image, image, guide)
         if self.flow_name == "gt":  # the exact flow comes at the camera's pixels
-            flow = downsample_flow(flow, self.scale)
+            flow = tracked = downsample_flow(flow, self.scale)
+        else:
+            tracked = self._flow.unrefuted
         redefined = not np.array_equal(obs["self_point"], self._self_point)
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
         self.estimator.step(flow, dq)
@@ -256,7 +260,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             self.tracker.reset(obs["self_point"], grey)
             self._self_point = np.array(obs["self_point"])
         else:
-            self.tracker.update(flow, s_pred, variance, grey, self._labels)
+            self.tracker.update(tracked, s_pred, variance, grey, self._labels)
         self._image = image
         self._flow_now = flow
         info["tracker_accepted"] = self.tracker.accepted

@@ -322,7 +322,9 @@ def test_the_refute_test_zeroes_the_arms_motion_spread_onto_a_person_whose_J_cla
     claim = np.zeros((240, 320, 2), np.float32)
     claim[..., 0] = 3.0
     plain = make_flow("dis_medium")(previous, current, claim)
-    refuted = make_flow("dis_medium", refute_box=3)(previous, current, claim)
+    backend = make_flow("dis_medium", refute_box=3)
+    refuted = backend(previous, current, claim)
+    np.testing.assert_array_equal(backend.unrefuted, plain)  # what the tracker gets
     band, arm = np.s_[:, 120:125], np.s_[:, :115]
 
     def moving(flow: np.ndarray) -> float:

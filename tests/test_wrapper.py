@@ -206,6 +206,10 @@ class _Recording:
         self.given.append(predicted)
         return self.backend(previous, current, predicted)
 
+    @property
+    def unrefuted(self):
+        return self.backend.unrefuted
+
 
 @pytest.mark.parametrize(("guided", "refute_box"), [(False, 0), (True, 0), (False, 3)])
 def test_a_flow_that_uses_the_prediction_gets_the_estimators(make_wrapped, guided, refute_box):
@@ -219,6 +223,23 @@ def test_a_flow_that_uses_the_prediction_gets_the_estimators(make_wrapped, guide
         assert all(p is not None and p.shape == (120, 160, 2) for p in recording.given)
     else:
         assert recording.given == [None] * 3
+
+
+def test_the_tracker_gets_the_flow_before_the_refute_test(make_wrapped):
+    """The refute test judges the pixels' J (the estimator's input); the tracker judges the
+    flow at its point against its own J, so it gets the flow before the refute test."""
+    env = make_wrapped({"scale": 2, "flow_kwargs": {"refute_box": 3}})
+    given = []
+    update = env.tracker.update
+    env.tracker.update = lambda flow, *args: (given.append(flow.copy()), update(flow, *args))[1]
+    obs, _ = env.reset(seed=0)
+    policy, refuted = MotorBabbling(env, seed=0), 0
+    for _ in range(40):
+        obs, *_ = env.step(policy.act(obs))
+        tracked, used = given.pop(), env._flow_now
+        assert np.all((tracked == used) | (used == 0))
+        refuted += int(np.any((used == 0) & (tracked != 0)))
+    assert refuted > 5, refuted
 
 
 def test_wrapping_an_env_without_the_needed_keys_raises():
