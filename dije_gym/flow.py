@@ -34,19 +34,20 @@ keeps its flow.) A
 flat-coloured surface's interior does not change either when it moves: it gets no flow,
 which is one reason the tools get a texture (docs/tools.md).
 
-**The refute test** (``refute_box``, off by default): beside a limb the window holds the limb's
-change, so DIS's flow smeared onto a person swaying next to the arm survives the still test,
-the estimator learns the arm's motion there and labels the person self. Given the estimator's
-predicted flow J dq, the flow is also zeroed where, over a ``refute_box`` window, the zero
-flow explains the frames at least as well as the flow and strictly better than the
-prediction: the pixel's own J claims a motion the frames refute. A pixel whose J is still
-0 ties with the zero flow and keeps its flow, so a limb's motion is learnt first. Off by
-default: it meets the seated person's target on Reach, but a thin rod's J, learnt from DIS's
-blended flow, predicts the rod worse than no motion explains it, so the rod's flow is refuted
-too, and the generated tools lost first targets (docs/estimator.md#what-limits-it). The
-test judges what a pixel's J claims, so it is for the estimator's input: the flow before it
-stays on ``OpenCVFlow.unrefuted``, which ``DIJEWrapper`` gives the self-point tracker (the
-tracker judges the flow at the point against its own J).
+**The refute test** (``refute_box``, on by default at the camera's pixels): beside a limb the
+window holds the limb's change, so DIS's flow smeared onto a person swaying next to the arm
+survives the still test, the estimator learns the arm's motion there and labels the person
+self. Given the estimator's predicted flow J dq, the flow is also zeroed where, over a
+``refute_box`` window, the zero flow explains the frames at least as well as the flow and
+strictly better than the prediction: the pixel's own J claims a motion the frames refute. A
+pixel whose J is still 0 ties with the zero flow and keeps its flow, so a limb's motion is
+learnt first. A thin rod's J, learnt from DIS's blended flow, also predicts the rod worse than
+no motion explains it, so the rod's flow is refuted too. The test judges what a pixel's J
+claims, so it is for the estimator's input: the flow before it stays on
+``OpenCVFlow.unrefuted``, which ``DIJEWrapper`` gives the self-point tracker (the tracker
+judges the flow at its point against its own J). Refuting the tracker's flow too cost the
+generated tools 5 first targets of 120; with the tracker on the flow before the test, 1
+(docs/estimator.md#what-limits-it). ``refute_box=0`` is the former flow (without the test).
 
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
@@ -81,6 +82,10 @@ STILL_BOX = 7
 # 2 x 2 cells too, since ``scale`` lowers its pyramid); the second run costs a DIS call, so
 # slower frames skip it.
 GUIDE_PX = 8.0
+# The refute test's window, px of the camera's frame: on by default on the camera's pixels with
+# the still test; on a coarser working grid (``scale`` > 1) it is off unless asked for, since
+# it was measured at the camera's pixels only (docs/estimator.md#what-limits-it).
+REFUTE_BOX = 3
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -157,9 +162,10 @@ class OpenCVFlow:
     residual as the still test's). A call without a prediction gives the unguided flow. At ~20
     px a frame DIS's coarsest level loses a thin limb and reports it still; started from the
     prediction it follows it (docs/estimator.md#a-limb-faster-than-the-flow). ``refute_box``:
-    the refute test's window, odd, px of the camera's frame (0: off; needs the still test and
-    a prediction, which a call without one skips). ``unrefuted``: the last call's flow
-    before the refute test (the returned array itself when no pixel was refuted)."""
+    the refute test's window, odd, px of the camera's frame (None: ``REFUTE_BOX`` at the
+    camera's pixels with the still test, else 0; 0: off; it needs the still test and a
+    prediction, which a call without one skips). ``unrefuted``: the last call's flow before
+    the refute test (the returned array itself where the test did not run)."""
 
     def __init__(
         self,
@@ -170,7 +176,7 @@ class OpenCVFlow:
         still_box: int = STILL_BOX,
         guided: bool | None = None,
         guide_px: float = GUIDE_PX,
-        refute_box: int = 0,
+        refute_box: int | None = None,
     ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
@@ -183,6 +189,8 @@ class OpenCVFlow:
             raise ValueError(f"still_box must be an odd number of pixels, got {still_box!r}")
         if guided and name not in DIS_BACKENDS:
             raise ValueError(f"guided flow needs a DIS backend ({', '.join(DIS_BACKENDS)}), not {name!r}")
+        if refute_box is None:
+            refute_box = REFUTE_BOX if still_test and int(scale) == 1 else 0
         if refute_box and check_count("refute_box", refute_box, "pixels") % 2 == 0:
             raise ValueError(f"refute_box must be 0 (off) or an odd number of pixels, got {refute_box!r}")
         if refute_box and not still_test:
@@ -332,7 +340,7 @@ def make_flow(
     dis_settings: dict | None = None,
     still_box: int = STILL_BOX,
     guided: bool | None = None,
-    refute_box: int = 0,
+    refute_box: int | None = None,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no

@@ -78,9 +78,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
         flow_kwargs: more ``OpenCVFlow`` arguments (``still_test``, on by default; ``guided``,
             on by default for DIS: DIS also started from the estimator's predicted flow on fast
-            frames, which the wrapper passes each step; ``refute_box``, off by default: the
-            estimator, the labels and the gate get the refuted flow, the tracker the flow
-            before the refute test).
+            frames, which the wrapper passes each step; ``refute_box``, on by default at
+            ``scale=1``: the estimator, the labels and the gate get the refuted flow, the
+            tracker the flow before the refute test).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).

@@ -321,8 +321,9 @@ def test_the_refute_test_zeroes_the_arms_motion_spread_onto_a_person_whose_J_cla
     previous, current = _arm_beside_a_swaying_person()
     claim = np.zeros((240, 320, 2), np.float32)
     claim[..., 0] = 3.0
-    plain = make_flow("dis_medium")(previous, current, claim)
-    backend = make_flow("dis_medium", refute_box=3)
+    plain = make_flow("dis_medium", refute_box=0)(previous, current, claim)
+    backend = make_flow("dis_medium")  # the refute test is on by default
+    assert backend.refute_box == 3
     refuted = backend(previous, current, claim)
     np.testing.assert_array_equal(backend.unrefuted, plain)  # what the tracker gets
     band, arm = np.s_[:, 120:125], np.s_[:, :115]
@@ -335,6 +336,13 @@ def test_the_refute_test_zeroes_the_arms_motion_spread_onto_a_person_whose_J_cla
     np.testing.assert_allclose(np.median(refuted[arm], axis=(0, 1)), [3.0, 0.0], atol=0.05)
     unlearnt = make_flow("dis_medium", refute_box=3)(previous, current, np.zeros_like(claim))
     np.testing.assert_array_equal(unlearnt, plain)
+
+
+def test_the_refute_test_is_on_at_the_camera_pixels_with_the_still_test_only():
+    assert make_flow("dis_medium").refute_box == make_flow("farneback").refute_box == 3
+    assert make_flow("dis_medium", scale=2).refute_box == 0  # not measured on cells
+    assert make_flow("dis_medium", still_test=False).refute_box == 0
+    assert make_flow("dis_medium", scale=2, refute_box=3).uses_prediction
 
 
 @pytest.mark.parametrize(
@@ -416,7 +424,7 @@ def test_a_guided_flow_follows_a_thin_limb_that_dis_alone_loses():
     predicted = np.zeros((height, width, 2), np.float32)
     predicted[20:220, 100 + speed : 114 + speed, 0] = speed
     plain = make_flow("dis_medium")(previous, current)
-    guided_backend = make_flow("dis_medium", guided=True)
+    guided_backend = make_flow("dis_medium", guided=True, refute_box=0)  # the guided run alone
     guided = guided_backend(previous, current, predicted)
 
     def error(flow):

@@ -30,6 +30,7 @@ import numpy as np
 
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.metrics import iou, j_error, moving_mask
+from dije_gym.flow import REFUTE_BOX
 
 # Named configurations: transport, estimator and recognizer arguments, the motion gate (True, a
 # dict of MotionGate's arguments, or False), the working resolution's cell size (``scale``, 1
@@ -37,9 +38,22 @@ from dije_gym.baselines.metrics import iou, j_error, moving_mask
 # absent; ``still_box``, its window; ``refute_box``, the refute test's; ``dije_gym.flow``).
 CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
-    "dije": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "guided": True},
+    "dije": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {},
+        "gate": True,
+        "guided": True,
+        "refute_box": REFUTE_BOX,
+    },
     # the defaults with DIS alone, not also started from the predicted flow on fast frames
-    "dije_unguided": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True},
+    "dije_unguided": {
+        "transport": "hybrid",
+        "estimator": {},
+        "recognizer": {},
+        "gate": True,
+        "refute_box": REFUTE_BOX,
+    },
     # the defaults with the evidence record decaying while the joints move (docs/estimator.md)
     "dije_decay": {
         "transport": "hybrid",
@@ -47,6 +61,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "recognizer": {},
         "gate": True,
         "guided": True,
+        "refute_box": REFUTE_BOX,
     },
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {
@@ -55,6 +70,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "recognizer": {},
         "gate": True,
         "guided": True,
+        "refute_box": REFUTE_BOX,
     },
     # the defaults with the still test on a 3 x 3 window
     "dije_box3": {
@@ -64,15 +80,15 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "gate": True,
         "still_box": 3,
         "guided": True,
+        "refute_box": REFUTE_BOX,
     },
-    # the defaults with the refute test on a 3 x 3 window (dije_gym.flow)
-    "dije_refute3": {
+    # the defaults without the refute test (before it was one of them)
+    "dije_no_refute": {
         "transport": "hybrid",
         "estimator": {},
         "recognizer": {},
         "gate": True,
         "guided": True,
-        "refute_box": 3,
     },
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {
@@ -81,6 +97,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "recognizer": {},
         "gate": {"moving_now": False},
         "guided": True,
+        "refute_box": REFUTE_BOX,
     },
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)), unguided: a quarter of the pixels
     "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
@@ -183,12 +200,13 @@ def estimator_episode(
     obs, _ = env.reset(seed=seed)
     policy = make_motion(motion, env, seed, **(motion_kwargs or {}))
     policy.reset()
-    # One flow backend per flow, cell size and still test the configurations ask for.
+    # One flow backend per flow, cell size and still test the configurations ask for, neither
+    # guided nor refuting (a configuration that judges the flow by its prediction gets its own).
     default = (1, True, STILL_BOX)  # the camera's pixels, with the still test
     variants = sorted({_flow_variant(c) for c in configs} | {default})
     backends = {
         (name, v): make_flow(
-            name, u.ground_truth, v[0], v[1], dis_settings if name in DIS_BACKENDS else None, v[2], False
+            name, u.ground_truth, v[0], v[1], dis_settings if name in DIS_BACKENDS else None, v[2], False, 0
         )
         for name in flows
         for v in variants
