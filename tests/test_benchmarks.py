@@ -35,6 +35,37 @@ def test_estimator_episode_measures_against_ground_truth(tmp_path):
     json.dumps(result)  # what bench_estimator writes
 
 
+def test_the_benchs_dije_configuration_is_the_wrappers_defaults():
+    """The estimator table's ``dije`` rows must measure what ``DIJEWrapper`` runs by default
+    (its flow with the still, guided and refute tests): the same episode, the same J."""
+    import gymnasium as gym
+
+    import dije_gym
+    from dije_gym.baselines.bench.estimator import SERVO_RETARGET
+    from dije_gym.baselines.controllers.motions import make_motion
+    from dije_gym.baselines.metrics import j_error, moving_mask
+
+    result = estimator_episode(
+        0, "walk", "babble", seconds=1.5, still_seconds=0.0, flows=("dis_medium",), configs=("dije",), every=5
+    )
+    series = result["series"]["dis_medium/dije"]
+    env = dije_gym.DIJEWrapper(
+        gym.make("DIJE/Reach-v0", distractor="walk", max_episode_steps=None, retarget_every=SERVO_RETARGET)
+    )
+    obs, _ = env.reset(seed=0)
+    policy = make_motion("babble", env, 0)
+    policy.reset()
+    errors = {}
+    for k in range(1, series["frame"][-1] + 1):
+        obs, *_ = env.step(policy.act(obs))
+        if k in series["frame"]:
+            gt = env.unwrapped.ground_truth()
+            errors[k] = j_error(env.estimator.J, gt.jacobian, moving_mask(gt))
+    env.close()
+    assert env._flow.refute_box and env._flow.guided and env._flow.still_test
+    np.testing.assert_allclose([errors[k] for k in series["frame"]], series["j_error"], rtol=1e-6)
+
+
 def test_the_summary_weighs_the_regular_samples_and_compares_the_stillness_by_the_second():
     """A hand-made episode: 60 frames of motion at 30 fps sampled every 10 frames, then every
     frame from frame 31; the IoU is 0.8 while moving, 0.5 for the first second still, 0.7 after."""
