@@ -349,6 +349,26 @@ def _bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_flow(args: argparse.Namespace) -> int:
+    """``dije-gym bench flow``."""
+    from dije_gym.baselines.bench.flow import bench_flow, format_rows
+    from dije_gym.baselines.bench.report import machine, write_report
+
+    variants = None if args.variants is None else tuple(v.strip() for v in args.variants.split(";"))
+    rows = bench_flow(args.seeds, args.frames, args.scale, variants)
+    setup = (
+        f"pinned to one core; Reach, walking person; seeds 0-{args.seeds - 1}, one episode of random "
+        f"actions and one of babbling each, {args.frames} frames; {rows[0]['pairs']} frame pairs; "
+        f"grid {320 // args.scale}x{240 // args.scale} (scale {args.scale}); still test on, guided "
+        f"run off; end-point errors in px of the camera's frame"
+    )
+    table = format_rows(rows)
+    print(f"machine: {machine()}; {setup}\n\n{table}")
+    if args.doc:
+        write_report(args.doc, "Flow cost and accuracy", f"{_setup(setup)}\n\n{table}", args.argv)
+    return 0
+
+
 def _bench_scaling(args: argparse.Namespace) -> int:
     """``dije-gym bench scaling``."""
     from dije_gym.baselines.bench.report import machine, write_report
@@ -712,6 +732,16 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     scaling.add_argument("--height", type=_positive_int, default=240)
     _add_doc(scaling)
     scaling.set_defaults(handler=_bench_scaling)
+
+    flow = sub.add_parser(
+        "flow", help="DIS presets and settings: ms a frame and error against the exact flow"
+    )
+    flow.add_argument("--seeds", type=_positive_int, default=2, help="seeds; two episodes each (2)")
+    flow.add_argument("--frames", type=_positive_int, default=200, help="frames an episode (200)")
+    flow.add_argument("--scale", type=_positive_int, default=2, help="working grid's cell size, px (2)")
+    flow.add_argument("--variants", default=None, help="';'-separated names of bench.flow.VARIANTS (all)")
+    _add_doc(flow)
+    flow.set_defaults(handler=_bench_flow)
 
     speed = sub.add_parser(
         "estimator-speed", help="estimator step vs the numpy reference over sizes and joint counts"

@@ -563,6 +563,39 @@ def nearest_centre(data, centres, out):
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def lloyd(data, centres, iterations):
+    """``iterations`` of Lloyd's k-means on ``centres`` (k, d) in place: every row of ``data``
+    (n, d) to its nearest centre, then each centre to the mean of its rows (float64 sums); a
+    centre without rows stays. One pass over the data an iteration, where a mean per cluster
+    over a boolean mask took k (k-means was 6 ms a run of the RL envs' 5000 samples)."""
+    n, d = data.shape
+    k = centres.shape[0]
+    sums = np.zeros((k, d), np.float64)
+    counts = np.zeros(k, np.int64)
+    for _ in range(iterations):
+        sums[:] = 0.0
+        counts[:] = 0
+        for i in range(n):
+            best = np.inf
+            arg = 0
+            for c in range(k):
+                acc = 0.0
+                for j in range(d):
+                    diff = data[i, j] - centres[c, j]
+                    acc += diff * diff
+                if acc < best:
+                    best = acc
+                    arg = c
+            counts[arg] += 1
+            for j in range(d):
+                sums[arg, j] += data[i, j]
+        for c in range(k):
+            if counts[c] > 0:
+                for j in range(d):
+                    centres[c, j] = sums[c, j] / counts[c]
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
 def nearest_centre_weighted(data, evidence, inv_full, centres, out):
     """``nearest_centre`` of each row of ``data`` times its weight clip(evidence * inv_full, 0,
     1) (``self_recognition.evidence_weight``), without building the weighted array. Weight 0

@@ -58,19 +58,20 @@ def kmeans(
     else:
         centres = np.empty((k, data.shape[1]), np.float32)
         centres[0] = data[rng.integers(n)]
-        dist = np.sum((data - centres[0]) ** 2, axis=1)
+        dist = _squared_distance(data, centres[0])
         for c in range(1, k):
             total = dist.sum()
             pick = rng.integers(n) if total <= 0 else rng.choice(n, p=dist / total)
             centres[c] = data[pick]
-            dist = np.minimum(dist, np.sum((data - centres[c]) ** 2, axis=1))
-    for _ in range(iterations):
-        labels = nearest(data, centres)
-        for c in range(k):
-            members = labels == c
-            if members.any():
-                centres[c] = data[members].mean(axis=0)
+            dist = np.minimum(dist, _squared_distance(data, centres[c]))
+    _kernels.lloyd(np.ascontiguousarray(data, np.float32), centres, iterations)
     return centres
+
+
+def _squared_distance(data: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """|data[i] - centre|^2 per row (einsum: a sum over the short last axis is 6x slower)."""
+    diff = data - centre
+    return np.einsum("ij,ij->i", diff, diff)
 
 
 def nearest(data: np.ndarray, centres: np.ndarray) -> np.ndarray:

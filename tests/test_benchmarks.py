@@ -118,3 +118,16 @@ def test_scaling_bench_counts_envs_and_efficiency():
         vector_steps_per_second(1, "sync", "wrapped", steps=3, width=32, height=24)
     row = {"env": "e", "mode": "sync", "envs": 2, "steps_per_s": 90.0, "per_env": 45.0, "efficiency": 0.9}
     assert "| e | sync | 2 | 90 | 45 | 0.90 |" in format_rows([row])
+
+
+def test_flow_bench_measures_against_the_exact_flow():
+    """A short run of ``bench flow``: every variant timed on the same frame pairs, its error
+    against the exact flow small for the RL envs' flow and larger a pyramid level coarser."""
+    from dije_gym.baselines.bench.flow import bench_flow, format_rows
+
+    rows = bench_flow(seeds=1, frames=12, variants=("dis_lean", "dis_lean, a pyramid level coarser"))
+    lean, coarse = rows
+    assert lean["pairs"] == coarse["pairs"] == 2 * 7 and lean["ratio"] == 1.0
+    assert 0 < lean["own_median"] <= lean["own_p90"] < 1.0
+    assert coarse["own_mean"] > lean["own_mean"]
+    assert "| dis_lean, a pyramid level coarser |" in format_rows(rows)

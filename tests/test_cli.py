@@ -18,6 +18,7 @@ COMMANDS = [
     ["demo"],
     ["bench"],
     ["bench", "env"],
+    ["bench", "flow"],
     ["bench", "estimator-speed"],
     ["bench", "estimator"],
     ["bench", "vacuum-resistance"],
@@ -27,7 +28,7 @@ COMMANDS = [
     ["eval"],
     ["curves"],
 ]
-BENCH_TABLES = ["env", "estimator-speed", "estimator", "vacuum-resistance", "servo", "rl"]
+BENCH_TABLES = ["env", "flow", "estimator-speed", "estimator", "vacuum-resistance", "servo", "rl"]
 EXTRA = 'pip install "dije_gym[rl]"'
 
 
@@ -90,6 +91,8 @@ def test_help_loads_neither_the_simulator_nor_the_rl_extra():
         (["bench", "rl", "--runs", "reach/a2c/dije/100"], "unknown algo 'a2c'"),
         (["bench", "rl", "--distractor", "dance"], "invalid choice: 'dance'"),
         (["bench", "estimator-speed", "--transport", "teleport"], "invalid choice: 'teleport'"),
+        (["bench", "flow", "--variants", "dis_lean;lk"], "unknown flow variants ['lk']; valid: dis_lean,"),
+        (["bench", "flow", "--scale", "7"], "scale must divide the 320x240 image"),
         (["eval", "--scripted", "pid"], "invalid choice: 'pid'"),
         (["eval", "missing.zip"], "no model file missing.zip"),
         (["eval"], "give either MODEL or --scripted CONTROLLER"),

@@ -90,6 +90,25 @@ def test_kmeans_finds_separated_clusters():
     np.testing.assert_allclose(centres[order], truth, atol=0.2)
 
 
+def test_kmeans_iterations_are_lloyds_means():
+    """The compiled Lloyd iterations against plain numpy ones from the same seeding: a centre
+    is the mean of the rows nearest it, and one without rows stays where it was."""
+    rng = np.random.default_rng(3)
+    data = (rng.normal(0, 50, (3000, 8)) * (rng.random((3000, 1)) < 0.3)).astype(np.float32)
+    seeded = kmeans(data, 5, np.random.default_rng(4), iterations=0)
+    expected = seeded.copy()
+    for _ in range(10):
+        labels = nearest(data, expected)
+        for c in range(5):
+            if (labels == c).any():
+                expected[c] = data[labels == c].mean(axis=0, dtype=np.float64)
+    centres = kmeans(data, 5, np.random.default_rng(4), iterations=10)
+    assert not np.allclose(centres, seeded)  # the iterations moved the centres
+    np.testing.assert_allclose(centres, expected, rtol=1e-5, atol=1e-4)
+    far = np.vstack([seeded[:4], np.full((1, 8), 1e6, np.float32)])  # no row is nearest it
+    np.testing.assert_array_equal(kmeans(data, 5, rng, iterations=3, init=far)[4], far[4])
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [
