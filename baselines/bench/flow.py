@@ -131,7 +131,8 @@ def bench_flow(
 
 def format_rows(rows: list[dict]) -> str:
     lines = [
-        "| flow | ms a frame pair | ratio | robot and tool EPE, median | mean | 90th pct. | person EPE, median |",
+        "| flow | ms a frame pair | ratio | robot and tool EPE, median | mean | 90th pct. "
+        "| person EPE, median |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
