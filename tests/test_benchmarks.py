@@ -131,3 +131,21 @@ def test_flow_bench_measures_against_the_exact_flow():
     assert 0 < lean["own_median"] <= lean["own_p90"] < 1.0
     assert coarse["own_mean"] > lean["own_mean"]
     assert "| dis_lean, a pyramid level coarser |" in format_rows(rows)
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_env_bench_times_every_stage_of_a_wrapped_step(scale):
+    """``bench env``'s stage table on the pipeline it times (the refute test at scale 1 makes
+    the wrapper read the flow backend's ``unrefuted`` through the timing shim)."""
+    import gymnasium as gym
+
+    import dije_gym
+    from dije_gym.baselines.bench.env import _stage_breakdown, _Timed
+
+    task = _Timed(gym.make("DIJE/Reach-v0", distractor="walk", width=160, height=120))
+    env = dije_gym.DIJEWrapper(task, scale=scale)
+    stages = _stage_breakdown(env, 6)
+    env.close()
+    assert "flow (DIS, still test)" in stages and "tracker" in stages
+    timed = {k: v for k, v in stages.items() if not k.startswith("rest")}
+    assert all(median > 0 and mean > 0 for median, mean in timed.values()), stages

@@ -85,17 +85,22 @@ def _interleaved_step_seconds(envs: dict[str, gym.Env], steps: int) -> dict[str,
     return seconds
 
 
-def _accumulating(fn, total: list[float]):
-    """``fn``, adding the seconds of each call to ``total[0]``."""
+class _Accumulating:
+    """``fn``, adding the seconds of each call to ``total[0]``; its other attributes are
+    ``fn``'s (the wrapper reads the flow backend's ``unrefuted`` after calling it)."""
 
-    def call(*args, **kwargs):
+    def __init__(self, fn, total: list[float]) -> None:
+        self._fn, self._total = fn, total
+
+    def __call__(self, *args, **kwargs):
         start = time.perf_counter()
         try:
-            return fn(*args, **kwargs)
+            return self._fn(*args, **kwargs)
         finally:
-            total[0] += time.perf_counter() - start
+            self._total[0] += time.perf_counter() - start
 
-    return call
+    def __getattr__(self, name: str):
+        return getattr(self._fn, name)
 
 
 def _stage_breakdown(env: gym.Env, steps: int) -> dict[str, tuple[float, float]]:
@@ -122,7 +127,7 @@ def _stage_breakdown(env: gym.Env, steps: int) -> dict[str, tuple[float, float]]
     totals = {stage: [0.0] for stage in stages}
     for stage, calls in stages.items():
         for owner, name in calls:
-            setattr(owner, name, _accumulating(getattr(owner, name), totals[stage]))
+            setattr(owner, name, _Accumulating(getattr(owner, name), totals[stage]))
     timed = _find_timed(env)
     env.reset(seed=1)
     env.action_space.seed(1)
