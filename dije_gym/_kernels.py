@@ -543,23 +543,27 @@ def step(
                 p_out[nj * i + j] = pn if pn < p_max else p_max
 
 
+@numba.njit(nogil=True, fastmath=_FAST, inline="always")
+def _nearest(data, i, w, centres):
+    """Index of the centre nearest to w * data[i] (squared Euclidean)."""
+    best = np.inf
+    arg = 0
+    for c in range(centres.shape[0]):
+        acc = 0.0
+        for j in range(data.shape[1]):
+            diff = w * data[i, j] - centres[c, j]
+            acc += diff * diff
+        if acc < best:
+            best = acc
+            arg = c
+    return arg
+
+
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
 def nearest_centre(data, centres, out):
     """out[i] = index of the centre nearest to data[i] (squared Euclidean): Algorithm 2."""
-    n, d = data.shape
-    k = centres.shape[0]
-    for i in range(n):
-        best = np.inf
-        arg = 0
-        for c in range(k):
-            acc = 0.0
-            for j in range(d):
-                diff = data[i, j] - centres[c, j]
-                acc += diff * diff
-            if acc < best:
-                best = acc
-                arg = c
-        out[i] = arg
+    for i in range(data.shape[0]):
+        out[i] = _nearest(data, i, np.float32(1.0), centres)
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FAST)
@@ -576,16 +580,7 @@ def lloyd(data, centres, iterations):
         sums[:] = 0.0
         counts[:] = 0
         for i in range(n):
-            best = np.inf
-            arg = 0
-            for c in range(k):
-                acc = 0.0
-                for j in range(d):
-                    diff = data[i, j] - centres[c, j]
-                    acc += diff * diff
-                if acc < best:
-                    best = acc
-                    arg = c
+            arg = _nearest(data, i, np.float32(1.0), centres)
             counts[arg] += 1
             for j in range(d):
                 sums[arg, j] += data[i, j]
@@ -616,18 +611,7 @@ def nearest_centre_weighted(data, evidence, inv_full, centres, out):
         if w <= 0.0:
             out[i] = nearest_zero
             continue
-        w = w if w < 1.0 else 1.0
-        best = np.inf
-        arg = 0
-        for c in range(k):
-            acc = 0.0
-            for j in range(d):
-                diff = w * data[i, j] - centres[c, j]
-                acc += diff * diff
-            if acc < best:
-                best = acc
-                arg = c
-        out[i] = arg
+        out[i] = _nearest(data, i, w if w < 1.0 else np.float32(1.0), centres)
 
 
 @_jit
