@@ -36,80 +36,40 @@ from dije_gym.flow import REFUTE_BOX
 # dict of MotionGate's arguments, or False), the working resolution's cell size (``scale``, 1
 # where absent; DIJEWrapper's ``scale``) and the flow's still test (``still_test``, on where
 # absent; ``still_box``, its window; ``refute_box``, the refute test's; ``dije_gym.flow``).
+# The defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper; the dije_* rows
+# below are they with one thing changed.
+_DEFAULTS: dict[str, Any] = {
+    "transport": "hybrid",
+    "estimator": {},
+    "recognizer": {},
+    "gate": True,
+    "guided": True,
+    "refute_box": REFUTE_BOX,
+}
+
+
+def _without(config: dict[str, Any], *keys: str) -> dict[str, Any]:
+    return {k: v for k, v in config.items() if k not in keys}
+
+
 CONFIGS: dict[str, dict[str, Any]] = {
-    # the defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper
-    "dije": {
-        "transport": "hybrid",
-        "estimator": {},
-        "recognizer": {},
-        "gate": True,
-        "guided": True,
-        "refute_box": REFUTE_BOX,
-    },
+    "dije": _DEFAULTS,
     # the defaults with DIS alone, not also started from the predicted flow on fast frames
-    "dije_unguided": {
-        "transport": "hybrid",
-        "estimator": {},
-        "recognizer": {},
-        "gate": True,
-        "refute_box": REFUTE_BOX,
-    },
+    "dije_unguided": _without(_DEFAULTS, "guided"),
     # the defaults with the evidence record decaying while the joints move (docs/estimator.md)
-    "dije_decay": {
-        "transport": "hybrid",
-        "estimator": {"evidence_decay": 0.2},
-        "recognizer": {},
-        "gate": True,
-        "guided": True,
-        "refute_box": REFUTE_BOX,
-    },
+    "dije_decay": {**_DEFAULTS, "estimator": {"evidence_decay": 0.2}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)
-    "dije_enter_prior": {
-        "transport": "hybrid",
-        "estimator": {"entering": "prior"},
-        "recognizer": {},
-        "gate": True,
-        "guided": True,
-        "refute_box": REFUTE_BOX,
-    },
+    "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
     # the defaults with the still test on a 3 x 3 window
-    "dije_box3": {
-        "transport": "hybrid",
-        "estimator": {},
-        "recognizer": {},
-        "gate": True,
-        "still_box": 3,
-        "guided": True,
-        "refute_box": REFUTE_BOX,
-    },
+    "dije_box3": {**_DEFAULTS, "still_box": 3},
     # the defaults without the refute test (before it was one of them)
-    "dije_no_refute": {
-        "transport": "hybrid",
-        "estimator": {},
-        "recognizer": {},
-        "gate": True,
-        "guided": True,
-    },
+    "dije_no_refute": _without(_DEFAULTS, "refute_box"),
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
-    "dije_gate_avg": {
-        "transport": "hybrid",
-        "estimator": {},
-        "recognizer": {},
-        "gate": {"moving_now": False},
-        "guided": True,
-        "refute_box": REFUTE_BOX,
-    },
+    "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)), unguided: a quarter of the pixels
-    "dije_half": {"transport": "hybrid", "estimator": {}, "recognizer": {}, "gate": True, "scale": 2},
-    # the defaults without the flow's still test
-    "dije_raw_flow": {
-        "transport": "hybrid",
-        "estimator": {},
-        "recognizer": {},
-        "gate": True,
-        "still_test": False,
-        "guided": True,
-    },
+    "dije_half": {**_without(_DEFAULTS, "guided", "refute_box"), "scale": 2},
+    # the defaults without the flow's still test (and so without the refute test, which needs it)
+    "dije_raw_flow": {**_without(_DEFAULTS, "refute_box"), "still_test": False},
     # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
     "fixed_point": {
         "transport": "fixed_point",
