@@ -21,8 +21,12 @@ So the default evaluation (``evaluation="evidence"``) judges a cluster by its pi
 the estimator's ``evidence``, the motion their J predicted that the flow confirmed, less what
 it failed to predict. A cluster is self when more than ``evidence_share`` of its (sampled)
 pixels have positive evidence. A ghost's prediction is never confirmed; the arm's is whenever
-it moves, and the record stays while it is still. ``evaluation="consistency"`` is the paper's
-rule. Algorithm 1 runs every ``kmeans_every`` frames, in the caller's thread by default
+it moves, and the record stays while it is still. A pixel is then self only where its own record
+is at least ``min_evidence``: the band of background beside a limb, whose J DIS's flow smeared
+across the limb's edge taught, falls into the limb's cluster with a record the smear only partly
+confirmed (at a stop, median 19-21 px^2 against the arm's full 30), and it was the label's
+largest error, the more so once the arm stops (docs/estimator.md#the-band-beside-a-limb).
+``evaluation="consistency"`` is the paper's rule. Algorithm 1 runs every ``kmeans_every`` frames, in the caller's thread by default
 (deterministic under a seed) or in a background thread as the paper did (``background=True``:
 labels then use whichever clustering finished last).
 """
@@ -40,6 +44,11 @@ EVALUATIONS = ("evidence", "consistency")
 # Evidence (px^2) at which a pixel's J counts in full in the clustering: a few frames of the
 # arm's motion gather it.
 EVIDENCE_FULL = 10.0
+# The least record of a self pixel, px^2: two thirds of the estimator's default evidence_max (30),
+# which the arm's moving pixels reach within a second of motion. Picked in a scratch sweep on
+# seeds no table uses (docs/estimator.md#the-band-beside-a-limb): 25 raised the servo family's
+# IoU more and cost full-speed babbling twice as much.
+MIN_EVIDENCE = 20.0
 
 
 def evidence_weight(evidence: np.ndarray) -> np.ndarray:
@@ -114,6 +123,9 @@ class SelfRecognizer:
             (their J predicted motion that the flow confirmed); ``"consistency"`` the paper's
             Consistency / Eval rule with ``e_thresh``.
         evidence_share: share of a cluster's pixels with positive evidence that makes it self.
+        min_evidence: with ``evaluation="evidence"``, the least record (px^2 of confirmed motion
+            energy, on the working grid's pixels like the estimator's ``evidence_max``) of a
+            self pixel; 0 labels every pixel of a self cluster (the rule up to version 0.2).
     """
 
     def __init__(
@@ -126,6 +138,7 @@ class SelfRecognizer:
         background: bool = False,
         evaluation: str = "evidence",
         evidence_share: float = 0.5,
+        min_evidence: float = MIN_EVIDENCE,
     ) -> None:
         if check_count("n_clusters", n_clusters, "clusters") < 2:
             raise ValueError(f"n_clusters must be >= 2, got {n_clusters!r}")
@@ -143,6 +156,7 @@ class SelfRecognizer:
         if not 0 <= check_number("evidence_share", evidence_share, "share", allow_low=True) < 1:
             raise ValueError(f"evidence_share must be in [0, 1), got {evidence_share!r}")
         self.evidence_share = float(evidence_share)
+        self.min_evidence = check_number("min_evidence", min_evidence, "px^2", allow_low=True)
         self._seed = seed
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -243,7 +257,10 @@ class SelfRecognizer:
         index = self.clusters(J, evidence)
         if index is None:
             return np.zeros(J.shape[:2], np.uint8)
-        return self_clusters[index].astype(np.uint8)
+        label = self_clusters[index]
+        if self.evaluation == "evidence" and self.min_evidence > 0:
+            label &= evidence >= np.float32(self.min_evidence)
+        return label.view(np.uint8)
 
     def update(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray:
         """Run Algorithm 1 when due (every ``kmeans_every`` frames), then Algorithm 2."""
