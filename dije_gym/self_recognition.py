@@ -21,12 +21,13 @@ So the default evaluation (``evaluation="evidence"``) judges a cluster by its pi
 the estimator's ``evidence``, the motion their J predicted that the flow confirmed, less what
 it failed to predict. A cluster is self when more than ``evidence_share`` of its (sampled)
 pixels have positive evidence. A ghost's prediction is never confirmed; the arm's is whenever
-it moves, and the record stays while it is still. A pixel is then self only where its own record
-is at least ``min_evidence``: the band of background beside a limb, whose J DIS's flow smeared
-across the limb's edge taught, falls into the limb's cluster with a record the smear only partly
-confirmed (at a stop, median 19-21 px^2 against the arm's full 30), and it was the label's
-largest error, the more so once the arm stops (docs/estimator.md#the-band-beside-a-limb).
-``evaluation="consistency"`` is the paper's rule. Algorithm 1 runs every ``kmeans_every`` frames, in the caller's thread by default
+it moves, and the record stays while it is still. With ``min_evidence`` a pixel is then self
+only where its own record is at least that: the band of background beside a limb, whose J DIS's
+flow smeared across the limb's edge taught, falls into the limb's cluster with a record the
+smear only partly confirmed, and it is the arm's label's largest error once the arm stops; but
+a thin tool's pixels, whose flow the refute test zeroes, have partial records too, so it is off
+by default (docs/estimator.md#the-band-beside-a-limb). ``evaluation="consistency"`` is the
+paper's rule. Algorithm 1 runs every ``kmeans_every`` frames, in the caller's thread by default
 (deterministic under a seed) or in a background thread as the paper did (``background=True``:
 labels then use whichever clustering finished last).
 """
@@ -44,11 +45,6 @@ EVALUATIONS = ("evidence", "consistency")
 # Evidence (px^2) at which a pixel's J counts in full in the clustering: a few frames of the
 # arm's motion gather it.
 EVIDENCE_FULL = 10.0
-# The least record of a self pixel, px^2: two thirds of the estimator's default evidence_max (30),
-# which the arm's moving pixels reach within a second of motion. Picked in a scratch sweep on
-# seeds no table uses (docs/estimator.md#the-band-beside-a-limb): 25 raised the servo family's
-# IoU more and cost full-speed babbling twice as much.
-MIN_EVIDENCE = 20.0
 
 
 def evidence_weight(evidence: np.ndarray) -> np.ndarray:
@@ -125,7 +121,8 @@ class SelfRecognizer:
         evidence_share: share of a cluster's pixels with positive evidence that makes it self.
         min_evidence: with ``evaluation="evidence"``, the least record (px^2 of confirmed motion
             energy, on the working grid's pixels like the estimator's ``evidence_max``) of a
-            self pixel; 0 labels every pixel of a self cluster (the rule up to version 0.2).
+            self pixel; 0 (default) labels every pixel of a self cluster. 20 (two thirds of the
+            default ``evidence_max``) trims the band beside the arm and costs thin tools' labels.
     """
 
     def __init__(
@@ -138,7 +135,7 @@ class SelfRecognizer:
         background: bool = False,
         evaluation: str = "evidence",
         evidence_share: float = 0.5,
-        min_evidence: float = MIN_EVIDENCE,
+        min_evidence: float = 0.0,
     ) -> None:
         if check_count("n_clusters", n_clusters, "clusters") < 2:
             raise ValueError(f"n_clusters must be >= 2, got {n_clusters!r}")

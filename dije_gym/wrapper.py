@@ -187,7 +187,10 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self.recognizer = _build(
             SelfRecognizer, "recognizer_kwargs", grid_kwargs(SelfRecognizer, recognizer_kwargs, self.scale)
         )
-        if self.recognizer.evaluation == "evidence" and self.recognizer.min_evidence > self.estimator.evidence_max:
+        if (
+            self.recognizer.evaluation == "evidence"
+            and self.recognizer.min_evidence > self.estimator.evidence_max
+        ):
             raise ValueError(
                 f"recognizer_kwargs min_evidence ({self.recognizer.min_evidence}) is above the estimator's "
                 f"evidence_max ({self.estimator.evidence_max}): no pixel could be self; lower it or raise "

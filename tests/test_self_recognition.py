@@ -109,6 +109,35 @@ def test_kmeans_iterations_are_lloyds_means():
     np.testing.assert_array_equal(kmeans(data, 5, rng, iterations=3, init=far)[4], far[4])
 
 
+def test_a_self_clusters_pixel_is_self_only_with_a_record_of_its_own():
+    """The band beside a limb: J like the limb's (it shares the limb's cluster) but a record
+    the smeared flow only partly confirmed. With ``min_evidence`` it is not self; with 0 (the
+    default) the whole cluster is."""
+    rng = np.random.default_rng(0)
+    J, robot, _ = scene_jacobian(rng, 0)
+    band = np.zeros_like(robot)
+    band[20:23, 5:25] = True  # the rows below the robot block
+    J[band] = J[robot][:60]
+    evidence = np.where(robot, 30.0, np.where(band, 12.0, -5.0)).astype(np.float32)
+    labels = {}
+    for least in (0.0, 20.0):
+        rec = SelfRecognizer(seed=0, **({"min_evidence": least} if least else {}))
+        labels[least] = rec.update(J, evidence).astype(bool)
+    assert labels[0.0][band].all() and labels[0.0][robot].all()
+    assert not labels[20.0][band].any() and labels[20.0][robot].all()
+    np.testing.assert_array_equal(labels[20.0], labels[0.0] & (evidence >= 20.0))
+
+
+def test_min_evidence_above_the_estimators_bound_raises(make_reach):
+    import dije_gym
+
+    env = make_reach()
+    with pytest.raises(
+        ValueError, match=r"min_evidence \(40.0\) is above the estimator's evidence_max \(30.0\)"
+    ):
+        dije_gym.DIJEWrapper(env, recognizer_kwargs={"min_evidence": 40.0})
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [
@@ -118,6 +147,8 @@ def test_kmeans_iterations_are_lloyds_means():
         {"sample": 2},
         {"evaluation": "nosuch"},
         {"evidence_share": 1.0},
+        {"min_evidence": -1.0},
+        {"min_evidence": float("nan")},
     ],
 )
 def test_bad_parameters_raise(kwargs):

@@ -58,8 +58,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_unguided": _without(_DEFAULTS, "guided"),
     # the defaults with the evidence record decaying while the joints move (docs/estimator.md)
     "dije_decay": {**_DEFAULTS, "estimator": {"evidence_decay": 0.2}},
-    # the defaults with every pixel of a self cluster self, whatever its own record (up to version 0.2)
-    "dije_no_min_evidence": {**_DEFAULTS, "recognizer": {"min_evidence": 0.0}},
+    # the defaults with a self pixel's own record at least 20 px^2 (docs/estimator.md)
+    "dije_min_evidence": {**_DEFAULTS, "recognizer": {"min_evidence": 20.0}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
     # the defaults with the still test on a 3 x 3 window
