@@ -25,9 +25,10 @@ it moves, and the record stays while it is still. With ``min_evidence`` a pixel 
 only where its own record is at least that: the band of background beside a limb, whose J DIS's
 flow smeared across the limb's edge taught, falls into the limb's cluster with a record the
 smear only partly confirmed, and it is the arm's label's largest error once the arm stops; but
-a thin tool's pixels, whose flow the refute test zeroes, have partial records too, so it is off
-by default (docs/estimator.md#the-band-beside-a-limb). ``evaluation="consistency"`` is the
-paper's rule. Algorithm 1 runs every ``kmeans_every`` frames, in the caller's thread by default
+a thin tool's pixels, whose flow DIS blends with the background's, have partial records too, so
+it is off by default (docs/estimator.md#the-band-beside-a-limb).
+``evaluation="consistency"`` is the paper's rule. Algorithm 1 runs every ``kmeans_every``
+frames, in the caller's thread by default
 (deterministic under a seed) or in a background thread as the paper did (``background=True``:
 labels then use whichever clustering finished last).
 """
