@@ -52,6 +52,12 @@ MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry hug
 # targets, 0.02-0.04 more J error (docs/performance.md#the-working-resolution-and-the-lean-flow).
 RL_FLOW = "dis_lean"
 RL_SCALE = 2
+# Without the guided flow's second DIS call: on 2 x 2 cells its effect on the estimator is not
+# measured (the resolution table's `dije_half` is unguided, the bench cannot guide a coarser
+# grid), at the camera's pixels it raised only full-speed babbling's IoU, by 0.01, and under
+# the random actions an agent starts with it runs on 17 % of frames, ~0.5 ms a step on average
+# (docs/performance.md#where-the-rl-envs-cost-stands).
+RL_FLOW_KWARGS: dict[str, Any] = {"guided": False}
 
 
 def _check_obs_set(obs_set: str) -> None:
@@ -186,7 +192,12 @@ def wrap_rl_env(
     _check_obs_set(obs_set)
     if obs_set != "privileged":
         env = dije_gym.DIJEWrapper(
-            env, flow=flow, scale=scale, stride=MAP_STRIDE, include_dense=obs_set == "dije_maps"
+            env,
+            flow=flow,
+            scale=scale,
+            stride=MAP_STRIDE,
+            include_dense=obs_set == "dije_maps",
+            flow_kwargs=RL_FLOW_KWARGS,
         )
     return RLObservation(env, obs_set)
 
