@@ -45,6 +45,48 @@ def test_observation_sets_fit_their_spaces(obs_set):
     env.close()
 
 
+def _dije_wrapper(env):
+    import dije_gym
+
+    while not isinstance(env, dije_gym.DIJEWrapper):
+        env = env.env
+    return env
+
+
+def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_recorded_one(
+    tmp_path, monkeypatch
+):
+    import json
+
+    import dije_gym.baselines.rl.train as train_module
+
+    env = make_rl_env("reach", "dije", max_episode_steps=5)
+    wrapper = _dije_wrapper(env)
+    assert (wrapper.flow_name, wrapper.scale, wrapper._flow.guided) == ("dis_lean", 2, False)
+    env.close()
+    # A run recorded before RL_FLOW_KWARGS saw the wrapper's default flow: the guided one.
+    built = []
+    real = train_module.make_rl_env
+
+    def spy(*args, **kwargs):
+        env = real(*args, **kwargs)
+        built.append(_dije_wrapper(env)._flow.guided)
+        return env
+
+    path = train(
+        "reach", "ppo", "dije", steps=32, out_dir=tmp_path, overrides=TINY["ppo"], max_episode_steps=16
+    )
+    config_path = path.parent / "config.json"
+    config = json.loads(config_path.read_text())
+    assert config["dije"] == {"flow": "dis_lean", "scale": 2, "flow_kwargs": {"guided": False}}
+    monkeypatch.setattr(train_module, "make_rl_env", spy)
+    evaluate(path, episodes=1, frames=3)
+    del config["dije"]["flow_kwargs"]
+    config_path.write_text(json.dumps(config))
+    evaluate(path, episodes=1, frames=3)
+    assert built == [False, True]
+
+
 def test_the_arm_state_is_its_velocity_and_servo_lead():
     env = make_rl_env("reach", "privileged", distractor="none", max_episode_steps=20)
     obs, _ = env.reset(seed=1)

@@ -182,11 +182,16 @@ class RLObservation(gym.Wrapper):
 
 
 def wrap_rl_env(
-    env: gym.Env, obs_set: str = "dije", flow: str = RL_FLOW, scale: int = RL_SCALE
+    env: gym.Env,
+    obs_set: str = "dije",
+    flow: str = RL_FLOW,
+    scale: int = RL_SCALE,
+    flow_kwargs: dict[str, Any] | None = None,
 ) -> RLObservation:
     """A task from ``gym.make`` as ``obs_set``: ``DIJEWrapper`` (``flow`` its flow backend,
-    ``scale`` its working resolution) for the ``dije`` sets, then ``RLObservation``. RL Zoo's
-    ``env_wrapper`` (``ZOO_CONF``)."""
+    ``scale`` its working resolution, ``flow_kwargs`` its flow's arguments, ``RL_FLOW_KWARGS``
+    where None) for the ``dije`` sets, then ``RLObservation``. RL Zoo's ``env_wrapper``
+    (``ZOO_CONF``)."""
     import dije_gym
 
     _check_obs_set(obs_set)
@@ -197,7 +202,7 @@ def wrap_rl_env(
             scale=scale,
             stride=MAP_STRIDE,
             include_dense=obs_set == "dije_maps",
-            flow_kwargs=RL_FLOW_KWARGS,
+            flow_kwargs=RL_FLOW_KWARGS if flow_kwargs is None else flow_kwargs,
         )
     return RLObservation(env, obs_set)
 
@@ -210,6 +215,7 @@ def make_rl_env(
     max_episode_steps: int = 200,
     task_kwargs: dict[str, Any] | None = None,
     scale: int = RL_SCALE,
+    flow_kwargs: dict[str, Any] | None = None,
 ) -> gym.Env:
     """A task (``reach``, ``rake``, ``vacuum``) as an SB3 env: episodes of
     ``max_episode_steps`` frames, ``DIJEWrapper`` for the ``dije`` sets, the observation set,
@@ -219,7 +225,7 @@ def make_rl_env(
     _check_obs_set(obs_set)  # before an env (and its GL context) exists
     kwargs = {**TASK_KWARGS, **(task_kwargs or {})}
     env = gym.make(task_id(task), distractor=distractor, max_episode_steps=max_episode_steps, **kwargs)
-    return wrap_rl_env(env, obs_set, flow, scale)
+    return wrap_rl_env(env, obs_set, flow, scale, flow_kwargs)
 
 
 def map_extractor_class() -> type:

@@ -22,7 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from dije_gym.baselines.rl.observations import OBS_SETS, RL_FLOW, RL_SCALE, make_rl_env, map_extractor_class
+from dije_gym.baselines.rl.observations import (
+    OBS_SETS,
+    RL_FLOW,
+    RL_FLOW_KWARGS,
+    RL_SCALE,
+    make_rl_env,
+    map_extractor_class,
+)
 
 ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS: dict[str, dict[str, Any]] = {
@@ -160,7 +167,8 @@ def train(
     config = {"task": task, "algo": algo, "obs_set": obs_set, "steps": steps, "seed": seed}
     extra = {"distractor": distractor, "n_envs": n_envs, "episode_frames": max_episode_steps}
     extra["task_kwargs"] = task_kwargs or {}
-    extra["dije"] = {"flow": RL_FLOW, "scale": RL_SCALE}  # the pipeline its observations came from
+    # the pipeline its observations came from
+    extra["dije"] = {"flow": RL_FLOW, "scale": RL_SCALE, "flow_kwargs": RL_FLOW_KWARGS}
     (run / "config.json").write_text(json.dumps({**config, **extra, "hyperparams": overrides or {}}))
     env.close()
     eval_env.close()
@@ -187,7 +195,8 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     config = json.loads((model_path.parent / "config.json").read_text())
     model = _model_class(config["algo"]).load(model_path, device="cpu")
     task_kwargs = config.get("task_kwargs")  # absent in runs from before task_kwargs existed
-    # Runs from before the RL envs' lean pipeline saw DIS medium on the camera's pixels.
+    # Runs from before the RL envs' lean pipeline saw DIS medium on the camera's pixels; runs
+    # from before RL_FLOW_KWARGS the wrapper's default flow arguments (the guided flow).
     dije = config.get("dije", {"flow": "dis", "scale": 1})
     env = make_rl_env(
         config["task"],
@@ -197,6 +206,7 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
         task_kwargs=task_kwargs,
         flow=dije["flow"],
         scale=dije["scale"],
+        flow_kwargs=dije.get("flow_kwargs", {}),
     )
     from dije_gym.baselines.runner import ModelPolicy
 
