@@ -28,9 +28,9 @@ smear only partly confirmed, and it is the arm's label's largest error once the 
 a thin tool's pixels, whose flow DIS blends with the background's, have partial records too, so
 it is off by default (docs/estimator.md#the-band-beside-a-limb).
 ``evaluation="consistency"`` is the paper's rule. Algorithm 1 runs every ``kmeans_every``
-frames, in the caller's thread by default
-(deterministic under a seed) or in a background thread as the paper did (``background=True``:
-labels then use whichever clustering finished last).
+frames, in the caller's thread by default (deterministic under a seed) or in a background
+thread as the paper did (``background=True``: labels then use whichever clustering finished
+last).
 """
 
 from __future__ import annotations
