@@ -645,3 +645,29 @@ def motion_gate(
         unexplained[i] = un
         energy = m if m > pr else pr
         out[i] = 0 if (now and energy > min_motion and un > ratio * energy) else label[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def bilinear_at(field, x, y, scale):
+    """``tracking.sample`` of a (H, W, K) field at the image pixel (x, y): the K values, float64.
+    One call a sample, where numpy's dozen small-array operations took ~25 us (ten samples a
+    tracker step). Without fastmath, and with numpy's precisions (the right-hand corners' weight
+    in the field's own type, as a Python float times a float32 array is float32), it gives the
+    bits of the numpy expression it replaced."""
+    height, width = field.shape[0], field.shape[1]
+    offset = 0.5 * (scale - 1)
+    u = min(max((x - offset) / scale, 0.0), width - 1.0)
+    v = min(max((y - offset) / scale, 0.0), height - 1.0)
+    u0 = min(int(u), max(width - 2, 0))
+    v0 = min(int(v), max(height - 2, 0))
+    fu = u - u0
+    fv = v - v0
+    u1 = min(u0 + 1, width - 1)
+    v1 = min(v0 + 1, height - 1)
+    weight = field.dtype.type(fu)
+    out = np.empty(field.shape[2], np.float64)
+    for k in range(field.shape[2]):
+        top = (1.0 - fu) * np.float64(field[v0, u0, k]) + np.float64(weight * field[v0, u1, k])
+        bottom = (1.0 - fu) * np.float64(field[v1, u0, k]) + np.float64(weight * field[v1, u1, k])
+        out[k] = (1.0 - fv) * top + fv * bottom
+    return out

@@ -76,6 +76,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from dije_gym import _kernels
 from dije_gym.flow import to_grey
 from dije_gym.validation import check_count, check_number
 
@@ -85,17 +86,12 @@ def sample(field: np.ndarray, point: np.ndarray, scale: int = 1) -> np.ndarray:
     neighbourhood outside (a point may sit on or just off the border). With ``scale`` s the
     field lies on a grid s times coarser than the image the point is in (``DIJEWrapper``'s
     working resolution): its cell (i, j) covers the image pixels s i .. s i + s - 1, centred on
-    s i + (s - 1) / 2. The values are returned as stored (in the grid's units)."""
+    s i + (s - 1) / 2. The values are returned as stored (in the grid's units), float64."""
     height, width = field.shape[:2]
-    offset = 0.5 * (scale - 1)
-    u = min(max((float(point[0]) - offset) / scale, 0.0), width - 1.0)
-    v = min(max((float(point[1]) - offset) / scale, 0.0), height - 1.0)
-    u0, v0 = min(int(u), max(width - 2, 0)), min(int(v), max(height - 2, 0))
-    fu, fv = u - u0, v - v0
-    u1, v1 = min(u0 + 1, width - 1), min(v0 + 1, height - 1)
-    top = (1 - fu) * field[v0, u0].astype(np.float64) + fu * field[v0, u1]
-    bottom = (1 - fu) * field[v1, u0].astype(np.float64) + fu * field[v1, u1]
-    return (1 - fv) * top + fv * bottom
+    if field.dtype.kind != "f":  # the kernel weighs in the field's type
+        field = field.astype(np.float64)
+    values = _kernels.bilinear_at(field.reshape(height, width, -1), float(point[0]), float(point[1]), scale)
+    return values.reshape(field.shape[2:])
 
 
 def _peak(values: np.ndarray, i: int) -> float:

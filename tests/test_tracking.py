@@ -5,7 +5,36 @@ import cv2
 import numpy as np
 import pytest
 
-from dije_gym.tracking import SelfPointTracker
+from dije_gym.tracking import SelfPointTracker, sample
+
+
+def _numpy_sample(field, point, scale):
+    """The bilinear sample written in numpy, as ``sample`` was before its compiled kernel."""
+    height, width = field.shape[:2]
+    offset = 0.5 * (scale - 1)
+    u = min(max((float(point[0]) - offset) / scale, 0.0), width - 1.0)
+    v = min(max((float(point[1]) - offset) / scale, 0.0), height - 1.0)
+    u0, v0 = min(int(u), max(width - 2, 0)), min(int(v), max(height - 2, 0))
+    fu, fv = u - u0, v - v0
+    u1, v1 = min(u0 + 1, width - 1), min(v0 + 1, height - 1)
+    top = (1 - fu) * field[v0, u0].astype(np.float64) + fu * field[v0, u1]
+    bottom = (1 - fu) * field[v1, u0].astype(np.float64) + fu * field[v1, u1]
+    return (1 - fv) * top + fv * bottom
+
+
+@pytest.mark.parametrize("shape", [(12, 16, 2, 4), (12, 16, 2), (12, 16), (1, 16, 3), (12, 1)])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int16])
+@pytest.mark.parametrize("scale", [1, 2])
+def test_sample_gives_the_bits_of_the_numpy_bilinear_sample(shape, dtype, scale):
+    rng = np.random.default_rng(3)
+    field = (rng.standard_normal(shape) * 100).astype(dtype)
+    # inside, on the borders and off the image (the nearest border's neighbourhood)
+    points = [*rng.uniform(-4, 16 * scale + 4, (40, 2)), (0, 0), (16 * scale - 1, 12 * scale - 1)]
+    for point in points:
+        got = sample(field, np.array(point), scale)
+        want = _numpy_sample(field, np.array(point), scale)
+        assert got.dtype == np.float64 and got.shape == np.shape(want)
+        np.testing.assert_array_equal(got, want)
 
 
 def test_tracker_rejects_flow_the_joints_do_not_explain():
