@@ -1,4 +1,6 @@
-"""Compiled (numba) kernels of the DIJE estimator step: transport + Kalman update in one pass.
+"""Compiled (numba) kernels: the DIJE estimator step (transport + Kalman update in one pass),
+and the per-pixel and per-sample loops around it (Algorithm 2's assignment, Lloyd's k-means,
+the motion gate, the tracker's bilinear sample).
 
 Layout: flat views of the state, pixel-major (J: the 2 Nj values of a pixel, u row first, are
 one run; p: Nj values), so that index arithmetic is plain. The joint displacement ``dq`` comes
