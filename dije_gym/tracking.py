@@ -76,7 +76,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from dije_gym import _kernels
 from dije_gym.flow import to_grey
 from dije_gym.validation import check_count, check_number
 
@@ -87,6 +86,9 @@ def sample(field: np.ndarray, point: np.ndarray, scale: int = 1) -> np.ndarray:
     field lies on a grid s times coarser than the image the point is in (``DIJEWrapper``'s
     working resolution): its cell (i, j) covers the image pixels s i .. s i + s - 1, centred on
     s i + (s - 1) / 2. The values are returned as stored (in the grid's units), float64."""
+    # numba loads on first use: the servos' module and the CLI import this one without it
+    from dije_gym import _kernels
+
     height, width = field.shape[:2]
     if field.dtype.kind != "f":  # the kernel weighs in the field's type
         field = field.astype(np.float64)
