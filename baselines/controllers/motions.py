@@ -11,6 +11,9 @@ by ``make_motion(name, env, seed, **params)``:
 | `sines` | each active joint the start angle plus a sum of `n_sines` sines of random frequency (periods in `period` s) and phase, total amplitude `amplitude` rad, speed-capped at `speed` | amplitude 0.15, period (1, 4) s, n_sines 3, speed 1.0 |
 | `ou` | an Ornstein-Uhlenbeck random walk in joint velocity (correlation time `tau` s, stationary speed `sigma` rad/s), reflected at `spread` rad from the start | tau 0.5, sigma 0.15, spread 0.2 |
 | `servo` | the DIJE servo itself on a ``DIJEWrapper`` of the env, a new target every `retarget_every` frames (set on the env) | the servo's own arguments |
+| `steps` | one joint at a time: a random joint moves at `speed` of `max_dq` in a random direction for `period` frames (turning back at `spread` rad from its start), the others still | period 30, speed 0.4, spread 0.2 |
+| `pausego` | babbling with holds: a random target in a `spread` rad box approached at `speed` for `move` frames, then `hold` frames still | move 30, hold 30, spread 0.15, speed 0.3 |
+| `random` | uniformly random actions every frame (what an RL agent starts with) | - |
 
 A user's own motion is any callable ``factory(env, seed) -> policy`` passed where a family name
 goes (``bench estimator --motion package.module:factory`` on the command line).
@@ -26,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from dije_gym.baselines.controllers.babble import MotorBabbling
+from dije_gym.baselines.controllers.random_policy import RandomPolicy
 from dije_gym.seeding import policy_rng
 from dije_gym.validation import check_count, check_number
 
@@ -150,6 +154,104 @@ class OUMotion:
         return _action(self.env, target, q, 1.0)
 
 
+class JointSteps:
+    """One joint at a time: a random joint moves at constant speed, the others stand still.
+
+    Every ``period`` frames a joint and a direction are drawn; the joint turns back where it
+    comes ``spread`` rad from its start angle. Each segment excites one direction of the joint
+    space only, for a second at the defaults.
+
+    Args:
+        env: the (possibly wrapped) task.
+        seed: seed of the motion's generator.
+        period: frames a joint moves before the next is drawn.
+        speed: the moving joint's action, as a fraction of ``max_dq`` per frame.
+        spread: how far a joint may move from its start angle, rad.
+    """
+
+    def __init__(
+        self, env: gym.Env, seed: int | None = None, period: int = 30, speed: float = 0.4, spread: float = 0.2
+    ) -> None:
+        self.env, self._seed = env, seed
+        self.period = check_count("period", period, "frames")
+        self.speed = check_number("speed", speed, "fraction of max_dq")
+        if self.speed > 1:
+            raise ValueError(f"speed must be in (0, 1] of max_dq, got {speed!r}")
+        self.spread = check_number("spread", spread, "rad")
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = policy_rng(self.env, self._seed)
+        self._start: np.ndarray | None = None
+        self._frame = 0
+
+    def act(self, obs: dict) -> np.ndarray:
+        q = np.asarray(obs["joint_pos"], np.float64)
+        if self._start is None:
+            self._start, self._low, self._high = _start_and_limits(self.env, obs)
+        if self._frame % self.period == 0:
+            self._joint = int(self.rng.integers(len(q)))
+            self._sign = float(self.rng.choice((-1.0, 1.0)))
+        self._frame += 1
+        j = self._joint
+        step = self._sign * self.speed * float(self.env.unwrapped.max_dq)
+        beyond = (
+            abs(q[j] + step - self._start[j]) > self.spread
+            or not self._low[j] <= q[j] + step <= self._high[j]
+        )
+        if beyond:
+            self._sign = -self._sign
+        action = np.zeros(len(q), self.env.action_space.dtype)
+        action[j] = self._sign * self.speed
+        return action
+
+
+class PauseAndGo:
+    """Babbling with holds: ``move`` frames towards a random target, then ``hold`` frames still.
+
+    Each hold is an arm stopping and starting again, so the label must survive many stops,
+    not the one at an episode's end.
+
+    Args:
+        env: the (possibly wrapped) task.
+        seed: seed of the motion's generator.
+        move: frames spent approaching a target.
+        hold: frames of stillness (zero actions) after it.
+        spread: half-width of the target box around the start angles, rad.
+        speed: the largest action while moving, as a fraction of ``max_dq`` per frame.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        seed: int | None = None,
+        move: int = 30,
+        hold: int = 30,
+        spread: float = 0.15,
+        speed: float = 0.3,
+    ) -> None:
+        self.move = check_count("move", move, "frames")
+        self.hold = check_count("hold", hold, "frames")
+        self._babble = MotorBabbling(env, seed=seed, period=self.move + self.hold, spread=spread, speed=speed)
+        self.env = env
+        self.reset()
+
+    def reset(self) -> None:
+        self._babble.reset()
+        self._frame = 0
+
+    def act(self, obs: dict) -> np.ndarray:
+        action = self._babble.act(obs)
+        self._frame += 1
+        if (self._frame - 1) % (self.move + self.hold) >= self.move:
+            action = np.zeros_like(action)
+        return action
+
+
+def _random(env: gym.Env, seed: int | None = None) -> RandomPolicy:
+    return RandomPolicy(env, seed=seed)
+
+
 def _servo(env: gym.Env, seed: int | None = None, **kwargs: Any):
     from dije_gym.baselines.controllers.servo import DIJEServo
 
@@ -170,6 +272,9 @@ MOTIONS: dict[str, Callable[..., Any]] = {
     "ou": OUMotion,
     "servo": _servo,
     "fast": _fast,
+    "steps": JointSteps,
+    "pausego": PauseAndGo,
+    "random": _random,
 }
 # Families that act through ``DIJEWrapper``'s observations (the env must be wrapped).
 WRAPPED_MOTIONS = ("servo",)
