@@ -143,6 +143,28 @@ def test_motion_families_are_seeded_and_keep_to_the_joint_limits(make_reach, nam
         assert not np.array_equal(actions(3), actions(4))
 
 
+def test_steps_move_one_joint_at_a_time_and_pausego_holds_still(make_reach):
+    env = make_reach(distractor="none")
+    obs, _ = env.reset(seed=0)
+    steps = make_motion("steps", env, 1, period=10)
+    moved = []
+    for _ in range(60):
+        a = steps.act(obs)
+        assert np.count_nonzero(a) == 1 and np.isclose(np.abs(a).max(), 0.4)
+        moved.append(int(np.flatnonzero(a)[0]))
+        obs, *_ = env.step(a)
+    assert all(len(set(moved[k : k + 10])) == 1 for k in range(0, 60, 10))  # a joint a segment
+    assert len(set(moved)) > 1
+    obs, _ = env.reset(seed=0)
+    pausego = make_motion("pausego", env, 1, move=5, hold=7)
+    actions = []
+    for _ in range(24):
+        actions.append(pausego.act(obs))
+        obs, *_ = env.step(actions[-1])
+    moving = [bool(np.any(a)) for a in actions]
+    assert moving == ([True] * 5 + [False] * 7) * 2
+
+
 def test_unknown_motion_and_bad_parameters_raise(make_reach):
     env = make_reach()
     with pytest.raises(ValueError, match="unknown motion"):
@@ -162,6 +184,10 @@ FLOORS = {
     "ou": (0.3, 0.6),
     "servo": (0.6, 0.5),
     "fast": (0.6, 0.3),
+    # one joint at a time: the other columns of J are learnt a second apart
+    "steps": (0.6, 0.5),
+    "pausego": (0.4, 0.6),
+    "random": (0.3, 0.6),
 }
 
 
