@@ -146,15 +146,19 @@ def test_motion_families_are_seeded_and_keep_to_the_joint_limits(make_reach, nam
 def test_steps_move_one_joint_at_a_time_and_pausego_holds_still(make_reach):
     env = make_reach(distractor="none")
     obs, _ = env.reset(seed=0)
-    steps = make_motion("steps", env, 1, period=10)
-    moved = []
-    for _ in range(60):
+    steps = make_motion("steps", env, 80)  # seed 80 met its spread's bound at a segment's start
+    moved, angles = [], [obs["joint_pos"]]
+    for _ in range(300):
         a = steps.act(obs)
         assert np.count_nonzero(a) == 1 and np.isclose(np.abs(a).max(), 0.4)
         moved.append(int(np.flatnonzero(a)[0]))
         obs, *_ = env.step(a)
-    assert all(len(set(moved[k : k + 10])) == 1 for k in range(0, 60, 10))  # a joint a segment
+        angles.append(obs["joint_pos"])
+    assert all(len(set(moved[k : k + 30])) == 1 for k in range(0, 300, 30))  # a joint a segment
     assert len(set(moved)) > 1
+    # every segment moves its joint (a turn at the bound tested both ways flipped every frame)
+    travel = [np.ptp(np.array(angles[k : k + 31])[:, moved[k]]) for k in range(0, 300, 30)]
+    assert min(travel) > 0.1, travel
     obs, _ = env.reset(seed=0)
     pausego = make_motion("pausego", env, 1, move=5, hold=7)
     actions = []

@@ -194,12 +194,11 @@ class JointSteps:
             self._sign = float(self.rng.choice((-1.0, 1.0)))
         self._frame += 1
         j = self._joint
-        step = self._sign * self.speed * float(self.env.unwrapped.max_dq)
-        beyond = (
-            abs(q[j] + step - self._start[j]) > self.spread
-            or not self._low[j] <= q[j] + step <= self._high[j]
-        )
-        if beyond:
+        # Turn back only while heading out: the position servo lags its command, so a test on
+        # both ways would flip the sign every frame at the bound and the joint would stand.
+        outward = (q[j] - self._start[j]) * self._sign > self.spread
+        limit = self._high[j] if self._sign > 0 else self._low[j]
+        if outward or (limit - q[j]) * self._sign < self.speed * float(self.env.unwrapped.max_dq):
             self._sign = -self._sign
         action = np.zeros(len(q), self.env.action_space.dtype)
         action[j] = self._sign * self.speed
