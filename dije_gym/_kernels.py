@@ -48,13 +48,14 @@ PAD = 2
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 _jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 _inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
-_COMPILED: set[tuple[str, int]] = set()
+_COMPILED: set[tuple[str, int, tuple[bool, ...]]] = set()
 
 
 def call(kernel, n_joints: int, *args):
-    """Run ``kernel(*args)``; its first call per joint count compiles it (or loads it from
-    numba's cache) with SLP vectorisation on."""
-    key = (kernel.__name__, n_joints)
+    """Run ``kernel(*args)``; its first call per joint count (and per set of arguments given
+    as None) compiles it (or loads it from numba's cache) with SLP vectorisation on."""
+    # one key per specialisation: an argument given as None compiles one of its own
+    key = (kernel.__name__, n_joints, tuple(arg is None for arg in args))
     if key in _COMPILED:
         return kernel(*args)
     previous = numba.config.SLP_VECTORIZE
@@ -359,12 +360,16 @@ def step(
     evidence_max,
     evidence_decay,
     keep_entering,
+    flow_prev,
+    refuted,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
     that is not finite or longer than ``max_flow`` px leaves the pixel's state as it was (and
     its ``innovation`` 0), and so does, with ``keep_entering``, a pixel whose predicted source
-    x - J(x) dq lies outside the image; elsewhere ``innovation`` is u - J_{k|k-1} dq."""
+    x - J(x) dq lies outside the image; elsewhere ``innovation`` is u - J_{k|k-1} dq. With
+    ``flow_prev`` (H W 2, the last frame's flow at the pixel; None: off), a pixel whose
+    transported record is at most -``refuted`` gains only min(|J dq|^2, |J dq - flow_prev|^2)."""
     nj = len(dq)
     m = 2 * nj
     height = p.shape[0] // (nj * width)
@@ -534,6 +539,13 @@ def step(
             mx = fx - e0
             my = fy - e1
             en = et + (mx * mx + my * my) - (e0 * e0 + e1 * e1) / evidence_ratio - evidence_decay
+            # flow_prev None (the rule off) compiles a specialisation without this branch
+            if flow_prev is not None and et <= -refuted:
+                # the gain capped by what J predicted of the flow's change (refuted_evidence)
+                cx0 = mx - flow_prev[2 * i]
+                cx1 = my - flow_prev[2 * i + 1]
+                excess = (mx * mx + my * my) - (cx0 * cx0 + cx1 * cx1)
+                en = en - excess if excess > np.float32(0.0) else en
             en = en if en < evidence_max else evidence_max
             evidence_out[i] = en if en > -evidence_max else -evidence_max
             for j in range(nj):

@@ -108,6 +108,12 @@ class DenseJacobianEstimator:
             (docs/estimator.md#the-arm-entering-the-view).
         min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
             treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
+        refuted_evidence: px^2; where > 0, a pixel whose record is at most -refuted_evidence
+            gains only what J predicts of the change of its flow since the last frame,
+            min(|J dq|^2, |J dq - u_prev|^2), instead of |J dq|^2. While dq keeps its direction
+            anything moving steadily (a walking person) is predicted once J fits it, and would
+            gain a record like the arm's; J foresees a change of the flow only on the robot.
+            Off (0) by default (docs/estimator.md#off-this-protocol; 10 measured there).
 
     Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
     float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
@@ -134,6 +140,7 @@ class DenseJacobianEstimator:
         min_dq: float = 0.0,
         evidence_decay: float = 0.0,
         entering: str = "keep",
+        refuted_evidence: float = 0.0,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -160,6 +167,7 @@ class DenseJacobianEstimator:
         self.evidence_max = check_number("evidence_max", evidence_max, "px^2")
         self.evidence_decay = check_number("evidence_decay", evidence_decay, "px^2 per frame", allow_low=True)
         self.min_dq = check_number("min_dq", min_dq, "rad/frame", allow_low=True)
+        self.refuted_evidence = check_number("refuted_evidence", refuted_evidence, "px^2", allow_low=True)
         # A point cannot move further than the image diagonal in a frame and stay in view.
         self.max_flow = float(np.hypot(height, width))
         shape = (self.height, self.width)
@@ -173,6 +181,8 @@ class DenseJacobianEstimator:
         self.innovation = np.zeros(shape + (2,), np.float32)
         self.evidence = np.zeros(shape, np.float32)
         self._evidence_next = np.empty_like(self.evidence)
+        # The last step's flow (0 where it had none), for ``refuted_evidence``.
+        self.flow_prev = np.zeros(shape + (2,), np.float32)
         self.reset()
 
     def reset(self) -> None:
@@ -181,6 +191,7 @@ class DenseJacobianEstimator:
         self.p[...] = self.p0
         self.innovation[...] = 0.0
         self.evidence[...] = 0.0
+        self.flow_prev[...] = 0.0
         self.frames = 0
 
     def _check(self, flow: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -241,7 +252,12 @@ class DenseJacobianEstimator:
             np.float32(self.evidence_max),
             np.float32(self.decay_for(dq)),
             self.entering == "keep" and mode != _kernels.NONE,
+            self.flow_prev.reshape(-1) if self.refuted_evidence else None,
+            np.float32(self.refuted_evidence),
         )
+        if self.refuted_evidence:
+            usable = np.all(np.abs(flow) <= self.max_flow, axis=-1, keepdims=True)  # False for NaN
+            np.copyto(self.flow_prev, np.where(usable, flow, np.float32(0.0)))
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
         self.p, self._p_next = self._p_next, self.p
@@ -271,14 +287,16 @@ class DenseJacobianEstimator:
             "J": self.J.copy(),
             "p": self.p.copy(),
             "evidence": self.evidence.copy(),
+            "flow_prev": self.flow_prev.copy(),
             "frames": np.int64(self.frames),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore ``state_dict()`` output (or an ``np.load`` of it); shapes must match. A state
-        without ``evidence`` (saved before it existed) starts with none."""
+        without ``evidence`` or ``flow_prev`` (saved before they existed) starts with none."""
         J, p = np.asarray(state["J"]), np.asarray(state["p"])
         evidence = np.asarray(state.get("evidence", np.zeros(self.evidence.shape, np.float32)))
+        flow_prev = np.asarray(state.get("flow_prev", np.zeros(self.flow_prev.shape, np.float32)))
         if J.shape != self.J.shape or p.shape != self.p.shape:
             raise ValueError(
                 f"state of shapes J {J.shape}, p {p.shape} does not fit this estimator "
@@ -288,7 +306,12 @@ class DenseJacobianEstimator:
             raise ValueError(f"state must be finite with 0 <= p <= p_max ({self.p_max})")
         if evidence.shape != self.evidence.shape or not np.all(np.isfinite(evidence)):
             raise ValueError(f"evidence must be finite of shape {self.evidence.shape}, got {evidence.shape}")
+        if flow_prev.shape != self.flow_prev.shape or not np.all(np.isfinite(flow_prev)):
+            raise ValueError(
+                f"flow_prev must be finite of shape {self.flow_prev.shape}, got {flow_prev.shape}"
+            )
         self.J[...] = J
         self.p[...] = p
         self.evidence[...] = np.clip(evidence, -self.evidence_max, self.evidence_max)
+        self.flow_prev[...] = flow_prev
         self.frames = int(state.get("frames", 0))

@@ -134,12 +134,16 @@ def reference_step(
     evidence_max: float = 30.0,
     evidence_decay: float = 0.0,
     keep_entering: bool = False,
+    flow_prev: np.ndarray | None = None,
+    refuted: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
     transported from the same source as J, from the nearest pixel (0 outside the image), and
     gains |J_{k|k-1} dq|^2 - |innovation|^2 /
-    evidence_ratio - evidence_decay (this frame's), clipped to +-evidence_max."""
+    evidence_ratio - evidence_decay (this frame's), clipped to +-evidence_max; with ``refuted``
+    > 0, where the transported record is at most -``refuted``, the gain is at most
+    |J_{k|k-1} dq - flow_prev|^2 (``flow_prev``: the last frame's flow at the pixel)."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -163,6 +167,9 @@ def reference_step(
     J_new = J_pred + innovation[..., :, None] * gain[..., None, :]
     p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
     explained = np.sum((flow_safe - innovation) ** 2, axis=-1)
+    if refuted > 0:
+        changed = np.sum((flow_safe - innovation - flow_prev) ** 2, axis=-1)
+        explained = np.where(e_pred <= -refuted, np.minimum(explained, changed), explained)
     e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio - evidence_decay
     e_new = np.clip(e_new, -evidence_max, evidence_max)
     update = finite
@@ -179,10 +186,16 @@ def reference_step(
 
 
 def reference_step_for(
-    est, J: np.ndarray, p: np.ndarray, flow: np.ndarray, dq: np.ndarray, evidence: np.ndarray | None = None
+    est,
+    J: np.ndarray,
+    p: np.ndarray,
+    flow: np.ndarray,
+    dq: np.ndarray,
+    evidence: np.ndarray | None = None,
+    flow_prev: np.ndarray | None = None,
 ):
-    """``reference_step`` from (J, p, evidence) with the parameters of ``est``, a
-    DenseJacobianEstimator."""
+    """``reference_step`` from (J, p, evidence, the last frame's flow: zeros when not given)
+    with the parameters of ``est``, a DenseJacobianEstimator."""
     return reference_step(
         J,
         p,
@@ -201,4 +214,6 @@ def reference_step_for(
         est.evidence_max,
         est.decay_for(dq),
         est.entering == "keep",
+        np.zeros(J.shape[:2] + (2,)) if flow_prev is None else flow_prev,
+        est.refuted_evidence,
     )

@@ -28,14 +28,15 @@ def _close(actual, desired, atol, ties):
 
 
 def assert_matches_reference(est, J0, p0, flow, dq, ties=False):
-    e0 = (
-        np.random.default_rng(1).uniform(-est.evidence_max, est.evidence_max, J0.shape[:2]).astype(np.float32)
-    )
+    rng = np.random.default_rng(1)
+    e0 = rng.uniform(-est.evidence_max, est.evidence_max, J0.shape[:2]).astype(np.float32)
+    prev = rng.normal(0, 2, J0.shape[:2] + (2,)).astype(np.float32)  # the last frame's flow
     est.J[...] = J0
     est.p[...] = p0
     est.evidence[...] = e0
+    est.flow_prev[...] = prev
     est.step(flow, dq)
-    J_ref, p_ref, innovation_ref, evidence_ref = reference_step_for(est, J0, p0, flow, dq, e0)
+    J_ref, p_ref, innovation_ref, evidence_ref = reference_step_for(est, J0, p0, flow, dq, e0, prev)
     _close(est.evidence, evidence_ref, 1e-4 * est.evidence_max, ties)
     _close(est.J, J_ref, 1e-5 * np.abs(J_ref).max(), ties)
     _close(est.p, p_ref, 1e-5 * np.abs(p_ref).max(), ties)
@@ -59,6 +60,7 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
         transport_p=transport_p,
         evidence_decay=decay,
         entering=entering,
+        refuted_evidence=10.0 if seed in (1, 2) else 0.0,  # and the refuted record's rule
     )
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)

@@ -113,6 +113,31 @@ def test_evidence_moves_with_the_content():
     assert est.evidence[5, 10] <= 0.0  # uncovered background
 
 
+def test_a_refuted_record_regains_only_from_a_change_of_the_flow_that_J_predicts():
+    # Two joints, dq in three directions in turn, 15 frames each. An "arm" patch moves as a
+    # fixed J says; a "person" patch walks steadily whatever dq does. No single J fits the
+    # person in all three directions, so each new direction refutes it; within a direction a
+    # J fitted to its walk predicts it again. The default rule lets it regain a record there,
+    # refuted_evidence keeps it refuted; the arm's record is full at the end either way.
+    directions = [np.array(d, np.float32) for d in ([0.01, 0.0], [0.0, 0.01], [-0.007, -0.007])]
+    J_arm = np.array([[300.0, 0.0], [0.0, 300.0]], np.float32)
+    records = {}
+    for refuted in (0.0, 10.0):
+        est = DenseJacobianEstimator(10, 20, 2, transport="none", refuted_evidence=refuted)
+        person = []
+        for k in range(180):
+            dq = directions[(k // 15) % 3]
+            flow = np.zeros((10, 20, 2), np.float32)
+            flow[:, :10] = J_arm @ dq
+            flow[:, 10:] = (1.5, 0.0)
+            est.step(flow, dq)
+            person.append(est.evidence[5, 15])
+        assert est.evidence[5, 5] == est.evidence_max  # the arm
+        records[refuted] = np.array(person[45:])
+    assert records[0.0].max() > -10.0  # regained within a direction
+    np.testing.assert_array_equal(records[10.0], -30.0)  # stays refuted
+
+
 def test_evaluation_evidence_needs_the_evidence():
     rec = SelfRecognizer(seed=0)
     with pytest.raises(ValueError, match="evidence"):

@@ -60,6 +60,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_decay": {**_DEFAULTS, "estimator": {"evidence_decay": 0.2}},
     # the defaults with a self pixel's own record at least 20 px^2 (docs/estimator.md)
     "dije_min_evidence": {**_DEFAULTS, "recognizer": {"min_evidence": 20.0}},
+    # the defaults with refuted records gaining only from a change of the flow J predicts
+    "dije_refuted": {**_DEFAULTS, "estimator": {"refuted_evidence": 10.0}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
     # the defaults with the still test on a 3 x 3 window
