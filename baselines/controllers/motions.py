@@ -47,7 +47,19 @@ def _action(env: gym.Env, target: np.ndarray, q: np.ndarray, speed: float) -> np
     return np.clip((target - q) / max_dq, -speed, speed).astype(env.action_space.dtype)
 
 
-class SineMotion:
+class _FromStart:
+    """A motion about the joint angles it finds at its first action after ``reset()``."""
+
+    env: gym.Env
+    _seed: int | None
+
+    def reset(self) -> None:
+        self.rng = policy_rng(self.env, self._seed)
+        self._start: np.ndarray | None = None
+        self._frame = 0
+
+
+class SineMotion(_FromStart):
     """Each active joint the start angle plus a sum of sines of random frequency and phase.
 
     Args:
@@ -77,11 +89,6 @@ class SineMotion:
         self.speed = check_number("speed", speed, "fraction of max_dq")
         self.dt = 1.0 / float(env.unwrapped.metadata["render_fps"])
         self.reset()
-
-    def reset(self) -> None:
-        self.rng = policy_rng(self.env, self._seed)
-        self._start: np.ndarray | None = None
-        self._frame = 0
 
     def act(self, obs: dict) -> np.ndarray:
         q = np.asarray(obs["joint_pos"], np.float64)
@@ -154,7 +161,7 @@ class OUMotion:
         return _action(self.env, target, q, 1.0)
 
 
-class JointSteps:
+class JointSteps(_FromStart):
     """One joint at a time: a random joint moves at constant speed, the others stand still.
 
     Every ``period`` frames a joint and a direction are drawn; the joint turns back where it
@@ -179,11 +186,6 @@ class JointSteps:
             raise ValueError(f"speed must be in (0, 1] of max_dq, got {speed!r}")
         self.spread = check_number("spread", spread, "rad")
         self.reset()
-
-    def reset(self) -> None:
-        self.rng = policy_rng(self.env, self._seed)
-        self._start: np.ndarray | None = None
-        self._frame = 0
 
     def act(self, obs: dict) -> np.ndarray:
         q = np.asarray(obs["joint_pos"], np.float64)
