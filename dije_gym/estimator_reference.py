@@ -143,7 +143,8 @@ def reference_step(
     gains |J_{k|k-1} dq|^2 - |innovation|^2 /
     evidence_ratio - evidence_decay (this frame's), clipped to +-evidence_max; with ``refuted``
     > 0, where the transported record is at most -``refuted``, the gain is at most
-    |J_{k|k-1} dq - flow_prev|^2 (``flow_prev``: the last frame's flow at the pixel)."""
+    |J_{k|k-1} dq - flow_prev|^2 (``flow_prev``: the last frame's flow at the pixel; None:
+    zeros)."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -168,7 +169,8 @@ def reference_step(
     p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
     explained = np.sum((flow_safe - innovation) ** 2, axis=-1)
     if refuted > 0:
-        changed = np.sum((flow_safe - innovation - flow_prev) ** 2, axis=-1)
+        prev = 0.0 if flow_prev is None else flow_prev
+        changed = np.sum((flow_safe - innovation - prev) ** 2, axis=-1)
         explained = np.where(e_pred <= -refuted, np.minimum(explained, changed), explained)
     e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio - evidence_decay
     e_new = np.clip(e_new, -evidence_max, evidence_max)
@@ -214,6 +216,6 @@ def reference_step_for(
         est.evidence_max,
         est.decay_for(dq),
         est.entering == "keep",
-        np.zeros(J.shape[:2] + (2,)) if flow_prev is None else flow_prev,
+        flow_prev,
         est.refuted_evidence,
     )

@@ -234,7 +234,6 @@ class PauseAndGo:
         self.move = check_count("move", move, "frames")
         self.hold = check_count("hold", hold, "frames")
         self._babble = MotorBabbling(env, seed=seed, period=self.move + self.hold, spread=spread, speed=speed)
-        self.env = env
         self.reset()
 
     def reset(self) -> None:
