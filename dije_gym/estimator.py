@@ -212,11 +212,21 @@ class DenseJacobianEstimator:
             np.ascontiguousarray(dq, dtype=np.float32),
         )
 
-    def step(self, flow: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def step(self, flow: np.ndarray, dq: np.ndarray, unsourced: np.ndarray | None = None) -> np.ndarray:
         """Advance one frame with the measured flow (H, W, 2) px and joint displacement dq (Nj,)
         rad; return J (the live array). Pixels whose flow is not finite, or has a component
-        longer than the image diagonal, keep their J and p."""
+        longer than the image diagonal, keep their J and p. ``unsourced`` (H, W) bool, the flow
+        backend's source test (``OpenCVFlow.unsourced``): pixels whose flow comes from content
+        that stayed where it was end the step with a record of at most 0, whatever their J
+        carried there (the wake DIS's flow draws behind a limb, docs/estimator.md#the-wake-behind-a-limb)."""
         flow, dq = self._check(flow, dq)
+        if unsourced is not None:
+            unsourced = np.asarray(unsourced)
+            if unsourced.shape != (self.height, self.width) or unsourced.dtype != bool:
+                raise ValueError(
+                    f"unsourced must be a bool mask of shape {(self.height, self.width)}, "
+                    f"got {unsourced.dtype} of shape {unsourced.shape}"
+                )
         if float(np.dot(dq, dq)) < self.min_dq**2:
             # Too little joint motion to learn J from: the flow is then all other things' motion
             # (a person), which would teach J u dq^T / |dq|^2, unbounded as dq -> 0.
@@ -262,6 +272,8 @@ class DenseJacobianEstimator:
         self.J, self._J_next = self._J_next, self.J
         self.p, self._p_next = self._p_next, self.p
         self.evidence, self._evidence_next = self._evidence_next, self.evidence
+        if unsourced is not None:
+            np.minimum(self.evidence, np.float32(0.0), out=self.evidence, where=unsourced)
         self.frames += 1
         return self.J
 

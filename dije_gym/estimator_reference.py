@@ -136,6 +136,7 @@ def reference_step(
     keep_entering: bool = False,
     flow_prev: np.ndarray | None = None,
     refuted: float = 0.0,
+    unsourced: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
@@ -144,7 +145,7 @@ def reference_step(
     evidence_ratio - evidence_decay (this frame's), clipped to +-evidence_max; with ``refuted``
     > 0, where the transported record is at most -``refuted``, the gain is at most
     |J_{k|k-1} dq - flow_prev|^2 (``flow_prev``: the last frame's flow at the pixel; None:
-    zeros)."""
+    zeros); where ``unsourced`` (H, W) bool is set, the new evidence is at most 0."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -184,6 +185,8 @@ def reference_step(
     J_new = np.where(update[..., None, None], J_new, J)
     p_new = np.where(update[..., None], p_new, p)
     e_new = np.where(update, e_new, evidence)
+    if unsourced is not None:
+        e_new = np.where(unsourced, np.minimum(e_new, 0.0), e_new)
     return J_new, p_new, np.where(update[..., None], innovation, 0.0), e_new
 
 
@@ -195,9 +198,10 @@ def reference_step_for(
     dq: np.ndarray,
     evidence: np.ndarray | None = None,
     flow_prev: np.ndarray | None = None,
+    unsourced: np.ndarray | None = None,
 ):
-    """``reference_step`` from (J, p, evidence, the last frame's flow: zeros when not given)
-    with the parameters of ``est``, a DenseJacobianEstimator."""
+    """``reference_step`` from (J, p, evidence, the last frame's flow: zeros when not given,
+    the source test's mask) with the parameters of ``est``, a DenseJacobianEstimator."""
     return reference_step(
         J,
         p,
@@ -218,4 +222,5 @@ def reference_step_for(
         est.entering == "keep",
         flow_prev,
         est.refuted_evidence,
+        unsourced,
     )

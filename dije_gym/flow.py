@@ -49,6 +49,20 @@ judges the flow at its point against its own J). Refuting the tracker's flow too
 generated tools 5 first targets of 120; with the tracker on the flow before the test, 1
 (docs/estimator.md#what-limits-it). ``refute_box=0`` is the former flow (without the test).
 
+**The source test** (``source_test``, on by default at the camera's pixels with the still
+test): where a limb moves off the background, DIS fills the strip it uncovers with the limb's
+motion. The strip changed (the limb left it), so the still and refute tests keep that flow, and
+the estimator carries the limb's J and record along it into the next strip, frame after frame: a
+wake of the limb's J follows it over the floor, and what it leaves behind keeps a positive
+record and the self label where the arm stops (docs/estimator.md#the-wake-behind-a-limb). A
+flow of at least ``SOURCE_MIN_PX`` points at a source; where the content there did not change
+between the frames (the mean of |I_k - I_{k-1}| over a ``SOURCE_BOX`` window, sampled at x - u,
+at most ``SOURCE_STILL`` grey levels), it is still there, so the content now at the pixel cannot
+have come from it. ``OpenCVFlow.unsourced`` marks those pixels, and the estimator ends their
+step without a positive record (``DenseJacobianEstimator.step(unsourced=...)``); the flow
+itself is kept. A limb's own pixels come from content that moved, so they pass; a still pixel
+(flow 0) is not judged. ``source_test=False`` is the former flow.
+
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
 among the background's patches and reports it still. Given the estimator's predicted flow
@@ -86,6 +100,14 @@ GUIDE_PX = 8.0
 # the still test; on a coarser working grid (``scale`` > 1) it is off unless asked for, since
 # it was measured at the camera's pixels only (docs/estimator.md#what-limits-it).
 REFUTE_BOX = 3
+# The source test (module doc): a flow of at least SOURCE_MIN_PX px a frame whose source x - u
+# changed by at most SOURCE_STILL grey levels, averaged over SOURCE_BOX x SOURCE_BOX px of the
+# camera's frame, marks its pixel unsourced. The renderer's still background changes by 0; a
+# textured limb moving half a pixel changes by several levels; 5 took the label from a
+# decelerating arm (docs/estimator.md#the-wake-behind-a-limb).
+SOURCE_MIN_PX = 0.5
+SOURCE_STILL = 2.0
+SOURCE_BOX = 3
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -165,7 +187,10 @@ class OpenCVFlow:
     the refute test's window, odd, px of the camera's frame (None: ``REFUTE_BOX`` at the
     camera's pixels with the still test, else 0; 0: off; it needs the still test and a
     prediction, which a call without one skips). ``unrefuted``: the last call's flow before
-    the refute test (the returned array itself where the test did not run)."""
+    the refute test (the returned array itself where the test did not run). ``source_test``
+    (None: on at the camera's pixels with the still test; it needs the still test):
+    ``unsourced``, the last call's (H, W) bool mask of pixels whose flow comes from content
+    that stayed where it was (None while the test is off)."""
 
     def __init__(
         self,
@@ -177,6 +202,7 @@ class OpenCVFlow:
         guided: bool | None = None,
         guide_px: float = GUIDE_PX,
         refute_box: int | None = None,
+        source_test: bool | None = None,
     ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
@@ -195,9 +221,16 @@ class OpenCVFlow:
             raise ValueError(f"refute_box must be 0 (off) or an odd number of pixels, got {refute_box!r}")
         if refute_box and not still_test:
             raise ValueError("refute_box needs the still test (still_test=True)")
+        if source_test is None:
+            source_test = still_test and int(scale) == 1
+        if source_test and not still_test:
+            raise ValueError("source_test needs the still test (still_test=True)")
         self.name = name
         self.still_test = bool(still_test)
         self.refute_box = int(refute_box)
+        self.source_test = bool(source_test)
+        self._source_box = max(SOURCE_BOX // int(scale), 1) | 1
+        self.unsourced: np.ndarray | None = None
         self._refute = max(self.refute_box // int(scale), 1) | 1 if refute_box else 0
         self.still_box = int(still_box)
         self.guided = name in DIS_BACKENDS if guided is None else bool(guided)
@@ -260,6 +293,8 @@ class OpenCVFlow:
             if refuted is not None:
                 self.unrefuted = flow.copy()
                 flow.view(np.complex64)[..., 0][refuted] = 0.0
+            if self.source_test:
+                self.unsourced = unsourced(prev_grey, grey, flow, self._source_box, self._grid(grey.shape))
         return flow
 
     @property
@@ -267,20 +302,15 @@ class OpenCVFlow:
         """Whether a call should pass the estimator's predicted flow (guided or refute test)."""
         return bool(self.guided or self.refute_box)
 
+    def _grid(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """``pixel_grid(shape)``, kept between calls."""
+        if self._pixels is None or self._pixels[0].shape != shape:
+            self._pixels = pixel_grid(shape)
+        return self._pixels
+
     def _warped_difference(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
         """(H, W) uint8: |I_k(x) - I_{k-1}(x - u)|."""
-        if self._pixels is None or self._pixels[0].shape != grey.shape:
-            rows, cols = np.indices(grey.shape, dtype=np.float32)
-            self._pixels = (cols, rows)
-        cols, rows = self._pixels
-        source = cv2.remap(
-            prev_grey,
-            cols - flow[..., 0],
-            rows - flow[..., 1],
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
-        )
-        return cv2.absdiff(grey, source)
+        return cv2.absdiff(grey, _at_source(prev_grey, flow, self._grid(grey.shape)))
 
     def _residual(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
         """(H, W) float32: |I_k(x) - I_{k-1}(x - u)| averaged over the still test's box."""
@@ -304,6 +334,36 @@ class OpenCVFlow:
         zero = _box(change, box)
         claimed = _box(self._warped_difference(prev_grey, grey, predicted), box)
         return still, (zero < claimed) & (zero <= _box(moved, box))
+
+
+def pixel_grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(columns, rows) float32 coordinates of every pixel of an image of ``shape``."""
+    rows, cols = np.indices(shape, dtype=np.float32)
+    return cols, rows
+
+
+def _at_source(image: np.ndarray, flow: np.ndarray, grid: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """``image`` sampled (bilinear, edges replicated) at every pixel's source x - u."""
+    cols, rows = grid
+    return cv2.remap(
+        image, cols - flow[..., 0], rows - flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+
+
+def unsourced(
+    prev_grey: np.ndarray,
+    grey: np.ndarray,
+    flow: np.ndarray,
+    box: int = SOURCE_BOX,
+    grid: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """(H, W) bool, the source test (module doc): a flow of at least ``SOURCE_MIN_PX`` px
+    whose source x - u kept its content, |I_k - I_{k-1}| averaged over ``box`` x ``box`` at
+    most ``SOURCE_STILL`` grey levels there."""
+    grid = pixel_grid(grey.shape) if grid is None else grid
+    change = _box(cv2.absdiff(grey, prev_grey), box)
+    moves = flow[..., 0] ** 2 + flow[..., 1] ** 2 >= np.float32(SOURCE_MIN_PX**2)
+    return moves & (_at_source(change, flow, grid) <= np.float32(SOURCE_STILL))
 
 
 def _box(image: np.ndarray, size: int) -> np.ndarray:
@@ -341,6 +401,7 @@ def make_flow(
     still_box: int = STILL_BOX,
     guided: bool | None = None,
     refute_box: int | None = None,
+    source_test: bool | None = None,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no
@@ -348,7 +409,18 @@ def make_flow(
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
-        if dis_settings or guided or refute_box:  # None (the default) is fine
-            raise ValueError("dis_settings, guided and refute_box apply to the DIS backends, not to 'gt'")
+        if dis_settings or guided or refute_box or source_test:  # None (the default) is fine
+            raise ValueError(
+                "dis_settings, guided, refute_box and source_test apply to the OpenCV backends, not to 'gt'"
+            )
         return GroundTruthFlow(ground_truth)
-    return OpenCVFlow(name, scale, still_test, dis_settings, still_box, guided, refute_box=refute_box)
+    return OpenCVFlow(
+        name,
+        scale,
+        still_test,
+        dis_settings,
+        still_box,
+        guided,
+        refute_box=refute_box,
+        source_test=source_test,
+    )

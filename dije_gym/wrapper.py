@@ -80,7 +80,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             on by default for DIS: DIS also started from the estimator's predicted flow on fast
             frames, which the wrapper passes each step; ``refute_box``, on by default at
             ``scale=1``: the estimator, the labels and the gate get the refuted flow, the
-            tracker the flow before the refute test).
+            tracker the flow before the refute test; ``source_test``, on by default at
+            ``scale=1``: the estimator gets the backend's ``unsourced`` mask each step).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).
@@ -261,7 +262,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             tracked = self._flow.unrefuted
         redefined = not np.array_equal(obs["self_point"], self._self_point)
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
-        self.estimator.step(flow, dq)
+        self.estimator.step(flow, dq, getattr(self._flow, "unsourced", None))
         self._labels = self.recognizer.update(self.estimator.J, self.estimator.evidence)
         if self.gate is not None:
             self._labels = self.gate.update(self._labels, flow, self.estimator.innovation)

@@ -35,7 +35,8 @@ from dije_gym.flow import REFUTE_BOX
 # Named configurations: transport, estimator and recognizer arguments, the motion gate (True, a
 # dict of MotionGate's arguments, or False), the working resolution's cell size (``scale``, 1
 # where absent; DIJEWrapper's ``scale``) and the flow's still test (``still_test``, on where
-# absent; ``still_box``, its window; ``refute_box``, the refute test's; ``dije_gym.flow``).
+# absent; ``still_box``, its window; ``refute_box``, the refute test's; ``source_test``, on
+# where absent in a configuration with its own (guided or refuting) backend; ``dije_gym.flow``).
 # The defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper; the dije_* rows
 # below are they with one thing changed.
 _DEFAULTS: dict[str, Any] = {
@@ -68,6 +69,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_box3": {**_DEFAULTS, "still_box": 3},
     # the defaults without the refute test (before it was one of them)
     "dije_no_refute": _without(_DEFAULTS, "refute_box"),
+    # the defaults without the source test (before version 0.5): the wake behind a limb stays
+    "dije_no_source": {**_DEFAULTS, "source_test": False},
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)), unguided: a quarter of the pixels
@@ -165,12 +168,21 @@ def estimator_episode(
     policy = make_motion(motion, env, seed, **(motion_kwargs or {}))
     policy.reset()
     # One flow backend per flow, cell size and still test the configurations ask for, neither
-    # guided nor refuting (a configuration that judges the flow by its prediction gets its own).
+    # guided nor refuting nor testing sources (a configuration that judges the flow by its
+    # prediction gets its own, and the source test with it).
     default = (1, True, STILL_BOX)  # the camera's pixels, with the still test
     variants = sorted({_flow_variant(c) for c in configs} | {default})
     backends = {
         (name, v): make_flow(
-            name, u.ground_truth, v[0], v[1], dis_settings if name in DIS_BACKENDS else None, v[2], False, 0
+            name,
+            u.ground_truth,
+            v[0],
+            v[1],
+            dis_settings if name in DIS_BACKENDS else None,
+            v[2],
+            False,
+            0,
+            False,
         )
         for name in flows
         for v in variants
@@ -188,7 +200,10 @@ def estimator_episode(
             if cell != 1:
                 raise ValueError(f"configuration {c!r}: a guided flow is measured at the camera's pixels")
             settings = dis_settings if f in DIS_BACKENDS else None
-            guided[f, c] = make_flow(f, None, 1, still_test, settings, still_box, is_guided, refute_box)
+            source_test = CONFIGS[c].get("source_test", True) and still_test
+            guided[f, c] = make_flow(
+                f, None, 1, still_test, settings, still_box, is_guided, refute_box, source_test
+            )
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
         config = CONFIGS[key[1]]
@@ -251,7 +266,9 @@ def estimator_episode(
                     )
                 flow = flows_at[variant]
                 est = estimators[key]
-                J = est.step(flow, obs["joint_delta"])
+                # the source test's mask of the backend that gave this flow, where it has one
+                backend = guided.get(key) or backends.get((name, variant))
+                J = est.step(flow, obs["joint_delta"], getattr(backend, "unsourced", None))
                 label = recognizers[key].update(J, est.evidence)
                 if gates[key] is not None:
                     label = gates[key].update(label, flow, est.innovation)
