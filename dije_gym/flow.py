@@ -57,7 +57,8 @@ wake of the limb's J follows it over the floor, and what it leaves behind keeps 
 record and the self label where the arm stops (docs/estimator.md#the-wake-behind-a-limb). A
 flow of at least ``SOURCE_MIN_PX`` points at a source; where the content there did not change
 between the frames (the mean of |I_k - I_{k-1}| over a ``SOURCE_BOX`` window, sampled at x - u,
-at most ``SOURCE_STILL`` grey levels), it is still there, so the content now at the pixel cannot
+at most ``SOURCE_STILL`` grey levels) although its texture would have shown the motion (by
+``SOURCE_TEXTURE`` levels or more), it is still there, so the content now at the pixel cannot
 have come from it. ``OpenCVFlow.unsourced`` marks those pixels, and the estimator ends their
 step without a positive record (``DenseJacobianEstimator.step(unsourced=...)``); the flow
 itself is kept. A limb's own pixels come from content that moved, so they pass; a still pixel
@@ -102,11 +103,15 @@ GUIDE_PX = 8.0
 REFUTE_BOX = 3
 # The source test (module doc): a flow of at least SOURCE_MIN_PX px a frame whose source x - u
 # changed by at most SOURCE_STILL grey levels, averaged over SOURCE_BOX x SOURCE_BOX px of the
-# camera's frame, marks its pixel unsourced. The renderer's still background changes by 0; a
-# textured limb moving half a pixel changes by several levels; 5 took the label from a
-# decelerating arm (docs/estimator.md#the-wake-behind-a-limb).
+# camera's frame, where its texture would have changed by SOURCE_TEXTURE or more had it moved,
+# marks its pixel unsourced. The renderer's still background changes by 0; 5 took the label
+# from a decelerating arm. A weakly textured tool moving a pixel changes by ~1-2 levels too; the
+# texture bound spares it: on the servo's wakes the moved texture would have shown a median
+# 27-41 levels, on the tool and arm pixels the test marked without it 1.7-2.9
+# (docs/estimator.md#the-wake-behind-a-limb).
 SOURCE_MIN_PX = 0.5
 SOURCE_STILL = 2.0
+SOURCE_TEXTURE = 8.0
 SOURCE_BOX = 3
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
 _DIS_PRESETS = {
@@ -357,13 +362,24 @@ def unsourced(
     box: int = SOURCE_BOX,
     grid: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
-    """(H, W) bool, the source test (module doc): a flow of at least ``SOURCE_MIN_PX`` px
-    whose source x - u kept its content, |I_k - I_{k-1}| averaged over ``box`` x ``box`` at
-    most ``SOURCE_STILL`` grey levels there."""
+    """(H, W) bool, the source test (module doc): a flow u of at least ``SOURCE_MIN_PX`` px
+    whose source x - u kept its content: there, averaged over ``box`` x ``box``, |I_k - I_{k-1}|
+    is at most ``SOURCE_STILL`` grey levels, where its texture, had it moved by u, would have
+    changed by |grad I_{k-1}| |u| >= ``SOURCE_TEXTURE`` (grad I by 3 x 3 Sobel / 8, in grey
+    levels a px)."""
     grid = pixel_grid(grey.shape) if grid is None else grid
     change = _box(cv2.absdiff(grey, prev_grey), box)
-    moves = flow[..., 0] ** 2 + flow[..., 1] ** 2 >= np.float32(SOURCE_MIN_PX**2)
-    return moves & (_at_source(change, flow, grid) <= np.float32(SOURCE_STILL))
+    gradient = _box(
+        cv2.magnitude(cv2.Sobel(prev_grey, cv2.CV_32F, 1, 0), cv2.Sobel(prev_grey, cv2.CV_32F, 0, 1)), box
+    )
+    speed = cv2.magnitude(flow[..., 0], flow[..., 1])
+    # Sobel's 3 x 3 kernel weighs a unit step 8 times: / 8 gives grey levels a px.
+    texture = _at_source(gradient, flow, grid) * speed * np.float32(1 / 8)
+    return (
+        (speed >= np.float32(SOURCE_MIN_PX))
+        & (_at_source(change, flow, grid) <= np.float32(SOURCE_STILL))
+        & (texture >= np.float32(SOURCE_TEXTURE))
+    )
 
 
 def _box(image: np.ndarray, size: int) -> np.ndarray:

@@ -138,6 +138,143 @@ def test_a_refuted_record_regains_only_from_a_change_of_the_flow_that_J_predicts
     np.testing.assert_array_equal(records[10.0], -30.0)  # stays refuted
 
 
+def _wake_scene(source_test: bool, frames: int = 20, smear: int = 4):
+    """A textured bar sliding right 2 px a frame over a textured still background (the arm's
+    forearm over the floor), its J learnt and its record full, with the flow DIS gives such a
+    scene: the bar's motion on the bar and, smeared, on the ``smear`` px of background it has
+    just uncovered. Returns the record, the bar's mask and the wake: the smeared strip but its
+    pixel next to the bar (whose source's window holds the bar's change)."""
+    from dije_gym.flow import to_grey, unsourced
+
+    rng = np.random.default_rng(0)
+    background = rng.integers(0, 256, (H, W, 3), np.uint8)
+    texture = rng.integers(0, 256, (12, 14, 3), np.uint8)
+    # Joint 0 moves the bar 2 px a frame (J = 200 px/rad along u); joint 1, still now, would move
+    # it too: the part of J that the frame's dq does not excite.
+    est = DenseJacobianEstimator(H, W, 2)
+    dq = np.array([0.01, 0.0], np.float32)
+    left = 4
+    est.J[10:22, left : left + 14, 0] = (200.0, 150.0)
+    est.evidence[10:22, left : left + 14] = est.evidence_max
+
+    def frame(left):
+        image = background.copy()
+        image[10:22, left : left + 14] = texture  # the bar's texture moves with it
+        return image
+
+    previous = frame(left)
+    for _ in range(frames):
+        left += 2
+        current = frame(left)
+        flow = np.zeros((H, W, 2), np.float32)
+        flow[10:22, left - smear : left + 14, 0] = 2.0
+        mask = unsourced(to_grey(previous), to_grey(current), flow) if source_test else None
+        est.step(flow, dq, mask)
+        previous = current
+    bar = np.zeros((H, W), bool)
+    bar[10:22, left : left + 14] = True
+    wake = np.zeros((H, W), bool)
+    wake[10:22, left - smear : left - 1] = True
+    return est.evidence, bar, wake
+
+
+def test_the_source_test_keeps_the_wake_behind_a_limb_off_the_record():
+    """DIS fills the strip a limb uncovers with the limb's motion. Without the source test the
+    estimator carries the limb's J and record along that flow into each next strip: a wake of
+    the limb's record travels over the background with it, and leaves what it passed over
+    labelled where the arm stops. With it, the smeared flow's sources are background that did
+    not change, and the wake has no record. The bar keeps its own either way."""
+    evidence, bar, wake = _wake_scene(source_test=False)
+    assert evidence[wake].min() > 20
+    assert evidence[bar].min() == pytest.approx(30.0)
+    evidence, bar, wake = _wake_scene(source_test=True)
+    assert evidence[wake].max() <= 0
+    assert evidence[bar].min() == pytest.approx(30.0)
+
+
+def test_the_source_test_marks_flow_from_content_that_stayed():
+    """The mask against the rule written out: a flow of at least SOURCE_MIN_PX whose source's
+    3 x 3 change is at most SOURCE_STILL grey levels where its texture would have changed by
+    SOURCE_TEXTURE had it moved. A limb's own flow (its source changed), still pixels (no flow)
+    and flow from a flat surface (no texture to show a motion) pass."""
+    import cv2
+
+    from dije_gym.flow import SOURCE_MIN_PX, SOURCE_STILL, SOURCE_TEXTURE, unsourced
+
+    rng = np.random.default_rng(1)
+    previous = rng.integers(0, 256, (H, W), np.uint8)
+    previous[30:46, 30:60] = 128  # a flat patch
+    current = previous.copy()
+    current[10:22, 30:44] = previous[10:22, 28:42]  # a bar moved 2 px right
+    flow = np.zeros((H, W, 2), np.float32)
+    flow[10:22, 24:44, 0] = 2.0  # the bar's motion, and smeared over 6 px of background behind
+    flow[30:40, 5:15] = (0.3, 0.2)  # below SOURCE_MIN_PX
+    flow[34:42, 40:50, 1] = 2.0  # flow from the flat patch, which did not change either
+    mask = unsourced(previous, current, flow)
+    box = (3, 3)
+    change = cv2.blur(cv2.absdiff(current, previous).astype(np.float32), box)
+    slope = np.hypot(cv2.Sobel(previous, cv2.CV_32F, 1, 0), cv2.Sobel(previous, cv2.CV_32F, 0, 1)) / 8
+    slope = cv2.blur(slope, box)
+    rows, cols = np.indices((H, W))
+    src = (
+        np.clip(rows - flow[..., 1].round().astype(int), 0, H - 1),
+        np.clip(cols - flow[..., 0].round().astype(int), 0, W - 1),
+    )
+    speed = np.hypot(flow[..., 0], flow[..., 1])
+    expected = (
+        (speed >= SOURCE_MIN_PX) & (change[src] <= SOURCE_STILL) & (slope[src] * speed >= SOURCE_TEXTURE)
+    )
+    np.testing.assert_array_equal(mask, expected)
+    # the smear whose sources are still background (and the bar's first column, whose source's
+    # window is unchanged too), nothing else: not the bar, not the slow flow, not the flat patch
+    assert mask[10:22, 24:31].all() and mask.sum() == 12 * 7
+
+
+def test_the_source_test_runs_at_the_camera_pixels_by_default(make_reach):
+    from dije_gym.flow import make_flow
+
+    env = make_reach()
+    obs, _ = env.reset(seed=0)
+    first = obs["image"]
+    obs, *_ = env.step(env.action_space.sample())
+    on, off, coarse = make_flow("dis"), make_flow("dis", source_test=False), make_flow("dis", scale=2)
+    on(first, obs["image"])
+    off(first, obs["image"])
+    assert on.unsourced.shape == first.shape[:2] and on.unsourced.dtype == bool
+    assert off.unsourced is None and coarse.source_test is False
+
+
+def test_unsourced_pixels_end_the_step_without_a_positive_record():
+    """Only the record changes, only where the mask is set, as the numpy reference says; a
+    bad mask raises before any state changes."""
+    from dije_gym.estimator_reference import reference_step_for
+
+    rng = np.random.default_rng(2)
+    est = DenseJacobianEstimator(6, 8, 2)
+    est.J[...] = rng.normal(0, 100, est.J.shape)
+    est.evidence[...] = rng.uniform(-30, 30, est.evidence.shape)
+    other = DenseJacobianEstimator(6, 8, 2)
+    other.load_state_dict(est.state_dict())
+    state = est.state_dict()
+    flow = rng.normal(0, 1, (6, 8, 2)).astype(np.float32)
+    dq = np.array([0.01, -0.02], np.float32)
+    mask = rng.random((6, 8)) < 0.5
+    with pytest.raises(ValueError, match="unsourced must be a bool mask of shape"):
+        est.step(flow, dq, mask.astype(np.uint8))
+    with pytest.raises(ValueError, match="unsourced must be a bool mask of shape"):
+        est.step(flow, dq, mask[:5])
+    np.testing.assert_array_equal(est.evidence, state["evidence"])  # nothing changed
+    est.step(flow, dq, mask)
+    other.step(flow, dq)
+    np.testing.assert_array_equal(est.J, other.J)
+    np.testing.assert_array_equal(est.p, other.p)
+    np.testing.assert_array_equal(est.evidence[~mask], other.evidence[~mask])
+    np.testing.assert_array_equal(est.evidence[mask], np.minimum(other.evidence[mask], 0))
+    assert (other.evidence[mask] > 0).any()
+    *_, evidence = reference_step_for(est, state["J"], state["p"], flow, dq, state["evidence"], None, mask)
+    np.testing.assert_allclose(est.evidence, evidence, atol=1e-3)
+
+
 def test_evaluation_evidence_needs_the_evidence():
     rec = SelfRecognizer(seed=0)
     with pytest.raises(ValueError, match="evidence"):

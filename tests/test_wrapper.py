@@ -225,6 +225,25 @@ def test_a_flow_that_uses_the_prediction_gets_the_estimators(make_wrapped, guide
         assert recording.given == [None] * 3
 
 
+@pytest.mark.parametrize("source_test", [True, False])
+def test_the_estimator_gets_the_source_tests_mask(make_wrapped, source_test):
+    """At the camera's pixels the flow backend's source test is on by default, and each step the
+    estimator gets that call's mask (docs/estimator.md#the-wake-behind-a-limb); off, none."""
+    env = make_wrapped({"flow_kwargs": {"source_test": source_test}}, width=160, height=120)
+    given = []
+    step = env.estimator.step
+    env.estimator.step = lambda flow, dq, unsourced=None: (
+        given.append(unsourced),
+        step(flow, dq, unsourced),
+    )[1]
+    _babble(env, seed=0, steps=3)
+    if source_test:
+        assert len(given) == 3 and all(m is not None and m.shape == (120, 160) for m in given)
+        assert given[-1] is env._flow.unsourced
+    else:
+        assert given == [None] * 3
+
+
 def test_the_tracker_gets_the_flow_before_the_refute_test(make_wrapped):
     """The refute test judges the pixels' J (the estimator's input); the tracker judges the
     flow at its point against its own J, so it gets the flow before the refute test."""
