@@ -69,7 +69,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_box3": {**_DEFAULTS, "still_box": 3},
     # the defaults without the refute test (before it was one of them)
     "dije_no_refute": _without(_DEFAULTS, "refute_box"),
-    # the defaults without the source test (before version 0.5): the wake behind a limb stays
+    # the defaults without the source test (before commit 8e4b80f): the wake behind a limb stays
     "dije_no_source": {**_DEFAULTS, "source_test": False},
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
