@@ -276,15 +276,23 @@ class SelfPointTracker:
 
     def jacobian(self, J: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J (2, Nj) px/rad at the point and its column variances (Nj,) (px/rad)^2, from the
-        dense J (H, W, 2, Nj) and its variance p (H, W, Nj), fused with the point's own J.
+        dense J (H, W, 2, Nj) and its variance p (H, W, Nj); with ``fuse_jacobian``, fused
+        with the point's own J (``fuse``)."""
+        dense, variance = self.field_at(J, self.point), self.field_at(p, self.point, 2)
+        return self.fuse(dense, variance) if self.fuse_jacobian else (dense, variance)
+
+    def fuse(self, dense: np.ndarray, variance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The dense J at the point (2, Nj) px/rad and its column variances (Nj,) (px/rad)^2
+        fused with the point's own J, each column weighted by its variance scaled as for the
+        prediction; as given while the point has no own J.
 
         The point's own J is learnt from the positions the appearance anchor holds on the
         tool; the dense J there from the flow, which DIS blends with the background around a
         thin tool (on the generated tools its error at the tip is three times the own J's)."""
-        dense, variance = self.field_at(J, self.point), self.field_at(p, self.point, 2)
         local = self._local
-        if not self.fuse_jacobian or local is None:
+        if local is None:
             return dense, variance
+        dense, variance = np.asarray(dense, np.float64), np.asarray(variance, np.float64)
         dense_var = variance * local.dense_excess
         local_var = np.diag(local.C) * local.local_excess
         total = dense_var + local_var

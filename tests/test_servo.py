@@ -453,6 +453,35 @@ def test_the_return_goes_at_the_babblings_speed_or_at_home_speed(wrapped, home_s
     np.testing.assert_allclose(action, -expected, rtol=1e-6)
 
 
+@pytest.mark.parametrize("own_null_space", [True, False])
+def test_on_target_the_dither_keeps_to_the_null_space_of_the_points_own_j(make_reach, own_null_space):
+    """J_self (the dense J at the point) is off; the tracker has learnt the point's own J from
+    its track. On the target the DIJE servo's dither keeps to the null space of J_self fused
+    with it (here, with the own J's variance far below the dense one's, the own J), and with
+    ``own_null_space=False`` to J_self's; the command itself follows J_self either way."""
+    from dije_gym.tracking import _PointJacobian
+
+    env = dije_gym.DIJEWrapper(make_reach())
+    n = env.action_space.shape[0]
+    dense = np.zeros((2, n))
+    dense[0, 0], dense[1, 1] = 300.0, 200.0
+    own = dense.copy()
+    own[0, 2], own[1, 3] = 150.0, -120.0  # the joints the dense J misses at a thin tip
+    tracker = env.get_wrapper_attr("tracker")
+    tracker._local = _PointJacobian(n, 1e-12, 1.0 - 1.0 / 30.0, 0.05)
+    tracker._local.J = own
+    servo = DIJEServo(env, explore_min=0, damping=0.0, seed=3, own_null_space=own_null_space)
+    servo.image_gain, servo._gain_seen = 400.0, True
+    obs = _obs(dense, [1e-3] * n, (100.0, 100.0), (100.0, 100.0))
+    for key in ("joint_pos", "joint_delta", "joint_target"):
+        obs[key] = np.zeros(n, np.float32)
+    dither = np.array([servo.act(obs) * servo.max_dq for _ in range(60)])
+    kept, other = (own, dense) if own_null_space else (dense, own)
+    np.testing.assert_allclose(dither @ kept.T, 0.0, atol=1e-6)
+    assert np.abs(dither @ other.T).max() > 1e-3  # px a frame: the other J's null space differs
+    env.close()
+
+
 def test_the_joints_are_held_to_the_image_speed_the_measured_gain_allows(wrapped):
     """A J estimated 100 times too small (the background's) would command the largest
     increments; the image gain seen while exploring bounds the joint speed."""

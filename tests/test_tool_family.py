@@ -41,3 +41,30 @@ def test_draw_frame_draws_each_axis_in_its_colour():
     frame = draw_frame(image, np.array([10.0, 10.0]), ends)
     for (u, v), colour in zip([(30, 10), (10, 30), (30, 30)], AXIS_COLOURS, strict=True):
         np.testing.assert_array_equal(frame[v, u], colour)
+
+
+def test_the_fused_j_self_at_a_thin_tip_is_closer_to_the_exact_j_than_the_dense_one(tmp_path):
+    """DIS blends a thin stick's tip with the background, so the dense J learnt from its flow is
+    off there; the tracker's own J, learnt from the track the appearance anchor holds, is not.
+    Over the DIJE servo's exploration and first reach, J_self fused with it must be much nearer
+    the simulation's exact J at the tip than the dense J at the same point."""
+    from dije_gym import DIJEWrapper
+    from dije_gym.baselines.controllers import make_controller
+
+    tool = generate_tool(3, kind="stick").write(tmp_path)
+    env = DIJEWrapper(
+        gym.make("DIJE/Reach-v0", distractor="walk", tool=str(tool)), tracker_kwargs={"fuse_jacobian": True}
+    )
+    policy = make_controller("dije", env, 0)
+    obs, _ = env.reset(seed=0)
+    fused, dense = [], []
+    for k in range(1, 91):
+        obs, *_ = env.step(policy.act(obs))
+        if k >= 40 and k % 5 == 0:
+            truth = env.unwrapped.motion_jacobian()
+            at_point = env.tracker.field_at(env.estimator.J, env.tracker.point)
+            fused.append(np.linalg.norm(obs["J_self"] - truth) / np.linalg.norm(truth))
+            dense.append(np.linalg.norm(at_point - truth) / np.linalg.norm(truth))
+    env.close()
+    # measured: a median relative error of 0.06 against 0.34
+    assert np.median(fused) < 0.15 and np.median(fused) < 0.4 * np.median(dense), (fused, dense)

@@ -263,10 +263,16 @@ def test_the_points_own_jacobian_is_learnt_from_its_track():
     J_self, J_self_var = tracker.jacobian(J0, p0)
     np.testing.assert_allclose(J_self, J_true, rtol=0.05, atol=2.0)
     assert np.all(J_self_var < 0.05 * p0[0, 0])  # far below the dense variance
+    # ``fuse`` is that fusion of a J and variances at the point given directly
+    fused, fused_var = tracker.fuse(J0[0, 0], p0[0, 0])
+    np.testing.assert_array_equal(fused, J_self)
+    np.testing.assert_array_equal(fused_var, J_self_var)
     tracker.fuse_jacobian = False
     np.testing.assert_array_equal(tracker.jacobian(J0, p0)[0], 0.0)
     tracker.reset((40.0, 30.0))
     assert tracker._local is None  # a new point: learnt afresh
+    given = (np.ones((2, 4)), np.ones(4))
+    assert all(a is b for a, b in zip(tracker.fuse(*given), given, strict=True))  # no own J: as given
 
 
 @pytest.mark.parametrize("local_rel_std, low, high", [(0.3, 0.7, 0.85), (None, 0.85, 0.95)])

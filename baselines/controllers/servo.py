@@ -402,6 +402,10 @@ class ImageJacobianServo:
         gain = max(self.image_gain, float(np.linalg.norm(J, 2)) if self._redefined else 0.0, 1e-6)
         return direction * self.excitation * self.image_width / gain
 
+    def dither_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
+        """The J whose null space the dither keeps to near the target: the control law's."""
+        return J
+
     def _at_home(self, q: np.ndarray) -> bool:
         """Whether the joints are within the loop closure's reach of the angles at which the
         point was given (true before any observation)."""
@@ -560,15 +564,44 @@ class ImageJacobianServo:
             if self.lost:
                 self._rate = np.zeros(self.n_joints)
         self._frame += 1
-        rate = self._rate if self.lost or not self.learns else self._rate + self._dither(J)
+        rate = (
+            self._rate
+            if self.lost or not self.learns
+            else self._rate + self._dither(self.dither_jacobian(obs, J))
+        )
         limit = self.max_speed
         return np.clip(rate / self.max_dq, -limit, limit).astype(self.action_space.dtype)
 
 
 class DIJEServo(ImageJacobianServo):
-    """The paper's markerless servo: J_self and p_self_est from ``DIJEWrapper``."""
+    """The paper's markerless servo: J_self and p_self_est from ``DIJEWrapper``.
+
+    Args:
+        env: the task wrapped in ``DIJEWrapper``.
+        own_null_space: near the target the dither keeps to the null space of J_self fused
+            with the tracked point's own J (``SelfPointTracker.fuse``) instead of J_self's.
+            At a thin tool's tip the dense J is off by a third to a half of its size and
+            tens of degrees (DIS blends the tip with the background); its null space is then
+            not the point's, and the dither wandered the point 2-10 px about its target,
+            beyond the success tolerance. The control law keeps J_self: servoing on the
+            fused J reached more first targets still, but drove the point further where
+            the track was lost (docs/servo.md#persistent-excitation).
+        **kwargs: ``ImageJacobianServo``'s.
+    """
 
     required_keys = ("J_self", "J_self_var", "p_self_est")
+
+    def __init__(self, env: gym.Env, own_null_space: bool = True, **kwargs) -> None:
+        self.own_null_space = bool(own_null_space)
+        super().__init__(env, **kwargs)
+
+    def dither_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
+        if not self.own_null_space:
+            return J
+        tracker = self.env.get_wrapper_attr("tracker")
+        if tracker.fuse_jacobian:  # J_self is fused already
+            return J
+        return tracker.fuse(J, np.asarray(obs["J_self_var"], np.float64))[0]
 
     def point(self, obs: dict) -> np.ndarray:
         return np.asarray(obs["p_self_est"], np.float64)
