@@ -18,6 +18,10 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
   Patches every 5 px instead of medium's 4 and 12 iterations instead of 25 changed J error and
   IoU by 0.01 or less on held-out seeds (docs/bench_dis_lean*.md); every 6 px cost 0.02-0.03
   of IoU on sines and full-speed babbling (docs/performance.md).
+- ``dis_changed``: ``dis_lean``'s DIS searched only on the patches whose pixels changed
+  between the frames (``dije_gym.changed_dis``; the others get the zero flow, which the still
+  test gives them anyway): the same end-point errors at about half the time on the RL grid
+  (docs/performance.md). Its guided run is OpenCV's DIS with the same settings.
 - ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
   ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 
@@ -113,23 +117,23 @@ SOURCE_MIN_PX = 0.5
 SOURCE_STILL = 2.0
 SOURCE_TEXTURE = 8.0
 SOURCE_BOX = 3
-FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean")
+FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean", "dis_changed")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
     "dis_fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
     "dis_medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
     "dis": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
     "dis_lean": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+    "dis_changed": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
 }
 DIS_BACKENDS = tuple(_DIS_PRESETS)
-_DIS_SETTINGS = {
-    "dis_lean": {
-        "VariationalRefinementIterations": 0,
-        "PatchSize": 8,
-        "PatchStride": 5,
-        "GradientDescentIterations": 12,
-    }
+_LEAN = {
+    "VariationalRefinementIterations": 0,
+    "PatchSize": 8,
+    "PatchStride": 5,
+    "GradientDescentIterations": 12,
 }
+_DIS_SETTINGS = {"dis_lean": _LEAN, "dis_changed": _LEAN}
 # The DIS parameters ``dis_settings`` may set (OpenCV's setters, without "set"): type, least value.
 DIS_SETTING_TYPES: dict[str, tuple[type, float]] = {
     "FinestScale": (int, 0),
@@ -244,7 +248,13 @@ class OpenCVFlow:
         self._box = max(self.still_box // int(scale), 1) | 1  # odd, in the frames' own pixels
         self._pixels: tuple[np.ndarray, np.ndarray] | None = None
         self.unrefuted: np.ndarray | None = None
-        self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name]) if name in DIS_BACKENDS else None
+        self._dis = None
+        if name == "dis_changed":
+            from dije_gym.changed_dis import ChangedDIS  # numba, for this backend only
+
+            self._dis = ChangedDIS()
+        elif name in DIS_BACKENDS:
+            self._dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[name])
         if self._dis is not None:
             for setting, value in {**_DIS_SETTINGS.get(name, {}), **settings}.items():
                 getattr(self._dis, f"set{setting}")(value)

@@ -258,7 +258,7 @@ def test_motion_magnitude_label():
     assert label.dtype == np.uint8 and label.sum() == 2 and label[1, 1] and label[3, 3]
 
 
-@pytest.mark.parametrize("name", ["farneback", "dis_fast", "dis_medium", "dis_lean"])
+@pytest.mark.parametrize("name", ["farneback", "dis_fast", "dis_medium", "dis_lean", "dis_changed"])
 def test_flow_backends_follow_the_current_frame_convention(make_reach, name):
     """Against the exact flow on moving robot pixels; the opposite sign would be ~200 % off."""
     env = make_reach(distractor="none")

@@ -1,0 +1,449 @@
+"""``ChangedDIS``: DIS optical flow (Kroeger et al., ECCV 2016) that searches only the patches
+whose pixels changed between the frames: the ``dis_changed`` flow backend.
+
+A still camera sees most of the scene unchanged from one frame to the next (the floor, the
+walls; on the RL grid of the walking-person Reach a median 38-51 % of DIS's 8 x 8 patches
+hold a changed pixel). Where a patch and the pixels beside it are exactly the same in both
+frames, the zero flow matches it perfectly, and the still test (``dije_gym.flow``) zeroes the
+flow there anyway. So every pyramid level runs DIS's inverse search and its densification on
+the patches that hold a changed pixel or touch one (the frames' difference dilated by 3 x 3)
+and gives the others the zero flow: a patch search of 12 gradient-descent iterations with two
+spatial-propagation passes is the larger part of DIS's time.
+
+Everything else is OpenCV's DIS as ``dis_lean`` configures it (``cv2.DISOpticalFlow``, medium
+preset, 8 px patches, no variational refinement): the same pyramid (``INTER_AREA`` halvings,
+the coarsest level from the frame size), 3 x 3 Sobel gradients, mean-normalised patches, the
+inverse-compositional step with the Sobel-scaled structure tensor, the two propagation passes
+in 8 fixed stripes with the gradient descent stopping when the patch's SSD stops falling, a
+patch's result dropped where it moved more than a patch size, and the densification weighted
+by 1 / max(1, |I1(x + u) - I0(x)|). On the flow benchmark's frame pairs (``dije-gym bench
+flow``) its end-point errors agree with ``dis_lean``'s to the third decimal (docs/performance.md).
+
+Speed: the frames are copied into float32 buffers whose row length is a compile-time constant
+(``ROW``), so that the 8 x 8 patch loops unroll into vector loads at constant offsets (with the
+row length a run-time value the same loops took about twice as long); each patch's
+densification is one bilinear sample with constant weights over its 8 x 8 pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numba
+import numpy as np
+
+_FAST = {"contract", "reassoc", "nsz", "arcp"}
+_jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
+_inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
+
+PATCH = 8  # px, the patch size, compiled in
+BORDER = 16  # px of replicated border around the frame the patches are sampled from (OpenCV's)
+# floats a row of every buffer: a constant so that patch offsets compile to constants; not a
+# power of two, so that the rows a patch spans fall in different cache sets
+ROW = 528
+MAX_WIDTH = ROW - 2 * BORDER - 1  # px, the widest pyramid level that fits
+STRIPES = 8  # the propagation passes run within fixed stripes of patch rows, as OpenCV's do
+EPS = np.float32(0.001)
+INF = np.float32(1e10)
+
+# cv2.DISOpticalFlow's settings: the ones this implementation takes, with their defaults (the
+# dis_lean backend's), and the ones it has fixed.
+VARIABLE = {"FinestScale": 1, "PatchStride": 5, "GradientDescentIterations": 12}
+FIXED = {
+    "PatchSize": PATCH,
+    "UseMeanNormalization": True,
+    "UseSpatialPropagation": True,
+    "VariationalRefinementIterations": 0,
+}
+# Settings of the variational refinement, which does not run (0 iterations): kept as given.
+UNUSED = {
+    "VariationalRefinementAlpha": 20.0,
+    "VariationalRefinementDelta": 5.0,
+    "VariationalRefinementGamma": 10.0,
+}
+
+
+@_jit
+def active_patches(changed, stride, out):
+    """out[a, b]: whether patch (a, b) holds a nonzero pixel of ``changed``."""
+    hs, ws = out.shape
+    for a in range(hs):
+        for b in range(ws):
+            hit = False
+            for p in range(PATCH):
+                for q in range(PATCH):
+                    hit |= changed[a * stride + p, b * stride + q] != 0
+            out[a, b] = hit
+
+
+@_inline
+def _source(i, j, ux, uy, h, w):
+    """Offset in the bordered frame of the top-left source pixel of the patch at (i, j)
+    displaced by u (clamped so that the patch stays within the border), and its bilinear
+    weights."""
+    bsz = np.float32(BORDER)
+    one = np.float32(1.0)
+    fi = min(max(np.float32(i) + uy + bsz, bsz - np.float32(PATCH) + one), bsz + np.float32(h) - one)
+    fj = min(max(np.float32(j) + ux + bsz, bsz - np.float32(PATCH) + one), bsz + np.float32(w) - one)
+    ti = fi - np.floor(fi)
+    tj = fj - np.floor(fj)
+    return int(fi) * ROW + int(fj), (one - ti) * (one - tj), (one - ti) * tj, ti * (one - tj), ti * tj
+
+
+@_inline
+def _ssd(P0, P1, o0, o1, w00, w01, w10, w11):
+    """Mean-normalised SSD of the patch at P0[o0] against P1 sampled from P1[o1]."""
+    sd = np.float32(0.0)
+    sq = np.float32(0.0)
+    for a in range(PATCH):
+        p0 = o0 + a * ROW
+        p1 = o1 + a * ROW
+        for b in range(PATCH):
+            d = (
+                w00 * P1[p1 + b]
+                + w01 * P1[p1 + b + 1]
+                + w10 * P1[p1 + ROW + b]
+                + w11 * P1[p1 + ROW + b + 1]
+                - P0[p0 + b]
+            )
+            sd += d
+            sq += d * d
+    return sq - sd * sd / np.float32(PATCH * PATCH)
+
+
+@_inline
+def _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11):
+    """The patch's sums of the difference, of its square and of its products with I0's
+    gradients (one gradient-descent step's)."""
+    sd = np.float32(0.0)
+    sq = np.float32(0.0)
+    gx = np.float32(0.0)
+    gy = np.float32(0.0)
+    for a in range(PATCH):
+        p0 = o0 + a * ROW
+        p1 = o1 + a * ROW
+        for b in range(PATCH):
+            d = (
+                w00 * P1[p1 + b]
+                + w01 * P1[p1 + b + 1]
+                + w10 * P1[p1 + ROW + b]
+                + w11 * P1[p1 + ROW + b + 1]
+                - P0[p0 + b]
+            )
+            sd += d
+            sq += d * d
+            gx += d * GX[p0 + b]
+            gy += d * GY[p0 + b]
+    return sd, sq, gx, gy
+
+
+@_jit
+def _search(P0, P1, GX, GY, h, w, Ux, Uy, active, stride, iterations, Sx, Sy):
+    """DIS's patch inverse search on the active patches, started from the coarser level's flow
+    (Ux, Uy) at each patch's centre: two passes (forwards, then backwards) in ``STRIPES``
+    stripes, each patch trying its neighbours' flows first; the others get 0 in (Sx, Sy)."""
+    hs, ws = active.shape
+    half = PATCH // 2
+    n = np.float32(PATCH * PATCH)
+    # the structure tensor and the gradients' sums of each active patch
+    tensor = np.zeros((hs, ws, 5), np.float32)
+    for a in range(hs):
+        for b in range(ws):
+            Sx[a, b] = 0.0
+            Sy[a, b] = 0.0
+            if not active[a, b]:
+                continue
+            o = a * stride * ROW + b * stride
+            xx = np.float32(0.0)
+            yy = np.float32(0.0)
+            xy = np.float32(0.0)
+            x = np.float32(0.0)
+            y = np.float32(0.0)
+            for p in range(PATCH):
+                for q in range(PATCH):
+                    gx = GX[o + p * ROW + q]
+                    gy = GY[o + p * ROW + q]
+                    xx += gx * gx
+                    yy += gy * gy
+                    xy += gx * gy
+                    x += gx
+                    y += gy
+            tensor[a, b, 0] = xx
+            tensor[a, b, 1] = yy
+            tensor[a, b, 2] = xy
+            tensor[a, b, 3] = x
+            tensor[a, b, 4] = y
+    inner = iterations // 2
+    stripe = (hs + STRIPES - 1) // STRIPES
+    for it in range(2):
+        d = 1 if it == 0 else -1
+        for s in range(STRIPES):
+            lo = min(s * stripe, hs)
+            hi = min((s + 1) * stripe, hs)
+            for k in range(hi - lo):
+                a = lo + k if it == 0 else hi - 1 - k
+                i = a * stride
+                for kk in range(ws):
+                    b = kk if it == 0 else ws - 1 - kk
+                    if not active[a, b]:
+                        continue
+                    j = b * stride
+                    o0 = i * ROW + j
+                    if it == 0:
+                        Sx[a, b] = Ux[i + half, j + half]
+                        Sy[a, b] = Uy[i + half, j + half]
+                    o1, w00, w01, w10, w11 = _source(i, j, Sx[a, b], Sy[a, b], h, w)
+                    best = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
+                    if kk > 0:  # the neighbour this pass came from, in the row
+                        cx = Sx[a, b - d]
+                        cy = Sy[a, b - d]
+                        o1, w00, w01, w10, w11 = _source(i, j, cx, cy, h, w)
+                        cur = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
+                        if cur < best:
+                            best = cur
+                            Sx[a, b] = cx
+                            Sy[a, b] = cy
+                    if k > 0:  # and in the column, within the stripe
+                        cx = Sx[a - d, b]
+                        cy = Sy[a - d, b]
+                        o1, w00, w01, w10, w11 = _source(i, j, cx, cy, h, w)
+                        cur = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
+                        if cur < best:
+                            best = cur
+                            Sx[a, b] = cx
+                            Sy[a, b] = cy
+                    ux = Sx[a, b]
+                    uy = Sy[a, b]
+                    det = tensor[a, b, 0] * tensor[a, b, 1] - tensor[a, b, 2] * tensor[a, b, 2]
+                    if abs(det) < EPS:
+                        det = EPS
+                    i11 = tensor[a, b, 1] / det
+                    i12 = -tensor[a, b, 2] / det
+                    i22 = tensor[a, b, 0] / det
+                    prev = INF
+                    for _ in range(inner):
+                        o1, w00, w01, w10, w11 = _source(i, j, ux, uy, h, w)
+                        sd, sq, gx, gy = _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11)
+                        dux = gx - sd * tensor[a, b, 3] / n
+                        duy = gy - sd * tensor[a, b, 4] / n
+                        ux -= i11 * dux + i12 * duy
+                        uy -= i12 * dux + i22 * duy
+                        ssd = sq - sd * sd / n
+                        if ssd >= prev:  # the patch stopped matching better
+                            break
+                        prev = ssd
+                    if (ux - Sx[a, b]) ** 2 + (uy - Sy[a, b]) ** 2 <= np.float32(PATCH * PATCH):
+                        Sx[a, b] = ux
+                        Sy[a, b] = uy
+
+
+@_jit
+def _densify(P0, P1, h, w, active, stride, Sx, Sy, acc, Ux, Uy):
+    """The dense flow (Ux, Uy): at each pixel the mean of the flows of the patches that cover it,
+    each weighed by 1 / max(1, |I1(x + u) - I0(x)|); the last row and column of patches reach
+    the border. An inactive patch (u = 0 on unchanged pixels) weighs 1."""
+    hs, ws = active.shape
+    su, sv, sc = acc[0], acc[1], acc[2]
+    for i in range(h):
+        for j in range(w):
+            su[i * ROW + j] = 0.0
+            sv[i * ROW + j] = 0.0
+            sc[i * ROW + j] = 0.0
+    lim_j = np.float32(w) - np.float32(1.0) - EPS
+    lim_i = np.float32(h) - np.float32(1.0) - EPS
+    one = np.float32(1.0)
+    base = BORDER * ROW + BORDER  # P1's offset of the frame's pixel (0, 0)
+    for a in range(hs):
+        i = a * stride
+        rows = PATCH if a < hs - 1 else h - i
+        for b in range(ws):
+            j = b * stride
+            cols = PATCH if b < ws - 1 else w - j
+            if not active[a, b]:
+                for p in range(rows):
+                    for q in range(cols):
+                        sc[(i + p) * ROW + j + q] += one
+                continue
+            ux = Sx[a, b]
+            uy = Sy[a, b]
+            fj = np.float32(j) + ux
+            fi = np.float32(i) + uy
+            inside = (
+                fj >= 0
+                and fj + np.float32(cols - 1) <= lim_j
+                and fi >= 0
+                and fi + np.float32(rows - 1) <= lim_i
+            )
+            if inside and rows == PATCH and cols == PATCH:  # one set of weights for the patch
+                jl = int(fj)
+                il = int(fi)
+                tj = fj - np.float32(jl)
+                ti = fi - np.float32(il)
+                w00 = (one - tj) * (one - ti)
+                w01 = tj * (one - ti)
+                w10 = (one - tj) * ti
+                w11 = tj * ti
+                o1 = base + il * ROW + jl
+                o0 = i * ROW + j
+                for p in range(PATCH):
+                    p1 = o1 + p * ROW
+                    p0 = o0 + p * ROW
+                    for q in range(PATCH):
+                        value = (
+                            w00 * P1[p1 + q]
+                            + w01 * P1[p1 + q + 1]
+                            + w10 * P1[p1 + ROW + q]
+                            + w11 * P1[p1 + ROW + q + 1]
+                        )
+                        coef = one / max(one, abs(value - P0[p0 + q]))
+                        su[p0 + q] += coef * ux
+                        sv[p0 + q] += coef * uy
+                        sc[p0 + q] += coef
+                continue
+            for p in range(rows):  # each pixel's sample clamped into the frame
+                for q in range(cols):
+                    jm = min(max(np.float32(j + q) + ux, np.float32(0.0)), lim_j)
+                    im = min(max(np.float32(i + p) + uy, np.float32(0.0)), lim_i)
+                    jl = int(jm)
+                    il = int(im)
+                    tj = jm - np.float32(jl)
+                    ti = im - np.float32(il)
+                    o1 = base + il * ROW + jl
+                    value = (
+                        (one - tj) * (one - ti) * P1[o1]
+                        + tj * (one - ti) * P1[o1 + 1]
+                        + (one - tj) * ti * P1[o1 + ROW]
+                        + tj * ti * P1[o1 + ROW + 1]
+                    )
+                    o0 = (i + p) * ROW + j + q
+                    coef = one / max(one, abs(value - P0[o0]))
+                    su[o0] += coef * ux
+                    sv[o0] += coef * uy
+                    sc[o0] += coef
+    for i in range(h):
+        for j in range(w):
+            Ux[i, j] = su[i * ROW + j] / sc[i * ROW + j]
+            Uy[i, j] = sv[i * ROW + j] / sc[i * ROW + j]
+
+
+class _Level:
+    """One pyramid level's buffers, kept between calls."""
+
+    def __init__(self, height: int, width: int, stride: int) -> None:
+        self.height, self.width = height, width
+        rows, cols = 1 + (height - PATCH) // stride, 1 + (width - PATCH) // stride
+        self.P0 = np.zeros(height * ROW + ROW, np.float32)  # I0 (the frame the flow is at)
+        self.P1 = np.zeros((height + 2 * BORDER) * ROW + ROW, np.float32)  # I1, bordered
+        self.GX = np.zeros(height * ROW + ROW, np.float32)
+        self.GY = np.zeros(height * ROW + ROW, np.float32)
+        self.acc = np.zeros((3, height * ROW + ROW), np.float32)
+        self.active = np.zeros((rows, cols), np.bool_)
+        self.Sx = np.zeros((rows, cols), np.float32)
+        self.Sy = np.zeros((rows, cols), np.float32)
+
+    def view(self, buffer: np.ndarray, height: int, width: int) -> np.ndarray:
+        return buffer[: height * ROW].reshape(height, ROW)[:, :width]
+
+    def load(self, I0: np.ndarray, I1: np.ndarray, stride: int, dilation: np.ndarray) -> None:
+        h, w = self.height, self.width
+        np.copyto(self.view(self.P0, h, w), I0, casting="unsafe")
+        bordered = cv2.copyMakeBorder(I1, BORDER, BORDER, BORDER, BORDER, cv2.BORDER_REPLICATE)
+        np.copyto(self.view(self.P1, h + 2 * BORDER, w + 2 * BORDER), bordered, casting="unsafe")
+        gx, gy = cv2.spatialGradient(I0)
+        np.copyto(self.view(self.GX, h, w), gx, casting="unsafe")
+        np.copyto(self.view(self.GY, h, w), gy, casting="unsafe")
+        active_patches(cv2.dilate(cv2.absdiff(I0, I1), dilation), stride, self.active)
+
+
+def _accessors(cls):
+    """cv2.DISOpticalFlow's ``getX`` / ``setX`` for every setting of the class's tables (so that
+    ``OpenCVFlow`` configures and copies either alike)."""
+    for name in (*VARIABLE, *FIXED, *UNUSED):
+        setattr(cls, f"get{name}", lambda self, name=name: self._settings[name])
+        setattr(cls, f"set{name}", lambda self, value, name=name: self._set(name, value))
+    return cls
+
+
+@_accessors
+class ChangedDIS:
+    """``calc(I0, I1)``: the flow (H, W, 2) float32 from uint8 grey I0 to I1, at I0's pixels, as
+    ``cv2.DISOpticalFlow.calc`` with ``dis_lean``'s settings gives it (module doc). Settings
+    through OpenCV's setters: ``FinestScale``, ``PatchStride`` and ``GradientDescentIterations``;
+    the patch size (8), mean normalisation, spatial propagation and no variational refinement
+    are fixed (a setter given another value raises ValueError). No initial flow."""
+
+    def __init__(self) -> None:
+        self._settings = {**VARIABLE, **FIXED, **UNUSED}
+        self._levels: dict[tuple[int, int], _Level] = {}
+        self._dilation = np.ones((3, 3), np.uint8)
+
+    def _set(self, name: str, value) -> None:
+        if name in FIXED and value != FIXED[name]:
+            raise ValueError(
+                f"dis_changed has {name} fixed at {FIXED[name]!r}, got {value!r}; its settings are "
+                f"{', '.join(VARIABLE)} (use dis_lean for others)"
+            )
+        self._settings[name] = value
+        if name == "PatchStride":
+            self._levels.clear()
+
+    def calc(self, I0: np.ndarray, I1: np.ndarray, flow: np.ndarray | None = None) -> np.ndarray:
+        if flow is not None:
+            raise ValueError("dis_changed takes no initial flow (the guided run uses OpenCV's DIS)")
+        if I0.shape != I1.shape or I0.dtype != np.uint8 or I0.ndim != 2:
+            raise ValueError(f"frames must be uint8 grey of one shape, got {I0.shape} and {I1.shape}")
+        height, width = I0.shape
+        finest = self._settings["FinestScale"]
+        stride = self._settings["PatchStride"]
+        coarsest = min(
+            int(np.log(max(width, height) / (4.0 * PATCH)) / np.log(2.0) + 0.5),
+            int(np.log(min(width, height) / PATCH) / np.log(2.0)),
+        )
+        if coarsest < finest:
+            raise ValueError(f"frames of {width}x{height} px are too small for DIS at FinestScale {finest}")
+        if width >> finest > MAX_WIDTH:
+            raise ValueError(
+                f"dis_changed takes frames up to {MAX_WIDTH} px wide at its finest level; {width} px "
+                f"at FinestScale {finest} is {width >> finest} (use dis_lean, or a larger scale)"
+            )
+        frames0, frames1 = [I0], [I1]
+        if finest:  # OpenCV's DIS averages the frames down to its finest level at once
+            size = (width >> finest, height >> finest)
+            frames0 = [cv2.resize(I0, size, interpolation=cv2.INTER_AREA)]
+            frames1 = [cv2.resize(I1, size, interpolation=cv2.INTER_AREA)]
+        for _ in range(finest, coarsest):
+            size = (frames0[-1].shape[1] // 2, frames0[-1].shape[0] // 2)
+            frames0.append(cv2.resize(frames0[-1], size, interpolation=cv2.INTER_AREA))
+            frames1.append(cv2.resize(frames1[-1], size, interpolation=cv2.INTER_AREA))
+        Ux = Uy = None
+        for a, b in zip(frames0[::-1], frames1[::-1], strict=True):
+            h, w = a.shape
+            if Ux is None:
+                Ux, Uy = np.zeros((h, w), np.float32), np.zeros((h, w), np.float32)
+            else:  # the coarser level's flow, at this level's pixels and scale
+                Ux = cv2.resize(Ux, (w, h)) * np.float32(2.0)
+                Uy = cv2.resize(Uy, (w, h)) * np.float32(2.0)
+            level = self._levels.get((h, w))
+            if level is None:
+                level = self._levels[(h, w)] = _Level(h, w, stride)
+            level.load(a, b, stride, self._dilation)
+            iterations = self._settings["GradientDescentIterations"]
+            _search(
+                level.P0,
+                level.P1,
+                level.GX,
+                level.GY,
+                h,
+                w,
+                Ux,
+                Uy,
+                level.active,
+                stride,
+                iterations,
+                level.Sx,
+                level.Sy,
+            )
+            _densify(level.P0, level.P1, h, w, level.active, stride, level.Sx, level.Sy, level.acc, Ux, Uy)
+        out = np.stack([Ux, Uy], axis=-1)
+        if finest:
+            out = cv2.resize(out, (width, height)) * np.float32(1 << finest)
+        return out
