@@ -62,7 +62,7 @@ def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_r
 
     env = make_rl_env("reach", "dije", max_episode_steps=5)
     wrapper = _dije_wrapper(env)
-    assert (wrapper.flow_name, wrapper.scale, wrapper._flow.guided) == ("dis_lean", 2, False)
+    assert (wrapper.flow_name, wrapper.scale, wrapper._flow.guided) == ("dis_changed", 2, False)
     env.close()
     # A run recorded before RL_FLOW_KWARGS saw the wrapper's default flow: the guided one.
     built = []
@@ -78,7 +78,7 @@ def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_r
     )
     config_path = path.parent / "config.json"
     config = json.loads(config_path.read_text())
-    assert config["dije"] == {"flow": "dis_lean", "scale": 2, "flow_kwargs": {"guided": False}}
+    assert config["dije"] == {"flow": "dis_changed", "scale": 2, "flow_kwargs": {"guided": False}}
     monkeypatch.setattr(train_module, "make_rl_env", spy)
     evaluate(path, episodes=1, frames=3)
     del config["dije"]["flow_kwargs"]

@@ -20,7 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 # Wrapped rows: flow backend and working-resolution cell size (DIJEWrapper's flow and scale).
-WRAPPED = (("dis", 1), ("dis", 2), ("dis_lean", 2), ("gt", 1))
+WRAPPED = (("dis", 1), ("dis", 2), ("dis_lean", 2), ("dis_changed", 2), ("gt", 1))
 ROUNDS = 5  # turns the interleaved envs take
 RL_ROW_SET = "dije"  # the RL envs' row: make_rl_env's DIJE vector set
 

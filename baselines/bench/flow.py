@@ -28,6 +28,7 @@ from dije_gym.resolution import check_scale, downsample_flow, downsample_image
 # ``OpenCVFlow`` takes it): dis_lean's own is 1, so 2 searches a level coarser.
 VARIANTS: dict[str, tuple[str, dict]] = {
     "dis_lean": ("dis_lean", {}),
+    "dis_changed": ("dis_changed", {}),
     "dis_medium": ("dis_medium", {}),
     "dis_lean, PatchStride 6": ("dis_lean", {"PatchStride": 6}),
     "dis_lean, GradientDescentIterations 8": ("dis_lean", {"GradientDescentIterations": 8}),
