@@ -90,30 +90,16 @@ def _source(i, j, ux, uy, h, w):
 
 
 @_inline
-def _ssd(P0, P1, o0, o1, w00, w01, w10, w11):
-    """Mean-normalised SSD of the patch at P0[o0] against P1 sampled from P1[o1]."""
-    sd = np.float32(0.0)
-    sq = np.float32(0.0)
-    for a in range(PATCH):
-        p0 = o0 + a * ROW
-        p1 = o1 + a * ROW
-        for b in range(PATCH):
-            d = (
-                w00 * P1[p1 + b]
-                + w01 * P1[p1 + b + 1]
-                + w10 * P1[p1 + ROW + b]
-                + w11 * P1[p1 + ROW + b + 1]
-                - P0[p0 + b]
-            )
-            sd += d
-            sq += d * d
-    return sq - sd * sd / np.float32(PATCH * PATCH)
+def _sample(P, o, w00, w01, w10, w11):
+    """The bilinear sample of P with top-left pixel P[o] and its weights."""
+    return w00 * P[o] + w01 * P[o + 1] + w10 * P[o + ROW] + w11 * P[o + ROW + 1]
 
 
 @_inline
-def _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11):
-    """The patch's sums of the difference, of its square and of its products with I0's
-    gradients (one gradient-descent step's)."""
+def _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11, gradient):
+    """Sums over the patch at P0[o0], against P1 sampled from P1[o1], of the difference and its
+    square, and with ``gradient`` (a constant: the branch compiles away) of its products with
+    I0's gradients (a gradient-descent step's; 0 without)."""
     sd = np.float32(0.0)
     sq = np.float32(0.0)
     gx = np.float32(0.0)
@@ -131,9 +117,26 @@ def _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11):
             )
             sd += d
             sq += d * d
-            gx += d * GX[p0 + b]
-            gy += d * GY[p0 + b]
+            if gradient:
+                gx += d * GX[p0 + b]
+                gy += d * GY[p0 + b]
     return sd, sq, gx, gy
+
+
+@_inline
+def _ssd(P0, P1, o0, o1, w00, w01, w10, w11):
+    """Mean-normalised SSD of the patch at P0[o0] against P1 sampled from P1[o1]."""
+    sd, sq, _, _ = _sums(P0, P1, P0, P0, o0, o1, w00, w01, w10, w11, False)
+    return sq - sd * sd / np.float32(PATCH * PATCH)
+
+
+@_inline
+def _better(P0, P1, o0, i, j, h, w, best, sx, sy, cx, cy):
+    """(SSD, flow) of the better of the patch's current flow s (its SSD ``best``) and the
+    candidate c (s where they tie)."""
+    o1, w00, w01, w10, w11 = _source(i, j, cx, cy, h, w)
+    cur = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
+    return (cur, cx, cy) if cur < best else (best, sx, sy)
 
 
 @_jit
@@ -194,23 +197,13 @@ def _search(P0, P1, GX, GY, h, w, Ux, Uy, active, stride, iterations, Sx, Sy):
                     o1, w00, w01, w10, w11 = _source(i, j, Sx[a, b], Sy[a, b], h, w)
                     best = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
                     if kk > 0:  # the neighbour this pass came from, in the row
-                        cx = Sx[a, b - d]
-                        cy = Sy[a, b - d]
-                        o1, w00, w01, w10, w11 = _source(i, j, cx, cy, h, w)
-                        cur = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
-                        if cur < best:
-                            best = cur
-                            Sx[a, b] = cx
-                            Sy[a, b] = cy
+                        best, Sx[a, b], Sy[a, b] = _better(
+                            P0, P1, o0, i, j, h, w, best, Sx[a, b], Sy[a, b], Sx[a, b - d], Sy[a, b - d]
+                        )
                     if k > 0:  # and in the column, within the stripe
-                        cx = Sx[a - d, b]
-                        cy = Sy[a - d, b]
-                        o1, w00, w01, w10, w11 = _source(i, j, cx, cy, h, w)
-                        cur = _ssd(P0, P1, o0, o1, w00, w01, w10, w11)
-                        if cur < best:
-                            best = cur
-                            Sx[a, b] = cx
-                            Sy[a, b] = cy
+                        best, Sx[a, b], Sy[a, b] = _better(
+                            P0, P1, o0, i, j, h, w, best, Sx[a, b], Sy[a, b], Sx[a - d, b], Sy[a - d, b]
+                        )
                     ux = Sx[a, b]
                     uy = Sy[a, b]
                     det = tensor[a, b, 0] * tensor[a, b, 1] - tensor[a, b, 2] * tensor[a, b, 2]
@@ -222,7 +215,7 @@ def _search(P0, P1, GX, GY, h, w, Ux, Uy, active, stride, iterations, Sx, Sy):
                     prev = INF
                     for _ in range(inner):
                         o1, w00, w01, w10, w11 = _source(i, j, ux, uy, h, w)
-                        sd, sq, gx, gy = _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11)
+                        sd, sq, gx, gy = _sums(P0, P1, GX, GY, o0, o1, w00, w01, w10, w11, True)
                         dux = gx - sd * tensor[a, b, 3] / n
                         duy = gy - sd * tensor[a, b, 4] / n
                         ux -= i11 * dux + i12 * duy
@@ -288,12 +281,7 @@ def _densify(P0, P1, h, w, active, stride, Sx, Sy, acc, Ux, Uy):
                     p1 = o1 + p * ROW
                     p0 = o0 + p * ROW
                     for q in range(PATCH):
-                        value = (
-                            w00 * P1[p1 + q]
-                            + w01 * P1[p1 + q + 1]
-                            + w10 * P1[p1 + ROW + q]
-                            + w11 * P1[p1 + ROW + q + 1]
-                        )
+                        value = _sample(P1, p1 + q, w00, w01, w10, w11)
                         coef = one / max(one, abs(value - P0[p0 + q]))
                         su[p0 + q] += coef * ux
                         sv[p0 + q] += coef * uy
@@ -308,11 +296,8 @@ def _densify(P0, P1, h, w, active, stride, Sx, Sy, acc, Ux, Uy):
                     tj = jm - np.float32(jl)
                     ti = im - np.float32(il)
                     o1 = base + il * ROW + jl
-                    value = (
-                        (one - tj) * (one - ti) * P1[o1]
-                        + tj * (one - ti) * P1[o1 + 1]
-                        + (one - tj) * ti * P1[o1 + ROW]
-                        + tj * ti * P1[o1 + ROW + 1]
+                    value = _sample(
+                        P1, o1, (one - tj) * (one - ti), tj * (one - ti), (one - tj) * ti, tj * ti
                     )
                     o0 = (i + p) * ROW + j + q
                     coef = one / max(one, abs(value - P0[o0]))
