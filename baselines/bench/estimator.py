@@ -75,6 +75,10 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
     # the same on 2 x 2 cells (DIJEWrapper(scale=2)), unguided: a quarter of the pixels
     "dije_half": {**_without(_DEFAULTS, "guided", "refute_box"), "scale": 2},
+    # the same with the source test, and with the refute and source tests, as on the camera's
+    # pixels (DIJEWrapper(scale=2, flow_kwargs={"source_test": True, "refute_box": 3}))
+    "dije_half_source": {**_without(_DEFAULTS, "guided", "refute_box"), "scale": 2, "source_test": True},
+    "dije_half_tests": {**_without(_DEFAULTS, "guided"), "scale": 2, "source_test": True},
     # the defaults without the flow's still test (and so without the refute test, which needs it)
     "dije_raw_flow": {**_without(_DEFAULTS, "refute_box"), "still_test": False},
     # the defaults before the hybrid transport and the evidence evaluation (version 0.1.0)
@@ -195,14 +199,15 @@ def estimator_episode(
     for f, c in keys:
         is_guided = bool(CONFIGS[c].get("guided")) and f in DIS_BACKENDS
         refute_box = CONFIGS[c].get("refute_box", 0) if f != "gt" else 0
-        if is_guided or refute_box:
+        own_source = CONFIGS[c].get("source_test") is True and f != "gt"
+        if is_guided or refute_box or own_source:
             cell, still_test, still_box = _flow_variant(c)
-            if cell != 1:
+            if cell != 1 and is_guided:
                 raise ValueError(f"configuration {c!r}: a guided flow is measured at the camera's pixels")
             settings = dis_settings if f in DIS_BACKENDS else None
             source_test = CONFIGS[c].get("source_test", True) and still_test
             guided[f, c] = make_flow(
-                f, None, 1, still_test, settings, still_box, is_guided, refute_box, source_test
+                f, None, cell, still_test, settings, still_box, is_guided, refute_box, source_test
             )
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
@@ -251,9 +256,10 @@ def estimator_episode(
                 variant = _flow_variant(config)
                 cell = variant[0]
                 if key in guided:  # its own flow, judged against its own estimator's prediction
-                    flows_at[key] = guided[key](
-                        previous, obs["image"], estimators[key].predict_flow(obs["joint_delta"])
-                    )
+                    pair = (previous, obs["image"])
+                    if cell != 1:  # grey, then averaged: as DIJEWrapper does
+                        pair = tuple(downsample_image(to_grey(f), cell) for f in pair)
+                    flows_at[key] = guided[key](*pair, estimators[key].predict_flow(obs["joint_delta"]))
                     variant = key
                 elif variant not in flows_at:
                     flows_at[variant] = (
