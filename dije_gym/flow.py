@@ -53,8 +53,8 @@ judges the flow at its point against its own J). Refuting the tracker's flow too
 generated tools 5 first targets of 120; with the tracker on the flow before the test, 1
 (docs/estimator.md#what-limits-it). ``refute_box=0`` is the former flow (without the test).
 
-**The source test** (``source_test``, on by default at the camera's pixels with the still
-test): where a limb moves off the background, DIS fills the strip it uncovers with the limb's
+**The source test** (``source_test``, on by default with the still test, at every
+``scale``): where a limb moves off the background, DIS fills the strip it uncovers with the limb's
 motion. The strip changed (the limb left it), so the still and refute tests keep that flow, and
 the estimator carries the limb's J and record along it into the next strip, frame after frame: a
 wake of the limb's J follows it over the floor, and what it leaves behind keeps a positive
@@ -66,7 +66,10 @@ at most ``SOURCE_STILL`` grey levels) although its texture would have shown the 
 have come from it. ``OpenCVFlow.unsourced`` marks those pixels, and the estimator ends their
 step without a positive record (``DenseJacobianEstimator.step(unsourced=...)``); the flow
 itself is kept. A limb's own pixels come from content that moved, so they pass; a still pixel
-(flow 0) is not judged. ``source_test=False`` is the former flow.
+(flow 0) is not judged. ``source_test=False`` is the former flow. On 2 x 2 cells (the RL
+envs' grid, its window then one cell) it raised the self IoU on eight motion families, the
+servo's reaching from 0.65 to 0.75 (docs/bench_estimator_half_source.md); until then it ran
+at the camera's pixels only.
 
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
@@ -197,7 +200,7 @@ class OpenCVFlow:
     camera's pixels with the still test, else 0; 0: off; it needs the still test and a
     prediction, which a call without one skips). ``unrefuted``: the last call's flow before
     the refute test (the returned array itself where the test did not run). ``source_test``
-    (None: on at the camera's pixels with the still test; it needs the still test):
+    (None: on with the still test; it needs the still test):
     ``unsourced``, the last call's (H, W) bool mask of pixels whose flow comes from content
     that stayed where it was (None while the test is off)."""
 
@@ -231,7 +234,7 @@ class OpenCVFlow:
         if refute_box and not still_test:
             raise ValueError("refute_box needs the still test (still_test=True)")
         if source_test is None:
-            source_test = still_test and int(scale) == 1
+            source_test = still_test
         if source_test and not still_test:
             raise ValueError("source_test needs the still test (still_test=True)")
         self.name = name

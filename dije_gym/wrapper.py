@@ -80,8 +80,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             on by default for DIS: DIS also started from the estimator's predicted flow on fast
             frames, which the wrapper passes each step; ``refute_box``, on by default at
             ``scale=1``: the estimator, the labels and the gate get the refuted flow, the
-            tracker the flow before the refute test; ``source_test``, on by default at
-            ``scale=1``: the estimator gets the backend's ``unsourced`` mask each step).
+            tracker the flow before the refute test; ``source_test``, on by default: the
+            estimator gets the backend's ``unsourced`` mask each step).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).

@@ -7,6 +7,8 @@ import pytest
 from dije_gym.baselines.bench.estimator import estimator_episode, summarize
 from dije_gym.baselines.controllers.motions import MOTIONS, make_motion
 from dije_gym.estimator import DenseJacobianEstimator
+from dije_gym.flow import to_grey
+from dije_gym.resolution import downsample_image
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
 
 H, W, NJ = 48, 64, 2
@@ -230,7 +232,7 @@ def test_the_source_test_marks_flow_from_content_that_stayed():
     assert mask[10:22, 24:31].all() and mask.sum() == 12 * 7
 
 
-def test_the_source_test_runs_at_the_camera_pixels_by_default(make_reach):
+def test_the_source_test_runs_by_default_at_every_scale(make_reach):
     from dije_gym.flow import make_flow
 
     env = make_reach()
@@ -240,8 +242,10 @@ def test_the_source_test_runs_at_the_camera_pixels_by_default(make_reach):
     on, off, coarse = make_flow("dis"), make_flow("dis", source_test=False), make_flow("dis", scale=2)
     on(first, obs["image"])
     off(first, obs["image"])
+    coarse(*(downsample_image(to_grey(f), 2) for f in (first, obs["image"])))
     assert on.unsourced.shape == first.shape[:2] and on.unsourced.dtype == bool
-    assert off.unsourced is None and coarse.source_test is False
+    assert off.unsourced is None and coarse.unsourced.shape == (120, 160)
+    assert not make_flow("dis", scale=2, still_test=False, refute_box=0).source_test
 
 
 def test_unsourced_pixels_end_the_step_without_a_positive_record():
