@@ -60,6 +60,8 @@ RL_SCALE = 2
 # grid), at the camera's pixels it raised only full-speed babbling's IoU, by 0.01, and under
 # the random actions an agent starts with it runs on 17 % of frames, ~0.5 ms a step on average
 # (docs/performance.md#where-the-rl-envs-cost-stands).
+# The source test runs by default (on 2 x 2 cells it raised the self IoU on every motion family,
+# docs/estimator.md#the-wake-behind-a-limb); the refute test does not (worse on this grid).
 RL_FLOW_KWARGS: dict[str, Any] = {"guided": False}
 
 
