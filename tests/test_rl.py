@@ -63,6 +63,7 @@ def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_r
     env = make_rl_env("reach", "dije", max_episode_steps=5)
     wrapper = _dije_wrapper(env)
     assert (wrapper.flow_name, wrapper.scale, wrapper._flow.guided) == ("dis_changed", 2, False)
+    assert not wrapper._flow.source_test and wrapper._flow.unsourced is None
     env.close()
     # A run recorded before RL_FLOW_KWARGS saw the wrapper's default flow: the guided one.
     built = []
@@ -70,7 +71,8 @@ def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_r
 
     def spy(*args, **kwargs):
         env = real(*args, **kwargs)
-        built.append(_dije_wrapper(env)._flow.guided)
+        flow = _dije_wrapper(env)._flow
+        built.append((flow.guided, flow.source_test))
         return env
 
     path = train(
@@ -78,13 +80,17 @@ def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_r
     )
     config_path = path.parent / "config.json"
     config = json.loads(config_path.read_text())
-    assert config["dije"] == {"flow": "dis_changed", "scale": 2, "flow_kwargs": {"guided": False}}
+    assert config["dije"] == {
+        "flow": "dis_changed",
+        "scale": 2,
+        "flow_kwargs": {"guided": False, "source_test": False},
+    }
     monkeypatch.setattr(train_module, "make_rl_env", spy)
     evaluate(path, episodes=1, frames=3)
     del config["dije"]["flow_kwargs"]
     config_path.write_text(json.dumps(config))
     evaluate(path, episodes=1, frames=3)
-    assert built == [False, True]
+    assert built == [(False, False), (True, False)]
 
 
 def test_the_arm_state_is_its_velocity_and_servo_lead():

@@ -60,9 +60,12 @@ RL_SCALE = 2
 # grid), at the camera's pixels it raised only full-speed babbling's IoU, by 0.01, and under
 # the random actions an agent starts with it runs on 17 % of frames, ~0.5 ms a step on average
 # (docs/performance.md#where-the-rl-envs-cost-stands).
-# The source test runs by default (on 2 x 2 cells it raised the self IoU on every motion family,
-# docs/estimator.md#the-wake-behind-a-limb); the refute test does not (worse on this grid).
-RL_FLOW_KWARGS: dict[str, Any] = {"guided": False}
+# Without the source test either: on 2 x 2 cells it raises the self label's IoU (the servo's
+# reaching 0.65 -> 0.75, docs/estimator.md#the-wake-behind-a-limb), but the vector sets do not
+# observe the label, the DIJE servo's figures on this pipeline were the same with it, and it
+# costs ~0.3 ms a step (the RL env at 0.46x the bare task against 0.52x in bench_env runs);
+# flow_kwargs={"guided": False} turns it on (DIJEWrapper's default).
+RL_FLOW_KWARGS: dict[str, Any] = {"guided": False, "source_test": False}
 
 
 def _check_obs_set(obs_set: str) -> None:

@@ -196,8 +196,12 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
     model = _model_class(config["algo"]).load(model_path, device="cpu")
     task_kwargs = config.get("task_kwargs")  # absent in runs from before task_kwargs existed
     # Runs from before the RL envs' lean pipeline saw DIS medium on the camera's pixels; runs
-    # from before RL_FLOW_KWARGS the wrapper's default flow arguments (the guided flow).
+    # from before RL_FLOW_KWARGS the wrapper's default flow arguments (the guided flow), and on
+    # a coarser grid no source test (it ran at the camera's pixels only until then).
     dije = config.get("dije", {"flow": "dis", "scale": 1})
+    flow_kwargs = dije.get("flow_kwargs", {})
+    if dije["scale"] != 1:
+        flow_kwargs = {"source_test": False, **flow_kwargs}
     env = make_rl_env(
         config["task"],
         config["obs_set"],
@@ -206,7 +210,7 @@ def evaluate(model_path: str | Path, episodes: int = 10, distractor: str = "walk
         task_kwargs=task_kwargs,
         flow=dije["flow"],
         scale=dije["scale"],
-        flow_kwargs=dije.get("flow_kwargs", {}),
+        flow_kwargs=flow_kwargs,
     )
     from dije_gym.baselines.runner import ModelPolicy
 
