@@ -74,10 +74,10 @@ CONFIGS: dict[str, dict[str, Any]] = {
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
     # the same on 2 x 2 cells, unguided, without the source test: a quarter of the pixels (the
-    # RL envs' pipeline and DIJEWrapper(scale=2, flow_kwargs={"guided": False}) until the source
-    # test ran at every scale)
+    # RL envs' pipeline)
     "dije_half": {**_without(_DEFAULTS, "guided", "refute_box"), "scale": 2},
-    # with the source test: the RL envs' pipeline now (docs/bench_estimator_half_source.md)
+    # with the source test: DIJEWrapper(scale=2, flow_kwargs={"guided": False})
+    # (docs/bench_estimator_half_source.md)
     "dije_half_source": {**_without(_DEFAULTS, "guided", "refute_box"), "scale": 2, "source_test": True},
     # with the refute test too (its window one cell): measured worse, off at scale 2
     "dije_half_tests": {**_without(_DEFAULTS, "guided"), "scale": 2, "source_test": True},

@@ -63,7 +63,7 @@ RL_SCALE = 2
 # Without the source test either: on 2 x 2 cells it raises the self label's IoU (the servo's
 # reaching 0.65 -> 0.75, docs/estimator.md#the-wake-behind-a-limb), but the vector sets do not
 # observe the label, the DIJE servo's figures on this pipeline were the same with it, and it
-# costs ~0.3 ms a step (the RL env at 0.46x the bare task against 0.52x in bench_env runs);
+# costs ~0.2 ms a step (the flow stage 1.87 ms with it, 1.66 without, in two bench_env runs);
 # flow_kwargs={"guided": False} turns it on (DIJEWrapper's default).
 RL_FLOW_KWARGS: dict[str, Any] = {"guided": False, "source_test": False}
 
