@@ -65,6 +65,9 @@ def test_the_rl_pipeline_is_the_lean_flow_unguided_and_evaluation_rebuilds_the_r
     assert (wrapper.flow_name, wrapper.scale, wrapper._flow.guided) == ("dis_changed", 2, False)
     assert not wrapper._flow.source_test and wrapper._flow.unsourced is None
     env.close()
+    env = make_rl_env("reach", "dije_maps", max_episode_steps=5)  # it observes the label
+    assert _dije_wrapper(env)._flow.source_test and not _dije_wrapper(env)._flow.guided
+    env.close()
     # A run recorded before RL_FLOW_KWARGS saw the wrapper's default flow: the guided one.
     built = []
     real = train_module.make_rl_env

@@ -60,12 +60,18 @@ RL_SCALE = 2
 # grid), at the camera's pixels it raised only full-speed babbling's IoU, by 0.01, and under
 # the random actions an agent starts with it runs on 17 % of frames, ~0.5 ms a step on average
 # (docs/performance.md#where-the-rl-envs-cost-stands).
-# Without the source test either: on 2 x 2 cells it raises the self label's IoU (the servo's
-# reaching 0.65 -> 0.75, docs/estimator.md#the-wake-behind-a-limb), but the vector sets do not
-# observe the label, the DIJE servo's figures on this pipeline were the same with it, and it
-# costs ~0.2 ms a step (the flow stage 1.87 ms with it, 1.66 without, in two bench_env runs);
-# flow_kwargs={"guided": False} turns it on (DIJEWrapper's default).
+# Without the source test either, but for dije_maps: on 2 x 2 cells it raises the self label's
+# IoU (the servo's reaching 0.65 -> 0.75, docs/estimator.md#the-wake-behind-a-limb), which only
+# dije_maps observes; the DIJE servo's figures on this pipeline were the same with it, and it
+# costs ~0.2 ms a step (the flow stage 1.87 ms with it, 1.66 without, in two bench_env runs).
 RL_FLOW_KWARGS: dict[str, Any] = {"guided": False, "source_test": False}
+RL_MAPS_FLOW_KWARGS: dict[str, Any] = {"guided": False, "source_test": True}
+
+
+def rl_flow_kwargs(obs_set: str) -> dict[str, Any]:
+    """The RL envs' flow arguments for ``obs_set``: ``RL_MAPS_FLOW_KWARGS`` for ``dije_maps``
+    (it observes the self label), else ``RL_FLOW_KWARGS``."""
+    return dict(RL_MAPS_FLOW_KWARGS if obs_set == "dije_maps" else RL_FLOW_KWARGS)
 
 
 def _check_obs_set(obs_set: str) -> None:
@@ -197,9 +203,9 @@ def wrap_rl_env(
     flow_kwargs: dict[str, Any] | None = None,
 ) -> RLObservation:
     """A task from ``gym.make`` as ``obs_set``: ``DIJEWrapper`` (``flow`` its flow backend,
-    ``scale`` its working resolution, ``flow_kwargs`` its flow's arguments, ``RL_FLOW_KWARGS``
-    where None) for the ``dije`` sets, then ``RLObservation``. RL Zoo's ``env_wrapper``
-    (``ZOO_CONF``)."""
+    ``scale`` its working resolution, ``flow_kwargs`` its flow's arguments,
+    ``rl_flow_kwargs(obs_set)`` where None) for the ``dije`` sets, then ``RLObservation``. RL
+    Zoo's ``env_wrapper`` (``ZOO_CONF``)."""
     import dije_gym
 
     _check_obs_set(obs_set)
@@ -210,7 +216,7 @@ def wrap_rl_env(
             scale=scale,
             stride=MAP_STRIDE,
             include_dense=obs_set == "dije_maps",
-            flow_kwargs=RL_FLOW_KWARGS if flow_kwargs is None else flow_kwargs,
+            flow_kwargs=rl_flow_kwargs(obs_set) if flow_kwargs is None else flow_kwargs,
         )
     return RLObservation(env, obs_set)
 

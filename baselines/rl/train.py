@@ -25,10 +25,10 @@ import numpy as np
 from dije_gym.baselines.rl.observations import (
     OBS_SETS,
     RL_FLOW,
-    RL_FLOW_KWARGS,
     RL_SCALE,
     make_rl_env,
     map_extractor_class,
+    rl_flow_kwargs,
 )
 
 ALGOS = ("ppo", "sac", "td3")
@@ -168,7 +168,7 @@ def train(
     extra = {"distractor": distractor, "n_envs": n_envs, "episode_frames": max_episode_steps}
     extra["task_kwargs"] = task_kwargs or {}
     # the pipeline its observations came from
-    extra["dije"] = {"flow": RL_FLOW, "scale": RL_SCALE, "flow_kwargs": RL_FLOW_KWARGS}
+    extra["dije"] = {"flow": RL_FLOW, "scale": RL_SCALE, "flow_kwargs": rl_flow_kwargs(obs_set)}
     (run / "config.json").write_text(json.dumps({**config, **extra, "hyperparams": overrides or {}}))
     env.close()
     eval_env.close()
