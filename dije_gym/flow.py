@@ -20,8 +20,9 @@ Backends take RGB (or grey) uint8 images and return (H, W, 2) float32 px:
   of IoU on sines and full-speed babbling (docs/performance.md).
 - ``dis_changed``: ``dis_lean``'s DIS searched only on the patches whose pixels changed
   between the frames (``dije_gym.changed_dis``; the others get the zero flow, which the still
-  test gives them anyway): the same end-point errors at about half the time on the RL grid
-  (docs/performance.md). Its guided run is OpenCV's DIS with the same settings.
+  test gives them anyway): the same end-point errors in 0.72x the time on the RL grid with
+  the still test, the DIS call alone in about 0.6x (docs/performance.md). Its guided run is
+  OpenCV's DIS with the same settings.
 - ground truth: ``GroundTruthFlow`` wraps any callable returning the exact flow (the envs'
   ``ground_truth().flow``); pixels it marks invalid are NaN, which the estimator skips.
 

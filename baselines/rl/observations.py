@@ -50,7 +50,7 @@ MAP_LIMIT = 5.0  # maps are clipped to +-5 after scaling: a few pixels carry hug
 # The DIJE pipeline of the RL envs: DIS without refinement on a sparser patch grid, on 2 x 2
 # cells: about a quarter of the reference's (dis, scale 1) DIJE cost a step, as many servo first
 # targets, 0.02-0.04 more J error (docs/performance.md#the-working-resolution-and-the-lean-flow);
-# searched only where the frames changed (dis_changed: dis_lean's flow in about half its time,
+# searched only where the frames changed (dis_changed: dis_lean's flow in 0.72x its time,
 # the estimator's and the servo's figures within the seeds' noise of dis_lean's,
 # docs/performance.md#the-flow-where-the-frames-changed).
 RL_FLOW = "dis_changed"
