@@ -28,12 +28,10 @@ densification is one bilinear sample with constant weights over its 8 x 8 pixels
 from __future__ import annotations
 
 import cv2
-import numba
 import numpy as np
 
-_FAST = {"contract", "reassoc", "nsz", "arcp"}
-_jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
-_inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
+# the estimator kernels' compile options (cached, float reassociation, no NaN assumptions)
+from dije_gym._kernels import _inline, _jit
 
 PATCH = 8  # px, the patch size, compiled in
 BORDER = 16  # px of replicated border around the frame the patches are sampled from (OpenCV's)
