@@ -269,6 +269,12 @@ class SelfPointTracker:
         self._home_shift: np.ndarray | None = None  # px: J times it, where within reach
         self._still = 0
 
+    @property
+    def own_jacobian(self) -> np.ndarray | None:
+        """The point's own J (2, Nj) px/rad, learnt from its track (None before the first
+        frame and with ``local_memory=0``)."""
+        return None if self._local is None else self._local.J.copy()
+
     def field_at(self, field: np.ndarray, point: np.ndarray, power: int = 1) -> np.ndarray:
         """``field`` (on the ``scale`` grid) sampled at the image pixel ``point``, in image
         pixels: a quantity in px^power per unit (J and flow 1, a variance of J 2)."""

@@ -411,13 +411,19 @@ class ImageJacobianServo:
         point was given (true before any observation)."""
         return self._home_q is None or bool(np.max(np.abs(self._home_q - q)) < HOME_TOLERANCE)
 
+    def track_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
+        """The J by which the exploration's track is judged (``_track_doubtful``): the control
+        law's."""
+        return J
+
     def _track_doubtful(self, obs: dict, J: np.ndarray) -> bool:
         """Whether the point's displacement from where it was given disagrees with what J
-        predicts for the joints' (by more than ``home_check`` of the prediction and 1 % of
-        the image width): a track a person took, which the return home would find again."""
+        (``track_jacobian``) predicts for the joints' (by more than ``home_check`` of the
+        prediction and 1 % of the image width): a track a person took, which the return home
+        would find again."""
         if self._home_q is None:
             return False
-        predicted = J @ (self._last_q - self._home_q)
+        predicted = self.track_jacobian(obs, J) @ (self._last_q - self._home_q)
         seen = self.point(obs) - np.asarray(obs["self_point"], np.float64)
         bound = self.home_check * float(np.linalg.norm(predicted)) + 0.01 * self.image_width
         return float(np.linalg.norm(seen - predicted)) > bound
@@ -586,14 +592,29 @@ class DIJEServo(ImageJacobianServo):
             beyond the success tolerance. The control law keeps J_self: servoing on the
             fused J reached more first targets still, but drove the point further where
             the track was lost (docs/servo.md#persistent-excitation).
+        own_track_check: after the exploration the track is judged (``home_check``) by the
+            point's own J, which the tracker learns from the track itself
+            (``SelfPointTracker.own_jacobian``), instead of J_self. J_self at a thin tip,
+            half its size, disagreed with good tracks as much as with lost ones, and the
+            servo returned home after nearly every exploration (a median 25 frames of the
+            first target's 200); the own J's disagreement stays within 1 % of the image
+            width on most good tracks and beyond it on the lost ones
+            (docs/servo.md#adapting-to-the-tool).
         **kwargs: ``ImageJacobianServo``'s.
     """
 
     required_keys = ("J_self", "J_self_var", "p_self_est")
 
-    def __init__(self, env: gym.Env, own_null_space: bool = True, **kwargs) -> None:
+    def __init__(
+        self, env: gym.Env, own_null_space: bool = True, own_track_check: bool = True, **kwargs
+    ) -> None:
         self.own_null_space = bool(own_null_space)
+        self.own_track_check = bool(own_track_check)
         super().__init__(env, **kwargs)
+
+    def track_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
+        own = self.env.get_wrapper_attr("tracker").own_jacobian
+        return J if own is None or not self.own_track_check else own
 
     def dither_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
         if not self.own_null_space:
