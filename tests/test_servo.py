@@ -348,6 +348,31 @@ def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wra
     assert np.any(servo.act(obs) != 0) and not servo.lost
 
 
+@pytest.mark.parametrize(
+    "still_point_test, target, lost",
+    [(True, (300.0, 100.0), True), (False, (300.0, 100.0), False), (True, (105.0, 100.0), False)],
+)
+def test_a_point_that_stands_still_where_j_is_the_backgrounds_is_lost(
+    wrapped, still_point_test, target, lost
+):
+    """J at the tracked point is the background's (near 0: the response test, which compares
+    the point's motion with J's prediction, has nothing to compare), the joints move 0.01 rad a
+    frame, which by the gain measured while exploring (400 px/rad) moves the point 4 px, and
+    the point stands still: lost, and the servo holds. Not with the test off, nor within the
+    excitation radius of the target, where the dither keeps to J's null space."""
+    J = np.array([[0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
+    servo = DIJEServo(wrapped, explore_min=0, excitation=0.0, still_point_test=still_point_test)
+    servo.image_gain, servo._gain_seen = 400.0, True
+    obs = _obs(J, [1.0] * 3, (100.0, 100.0), target)
+    obs["joint_delta"] = np.array([0.01, 0.0, 0.0], np.float32)
+    for _ in range(40):
+        action = servo.act(obs)
+    assert servo.lost == lost and servo.response == 1.0  # J's own test never saw enough motion
+    assert (servo.gain_response < 0.1) == lost
+    if lost:
+        np.testing.assert_array_equal(action, 0.0)
+
+
 def _explored_away(wrapped, point, **kwargs):
     """A servo (``kwargs``) whose two frames of exploration, with J = 400 px/rad on two joints,
     ended 0.05 rad (one max_dq) from the start angles and targets (0) on every joint, the point
@@ -385,6 +410,24 @@ def test_after_exploring_a_doubtful_track_returns_to_the_start_before_servoing(
         assert servo.homing
     action = servo.act(obs)
     assert not servo.homing and action[0] > 0
+
+
+@pytest.mark.parametrize("own_track_check, returns", [(True, False), (False, True)])
+def test_after_exploring_the_track_is_judged_by_the_points_own_jacobian(wrapped, own_track_check, returns):
+    """J_self at a thin tip comes out at half its size: it puts the point 20 px right and down
+    of where it was given, the point's own J (learnt by the tracker from the track) 40 px, and
+    the point was tracked there. Judged by the own J the track agrees and the servo servos on;
+    by J_self (``own_track_check=False``) it returns to the start."""
+    from dije_gym.tracking import _PointJacobian
+
+    own = _PointJacobian(3, 1.0, 0.9, 0.05)
+    own.J = np.array([[800.0, 0.0, 0.0], [0.0, 800.0, 0.0]])
+    wrapped.tracker._local = own
+    np.testing.assert_array_equal(wrapped.tracker.own_jacobian, own.J)
+    servo, obs = _explored_away(wrapped, (40.0, 40.0), own_track_check=own_track_check)
+    action = servo.act(obs)  # the exploration is over
+    assert servo.homing == returns
+    assert np.all(action < 0) if returns else action[0] > 0
 
 
 @pytest.mark.parametrize(

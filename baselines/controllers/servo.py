@@ -96,6 +96,9 @@ from dije_gym.validation import check_count, check_number
 LAG_MARGIN = 0.6
 MAX_IMAGE_SPEED = 0.02  # of the image width per frame
 LOST_RESPONSE = 0.1  # seen / predicted image motion of the point below which it is lost
+# px a frame: the joints' measured motion times the explored image gain from which a frame
+# counts for the still-point test (``still_point_test``; the response test's 0.5 px).
+STILL_POINT_PX = 0.5
 # On 20 traced episodes of a generated tool family (family seed 200, the servo without this
 # test), no track within 5 px of the tip went 16 moving frames without a good match before it
 # was lost; 7 of the 9 tracks lost within the first target's 200 frames did, 6-30 frames
@@ -203,6 +206,12 @@ class ImageJacobianServo:
             under load apart; module comments).
         adapt_gain: cut the gain where the point overshoots its target (module comments;
             measured with ``lag_model="slope"``, which needs it on heavy tools).
+        still_point_test: the point also counts as lost where it stops following the joints
+            by the image gain measured while exploring (the running share of the motion that
+            gain predicts for the measured joint motion below ``LOST_RESPONSE``, on frames
+            further from the target than ``excitation_radius``): a track stranded on the
+            background, where the dense J is near 0, predicts no motion, and the response
+            test, which compares with J's prediction, does not see it.
     """
 
     learns = True
@@ -236,7 +245,9 @@ class ImageJacobianServo:
         seed: int | None = None,
         lag_model: str = "ratio",
         adapt_gain: bool = False,
+        still_point_test: bool = True,
     ) -> None:
+        self.still_point_test = bool(still_point_test)
         self.adapt_gain = bool(adapt_gain)
         if lag_model not in LAG_MODELS:
             raise ValueError(f"unknown lag_model {lag_model!r}; valid: {', '.join(LAG_MODELS)}")
@@ -315,6 +326,8 @@ class ImageJacobianServo:
         self.image_gain = PRIOR_IMAGE_GAIN  # px/rad: the point's measured motion per joint motion
         self._gain_seen = False
         self.response = 1.0  # seen / predicted image motion of the point, running, unclipped
+        # seen / the explored gain's motion of the point, running, clipped at 1 (still_point_test)
+        self.gain_response = 1.0
         self.lost = False
         self.homing = False
         self._homed = 0  # returns so far, for this point
@@ -458,7 +471,7 @@ class ImageJacobianServo:
         if self._home_still >= HOME_STILL_FRAMES or self._home_frames > HOME_MAX:
             # Back where the point was given: it is tracked afresh from there.
             self.homing, self.lost, self._frame = False, False, 0
-            self.response = 1.0
+            self.response = self.gain_response = 1.0
             self._last_point = None
             return None
         step = (self._home_target - np.asarray(obs["joint_target"], np.float64)) / self.max_dq
@@ -483,11 +496,20 @@ class ImageJacobianServo:
                     slope = float(np.sum(product - motion * led / weight)) / spread
                     self.lag = float(np.clip(slope, 1.0, MAX_LAG))
             predicted = float(np.linalg.norm(J @ dq))
-            if self._last_point is not None and predicted > 0.5:  # px: enough motion to compare
+            if self._last_point is not None and predicted > STILL_POINT_PX:  # enough motion to compare
                 seen = float(np.linalg.norm(point - self._last_point))
                 ratio = np.clip(seen / predicted, 0.5, 4.0)
                 self.speed_ratio += LAG_SMOOTHING * (ratio - self.speed_ratio)
                 self.response += LAG_SMOOTHING * (min(seen / predicted, 4.0) - self.response)
+            # The same against the explored gain, where J at the point may have collapsed to
+            # the background's: the dither keeps to J's null space within the excitation
+            # radius, so only frames further from the target count.
+            expected = self.image_gain * moved
+            far = self._distance > self.excitation_radius * self.image_width
+            counts = self.still_point_test and not self.exploring and far and expected >= STILL_POINT_PX
+            if counts and self._last_point is not None:
+                seen = float(np.linalg.norm(point - self._last_point))
+                self.gain_response += LAG_SMOOTHING * (min(seen / expected, 1.0) - self.gain_response)
         if self.exploring and moved > GAIN_DQ and self._last_point is not None:
             gain = float(np.linalg.norm(point - self._last_point)) / moved
             # The first measurement replaces the prior; after it, a running estimate that rises
@@ -526,7 +548,7 @@ class ImageJacobianServo:
         self._self_point = self_point.copy()
         self.observe(obs, redefined)
         if redefined:  # a new point, tracked afresh
-            self.response, self.lost, self._redefined = 1.0, False, True
+            self.response, self.gain_response, self.lost, self._redefined = 1.0, 1.0, False, True
         J, variance = self.jacobian(obs)
         self._measure(obs, J)
         if self.exploring:
@@ -562,7 +584,10 @@ class ImageJacobianServo:
                 joint_speed = float(np.linalg.norm(self._rate)) * self.image_gain
                 if joint_speed > self.max_image_speed:
                     self._rate *= self.max_image_speed / joint_speed
-            self.lost = self.lost or (self.learns and (self.response < LOST_RESPONSE or self._unconfirmed()))
+            still = self.gain_response < LOST_RESPONSE
+            self.lost = self.lost or (
+                self.learns and (self.response < LOST_RESPONSE or still or self._unconfirmed())
+            )
             if self.lost and self._start_homing():
                 action = self._home(obs)
                 if action is not None:
