@@ -9,7 +9,12 @@ import dije_gym
 from dije_gym.baselines import BroydenServo, DIJEServo, OracleServo, SparseKalmanServo
 from dije_gym.baselines.bench.servo import run_servo_episode
 from dije_gym.baselines.controllers import make_controller
-from dije_gym.baselines.controllers.servo import UNCONFIRMED_FRAMES, UNCONFIRMED_REJECTED, damped_pinv
+from dije_gym.baselines.controllers.servo import (
+    HOME_MAX,
+    UNCONFIRMED_FRAMES,
+    UNCONFIRMED_REJECTED,
+    damped_pinv,
+)
 from dije_gym.tracking import HOME_STILL_FRAMES
 
 
@@ -457,6 +462,31 @@ def test_a_track_its_appearance_no_longer_confirms_is_lost_and_the_servo_returns
     action = servo.act(obs)
     assert servo.homing == returns and servo.lost == returns
     assert np.all(action < 0) if returns else action[0] > 0
+
+
+def test_after_a_return_the_unconfirmed_frames_count_afresh(wrapped):
+    """The unconfirmed test sends the servo home; the joints cannot get back within the loop
+    closure's reach (a heavy tool's sag), so the return is given up after ``HOME_MAX`` frames
+    with the tracker's count as it was. The servo servos on, and is lost again only once the
+    tracker has carried the point ``max_unconfirmed`` more frames without a match."""
+    servo, obs = _explored_away(wrapped, (20.0, 20.0))
+    servo.act(obs)
+    tracker = wrapped.tracker
+    tracker.unconfirmed = tracker.unconfirmed_rejected = UNCONFIRMED_FRAMES
+    servo.act(obs)
+    assert servo.homing and servo.lost
+    for _ in range(HOME_MAX + 1):  # the joints stay 0.05 rad from the start
+        servo.act(obs)
+    assert not servo.homing and not servo.lost
+    assert servo.act(obs)[0] > 0 and not servo.homing  # servoing, the old count discounted
+    tracker.unconfirmed = tracker.unconfirmed_rejected = 2 * UNCONFIRMED_FRAMES - 1
+    servo.act(obs)
+    assert not servo.lost
+    tracker.unconfirmed = tracker.unconfirmed_rejected = 2 * UNCONFIRMED_FRAMES
+    servo.act(obs)
+    assert servo.lost and servo.homing
+    tracker.unconfirmed = tracker.unconfirmed_rejected = 0  # a match: the tracker counts afresh
+    assert servo._unconfirmed() is False and servo._unconfirmed_base == (0, 0)
 
 
 def test_after_a_redefinition_a_lost_point_returns_to_where_the_new_point_was_given(wrapped):

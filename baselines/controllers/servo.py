@@ -185,13 +185,14 @@ class ImageJacobianServo:
             while exploring (a person walking behind a thin tip takes it).
         home_check: after exploring, the servo returns only where the point's displacement
             from where it was given differs from J times the joints' by more than this
-            share of it plus 1 % of the image width: where the track looks lost. The
+            share of it plus 1 % of the image width: where the track looks lost (J: the
+            control law's, the DIJE servo's own-J check aside: ``track_jacobian``). The
             default, 0, returns unless the track agrees with J within that 1 % (a share of
             0.5 let the tracks a person took through: the dense J at a thin tip is too far
             off to tell them apart).
         max_unconfirmed: the point counts as lost once the tracker has carried it this many
-            moving frames without its key matching (``SelfPointTracker.unconfirmed``; 0:
-            never: the former servo).
+            moving frames without its key matching (``SelfPointTracker.unconfirmed``, counted
+            afresh after each return home; 0: never: the former servo).
         unconfirmed_rejected: ...and the tracker rejected the flow on at least this share of
             those frames (``SelfPointTracker.unconfirmed_rejected``; 0: the count alone, the
             former servo).
@@ -354,6 +355,8 @@ class ImageJacobianServo:
         self._errors: deque = deque(maxlen=OVERSHOOT_FRAMES)
         self._cooldown = 0
         self._redefined = False  # whether the user has redefined the explored point
+        # The tracker's unconfirmed counts at the end of the last return (``_unconfirmed``).
+        self._unconfirmed_base = (0, 0)
 
     def _start_exploring(self) -> None:
         self.exploring = self.learns
@@ -447,9 +450,16 @@ class ImageJacobianServo:
         ``unconfirmed_rejected`` of them (every learning servo servos its ``p_self_est``)."""
         if not self.max_unconfirmed:
             return False
+        count, rejected = self._tracker_counts()
+        if count < self._unconfirmed_base[0]:  # the key matched since: the tracker counts afresh
+            self._unconfirmed_base = (0, 0)
+        count, rejected = count - self._unconfirmed_base[0], rejected - self._unconfirmed_base[1]
+        return count >= self.max_unconfirmed and rejected >= self.unconfirmed_rejected * count
+
+    def _tracker_counts(self) -> tuple[int, int]:
+        """The tracker's ``unconfirmed`` and ``unconfirmed_rejected``."""
         tracker = self.env.get_wrapper_attr("tracker")
-        carried = tracker.unconfirmed >= self.max_unconfirmed
-        return carried and tracker.unconfirmed_rejected >= self.unconfirmed_rejected * tracker.unconfirmed
+        return tracker.unconfirmed, tracker.unconfirmed_rejected
 
     def _start_homing(self) -> bool:
         """Head back to where the point was given (``return_home``); whether the return
@@ -469,8 +479,13 @@ class ImageJacobianServo:
         self._home_still = self._home_still + 1 if still and self._at_home(self._last_q) else 0
         self._home_frames += 1
         if self._home_still >= HOME_STILL_FRAMES or self._home_frames > HOME_MAX:
-            # Back where the point was given: it is tracked afresh from there.
+            # Back where the point was given: it is tracked afresh from there, and the frames
+            # the tracker carried it without a match so far count no more (where the joints
+            # could not get back within the loop closure's reach, its key did not match
+            # there, and the count would send the servo straight back).
             self.homing, self.lost, self._frame = False, False, 0
+            if self.max_unconfirmed:
+                self._unconfirmed_base = self._tracker_counts()
             self.response = self.gain_response = 1.0
             self._last_point = None
             return None
