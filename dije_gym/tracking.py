@@ -189,6 +189,10 @@ class SelfPointTracker:
             track on a thin tip turning against a changing background can go many frames
             without a good match while its flow keeps agreeing with the joints; a track that
             slid onto the background or a person sees flow the joints do not explain.
+        unmatched: frames, moving or not, since the key last matched well (0 without images
+            or with ``key_radius=0``): a good track on a tool head that the floor holds
+            still while the joints move keeps matching; a track stranded on the background
+            does not.
     """
 
     def __init__(
@@ -238,7 +242,7 @@ class SelfPointTracker:
         self.local_rel_std = check_number("local_rel_std", local_rel_std, "relative", allow_low=True)
         self.point = np.zeros(2)
         self.accepted = False
-        self.unconfirmed = self.unconfirmed_rejected = 0
+        self.unconfirmed = self.unconfirmed_rejected = self.unmatched = 0
         self._local: _PointJacobian | None = None
         # What ``predict`` made for the next ``update``: the joint motion and the predictions.
         self._dq: np.ndarray | None = None
@@ -255,7 +259,7 @@ class SelfPointTracker:
             raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
         self.point = point.copy()
         self.accepted = False
-        self.unconfirmed = self.unconfirmed_rejected = 0
+        self.unconfirmed = self.unconfirmed_rejected = self.unmatched = 0
         self._local = None  # a new point: its own J is learnt afresh
         self._key = None
         self._key_mask = None
@@ -379,6 +383,7 @@ class SelfPointTracker:
             moved = bool(np.linalg.norm(s) >= self.key_motion) and self.key_motion > 0
             rekey = self.accepted and (moved or not self.key_motion)
             matched = self._anchor(to_grey(image), rekey, label, (flow, s) if moved else None)
+            self.unmatched = 0 if matched else self.unmatched + 1
             if matched:
                 self.unconfirmed = self.unconfirmed_rejected = 0
             elif np.linalg.norm(self.point - start) >= UNCONFIRMED_MOTION:
@@ -408,7 +413,7 @@ class SelfPointTracker:
             self._local = None
         self.point = point
         self._key, self._key_mask, self._key_offset = self._home_key
-        self.unconfirmed = self.unconfirmed_rejected = 0
+        self.unconfirmed = self.unconfirmed_rejected = self.unmatched = 0
 
     def _window(self, grey: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The (2 half + 1)^2 patch centred on the point's pixel, and that pixel; None at the

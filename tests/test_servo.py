@@ -354,26 +354,34 @@ def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wra
 
 
 @pytest.mark.parametrize(
-    "still_point_test, target, lost",
-    [(True, (300.0, 100.0), True), (False, (300.0, 100.0), False), (True, (105.0, 100.0), False)],
+    "still_point_test, target, unmatched, lost",
+    [
+        (True, (300.0, 100.0), UNCONFIRMED_FRAMES, True),
+        (False, (300.0, 100.0), UNCONFIRMED_FRAMES, False),
+        (True, (105.0, 100.0), UNCONFIRMED_FRAMES, False),  # within the excitation radius
+        (True, (300.0, 100.0), UNCONFIRMED_FRAMES - 1, False),  # its key matched since
+    ],
 )
 def test_a_point_that_stands_still_where_j_is_the_backgrounds_is_lost(
-    wrapped, still_point_test, target, lost
+    wrapped, still_point_test, target, unmatched, lost
 ):
     """J at the tracked point is the background's (near 0: the response test, which compares
     the point's motion with J's prediction, has nothing to compare), the joints move 0.01 rad a
-    frame, which by the gain measured while exploring (400 px/rad) moves the point 4 px, and
-    the point stands still: lost, and the servo holds. Not with the test off, nor within the
-    excitation radius of the target, where the dither keeps to J's null space."""
+    frame, which by the gain measured while exploring (400 px/rad) moves the point 4 px, the
+    point stands still and its key has not matched for ``UNCONFIRMED_FRAMES`` frames: lost,
+    and the servo holds. Not with the test off, nor within the excitation radius of the
+    target, where the dither keeps to J's null space, nor where the key still matched (a tool
+    head the floor holds still)."""
     J = np.array([[0.01, 0.0, 0.0], [0.0, 0.01, 0.0]])
     servo = DIJEServo(wrapped, explore_min=0, excitation=0.0, still_point_test=still_point_test)
     servo.image_gain, servo._gain_seen = 400.0, True
+    wrapped.tracker.unmatched = unmatched
     obs = _obs(J, [1.0] * 3, (100.0, 100.0), target)
     obs["joint_delta"] = np.array([0.01, 0.0, 0.0], np.float32)
     for _ in range(40):
         action = servo.act(obs)
     assert servo.lost == lost and servo.response == 1.0  # J's own test never saw enough motion
-    assert (servo.gain_response < 0.1) == lost
+    assert (servo.gain_response < 0.1) == (still_point_test and target[0] > 200)
     if lost:
         np.testing.assert_array_equal(action, 0.0)
 

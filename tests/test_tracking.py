@@ -350,8 +350,8 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_tho
     """A texture moving 1 px a frame, the flow right: the key matches every frame. Then the
     tracked part is gone (a fresh texture under the point every frame, which no key matches)
     while the flow and the prediction still move the point: each moving frame counts, those
-    whose flow the gate rejected count apart too, a still one does not, and a new point starts
-    again from 0."""
+    whose flow the gate rejected count apart too, a still one does not (``unmatched`` counts
+    every frame since the match, moving or not), and a new point starts again from 0."""
     rng = np.random.default_rng(5)
 
     def fresh():
@@ -364,7 +364,7 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_tho
     flow[..., 0] = 1.0
     for k in range(1, 6):
         tracker.update(flow, np.array([1.0, 0.0]), 4.0, _shifted(texture, (float(k), 0.0)).astype(np.uint8))
-        assert tracker.unconfirmed == 0
+        assert tracker.unconfirmed == 0 and tracker.unmatched == 0
     for _ in range(5):
         tracker.update(flow, np.array([1.0, 0.0]), 4.0, fresh().astype(np.uint8))
     assert tracker.unconfirmed == 5 and tracker.unconfirmed_rejected == 0  # the flow agreed
@@ -373,9 +373,9 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_tho
         assert not tracker.accepted
     assert tracker.unconfirmed == 8 and tracker.unconfirmed_rejected == 3
     tracker.update(np.zeros_like(flow), np.zeros(2), 0.0, fresh().astype(np.uint8))
-    assert tracker.unconfirmed == 8 and tracker.unconfirmed_rejected == 3
+    assert tracker.unconfirmed == 8 and tracker.unconfirmed_rejected == 3 and tracker.unmatched == 9
     tracker.reset((40.0, 40.0), texture.astype(np.uint8))
-    assert tracker.unconfirmed == 0 and tracker.unconfirmed_rejected == 0
+    assert tracker.unconfirmed == 0 and tracker.unconfirmed_rejected == 0 and tracker.unmatched == 0
 
 
 @pytest.mark.parametrize(

@@ -210,8 +210,10 @@ class ImageJacobianServo:
         still_point_test: the point also counts as lost where it stops following the joints
             by the image gain measured while exploring (the running share of the motion that
             gain predicts for the measured joint motion below ``LOST_RESPONSE``, on frames
-            further from the target than ``excitation_radius``): a track stranded on the
-            background, where the dense J is near 0, predicts no motion, and the response
+            further from the target than ``excitation_radius``), its key unmatched for
+            ``UNCONFIRMED_FRAMES`` frames (``SelfPointTracker.unmatched``; a tool head that
+            the floor holds still while the joints move keeps matching): a track stranded on
+            the background, where the dense J is near 0, predicts no motion, and the response
             test, which compares with J's prediction, does not see it.
     """
 
@@ -456,6 +458,10 @@ class ImageJacobianServo:
         count, rejected = count - self._unconfirmed_base[0], rejected - self._unconfirmed_base[1]
         return count >= self.max_unconfirmed and rejected >= self.unconfirmed_rejected * count
 
+    def _unmatched(self) -> int:
+        """The tracker's frames since its key last matched (``SelfPointTracker.unmatched``)."""
+        return self.env.get_wrapper_attr("tracker").unmatched
+
     def _tracker_counts(self) -> tuple[int, int]:
         """The tracker's ``unconfirmed`` and ``unconfirmed_rejected``."""
         tracker = self.env.get_wrapper_attr("tracker")
@@ -562,8 +568,9 @@ class ImageJacobianServo:
             self._homed = 0
         self._self_point = self_point.copy()
         self.observe(obs, redefined)
-        if redefined:  # a new point, tracked afresh
+        if redefined:  # a new point, tracked afresh: a return for the old one ends too
             self.response, self.gain_response, self.lost, self._redefined = 1.0, 1.0, False, True
+            self.homing = False
         J, variance = self.jacobian(obs)
         self._measure(obs, J)
         if self.exploring:
@@ -599,7 +606,9 @@ class ImageJacobianServo:
                 joint_speed = float(np.linalg.norm(self._rate)) * self.image_gain
                 if joint_speed > self.max_image_speed:
                     self._rate *= self.max_image_speed / joint_speed
-            still = self.gain_response < LOST_RESPONSE
+            # ...and whose key has not matched for as long (a tool head the floor holds still
+            # while the joints move keeps its appearance under the track)
+            still = self.gain_response < LOST_RESPONSE and self._unmatched() >= UNCONFIRMED_FRAMES
             self.lost = self.lost or (
                 self.learns and (self.response < LOST_RESPONSE or still or self._unconfirmed())
             )
