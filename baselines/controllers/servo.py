@@ -96,9 +96,9 @@ from dije_gym.validation import check_count, check_number
 LAG_MARGIN = 0.6
 MAX_IMAGE_SPEED = 0.02  # of the image width per frame
 LOST_RESPONSE = 0.1  # seen / predicted image motion of the point below which it is lost
-# px a frame: the joints' measured motion times the explored image gain from which a frame
-# counts for the still-point test (``still_point_test``; the response test's 0.5 px).
-STILL_POINT_PX = 0.5
+# px a frame: the least motion of the point predicted for a frame (by J, or by the explored
+# image gain for the still-point test) that the lost tests compare its seen motion with.
+COMPARE_PX = 0.5
 # On 20 traced episodes of a generated tool family (family seed 200, the servo without this
 # test), no track within 5 px of the tip went 16 moving frames without a good match before it
 # was lost; 7 of the 9 tracks lost within the first target's 200 frames did, 6-30 frames
@@ -517,7 +517,7 @@ class ImageJacobianServo:
                     slope = float(np.sum(product - motion * led / weight)) / spread
                     self.lag = float(np.clip(slope, 1.0, MAX_LAG))
             predicted = float(np.linalg.norm(J @ dq))
-            if self._last_point is not None and predicted > STILL_POINT_PX:  # enough motion to compare
+            if self._last_point is not None and predicted > COMPARE_PX:
                 seen = float(np.linalg.norm(point - self._last_point))
                 ratio = np.clip(seen / predicted, 0.5, 4.0)
                 self.speed_ratio += LAG_SMOOTHING * (ratio - self.speed_ratio)
@@ -527,7 +527,7 @@ class ImageJacobianServo:
             # radius, so only frames further from the target count.
             expected = self.image_gain * moved
             far = self._distance > self.excitation_radius * self.image_width
-            counts = self.still_point_test and not self.exploring and far and expected >= STILL_POINT_PX
+            counts = self.still_point_test and not self.exploring and far and expected >= COMPARE_PX
             if counts and self._last_point is not None:
                 seen = float(np.linalg.norm(point - self._last_point))
                 self.gain_response += LAG_SMOOTHING * (min(seen / expected, 1.0) - self.gain_response)
@@ -606,8 +606,8 @@ class ImageJacobianServo:
                 joint_speed = float(np.linalg.norm(self._rate)) * self.image_gain
                 if joint_speed > self.max_image_speed:
                     self._rate *= self.max_image_speed / joint_speed
-            # ...and whose key has not matched for as long (a tool head the floor holds still
-            # while the joints move keeps its appearance under the track)
+            # A point that stopped following the joints by the explored gain, its key unmatched
+            # as long (a tool head the floor holds still while the joints move keeps matching).
             still = self.gain_response < LOST_RESPONSE and self._unmatched() >= UNCONFIRMED_FRAMES
             self.lost = self.lost or (
                 self.learns and (self.response < LOST_RESPONSE or still or self._unconfirmed())
