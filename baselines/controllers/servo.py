@@ -645,9 +645,9 @@ class DIJEServo(ImageJacobianServo):
             point's own J, which the tracker learns from the track itself
             (``SelfPointTracker.own_jacobian``), instead of J_self. J_self at a thin tip,
             half its size, disagreed with good tracks as much as with lost ones, and the
-            servo returned home after nearly every exploration (a median 25 frames of the
-            first target's 200); the own J's disagreement stays within 1 % of the image
-            width on most good tracks and beyond it on the lost ones
+            servo returned home after most explorations (in traced misses a median 25 frames
+            of the first target's 200); the own J's disagreement stays within 1 % of the
+            image width on most good tracks and beyond it on the lost ones
             (docs/servo.md#adapting-to-the-tool).
         **kwargs: ``ImageJacobianServo``'s.
     """
