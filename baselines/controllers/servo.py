@@ -458,14 +458,14 @@ class ImageJacobianServo:
         count, rejected = count - self._unconfirmed_base[0], rejected - self._unconfirmed_base[1]
         return count >= self.max_unconfirmed and rejected >= self.unconfirmed_rejected * count
 
-    def _unmatched(self) -> int:
-        """The tracker's frames since its key last matched (``SelfPointTracker.unmatched``)."""
-        return self.env.get_wrapper_attr("tracker").unmatched
+    @property
+    def tracker(self):
+        """The wrapper's ``SelfPointTracker`` (every learning servo servos its ``p_self_est``)."""
+        return self.env.get_wrapper_attr("tracker")
 
     def _tracker_counts(self) -> tuple[int, int]:
         """The tracker's ``unconfirmed`` and ``unconfirmed_rejected``."""
-        tracker = self.env.get_wrapper_attr("tracker")
-        return tracker.unconfirmed, tracker.unconfirmed_rejected
+        return self.tracker.unconfirmed, self.tracker.unconfirmed_rejected
 
     def _start_homing(self) -> bool:
         """Head back to where the point was given (``return_home``); whether the return
@@ -517,8 +517,8 @@ class ImageJacobianServo:
                     slope = float(np.sum(product - motion * led / weight)) / spread
                     self.lag = float(np.clip(slope, 1.0, MAX_LAG))
             predicted = float(np.linalg.norm(J @ dq))
-            if self._last_point is not None and predicted > COMPARE_PX:
-                seen = float(np.linalg.norm(point - self._last_point))
+            seen = None if self._last_point is None else float(np.linalg.norm(point - self._last_point))
+            if seen is not None and predicted > COMPARE_PX:
                 ratio = np.clip(seen / predicted, 0.5, 4.0)
                 self.speed_ratio += LAG_SMOOTHING * (ratio - self.speed_ratio)
                 self.response += LAG_SMOOTHING * (min(seen / predicted, 4.0) - self.response)
@@ -528,8 +528,7 @@ class ImageJacobianServo:
             expected = self.image_gain * moved
             far = self._distance > self.excitation_radius * self.image_width
             counts = self.still_point_test and not self.exploring and far and expected >= COMPARE_PX
-            if counts and self._last_point is not None:
-                seen = float(np.linalg.norm(point - self._last_point))
+            if counts and seen is not None:
                 self.gain_response += LAG_SMOOTHING * (min(seen / expected, 1.0) - self.gain_response)
         if self.exploring and moved > GAIN_DQ and self._last_point is not None:
             gain = float(np.linalg.norm(point - self._last_point)) / moved
@@ -608,7 +607,7 @@ class ImageJacobianServo:
                     self._rate *= self.max_image_speed / joint_speed
             # A point that stopped following the joints by the explored gain, its key unmatched
             # as long (a tool head the floor holds still while the joints move keeps matching).
-            still = self.gain_response < LOST_RESPONSE and self._unmatched() >= UNCONFIRMED_FRAMES
+            still = self.gain_response < LOST_RESPONSE and self.tracker.unmatched >= UNCONFIRMED_FRAMES
             self.lost = self.lost or (
                 self.learns and (self.response < LOST_RESPONSE or still or self._unconfirmed())
             )
@@ -662,13 +661,13 @@ class DIJEServo(ImageJacobianServo):
         super().__init__(env, **kwargs)
 
     def track_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
-        own = self.env.get_wrapper_attr("tracker").own_jacobian
+        own = self.tracker.own_jacobian
         return J if own is None or not self.own_track_check else own
 
     def dither_jacobian(self, obs: dict, J: np.ndarray) -> np.ndarray:
         if not self.own_null_space:
             return J
-        tracker = self.env.get_wrapper_attr("tracker")
+        tracker = self.tracker
         if tracker.fuse_jacobian:  # J_self is fused already
             return J
         return tracker.fuse(J, np.asarray(obs["J_self_var"], np.float64))[0]
