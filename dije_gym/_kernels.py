@@ -685,3 +685,19 @@ def bilinear_at(field, x, y, scale):
         bottom = (1.0 - fu) * np.float64(field[v1, u0, k]) + np.float64(weight * field[v1, u1, k])
         out[k] = (1.0 - fv) * top + fv * bottom
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def flow_fixed_point(field, x, y, sx, sy, scale, iterations):
+    """``SelfPointTracker``'s measurement iteration s <- flow(p + s) (in image pixels: the
+    field's values times ``scale``) from s, ``iterations`` times, with ``bilinear_at``: (sx, sy,
+    whether every iterate was finite; it stops at the first that is not). One call where each
+    iteration's sample was one, with the same bits."""
+    factor = float(scale)
+    for _ in range(iterations):
+        values = bilinear_at(field, x + sx, y + sy, scale)
+        sx = values[0] * factor
+        sy = values[1] * factor
+        if not (np.isfinite(sx) and np.isfinite(sy)):
+            return sx, sy, False
+    return sx, sy, True

@@ -250,7 +250,7 @@ class OpenCVFlow:
         self.guide_px = check_number("guide_px", guide_px, "px a frame", allow_low=True)
         self._guide = self.guide_px / int(scale)  # in the frames' own pixels, as the prediction
         self._box = max(self.still_box // int(scale), 1) | 1  # odd, in the frames' own pixels
-        self._pixels: tuple[np.ndarray, np.ndarray] | None = None
+        self._pixels: np.ndarray | None = None
         self.unrefuted: np.ndarray | None = None
         self._dis = None
         if name == "dis_changed":
@@ -321,15 +321,15 @@ class OpenCVFlow:
         """Whether a call should pass the estimator's predicted flow (guided or refute test)."""
         return bool(self.guided or self.refute_box)
 
-    def _grid(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    def _grid(self, shape: tuple[int, int]) -> np.ndarray:
         """``pixel_grid(shape)``, kept between calls."""
-        if self._pixels is None or self._pixels[0].shape != shape:
+        if self._pixels is None or self._pixels.shape[:2] != shape:
             self._pixels = pixel_grid(shape)
         return self._pixels
 
     def _warped_difference(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
         """(H, W) uint8: |I_k(x) - I_{k-1}(x - u)|."""
-        return cv2.absdiff(grey, _at_source(prev_grey, flow, self._grid(grey.shape)))
+        return cv2.absdiff(grey, _at_source(prev_grey, self._grid(grey.shape) - flow))
 
     def _residual(self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray) -> np.ndarray:
         """(H, W) float32: |I_k(x) - I_{k-1}(x - u)| averaged over the still test's box."""
@@ -355,18 +355,17 @@ class OpenCVFlow:
         return still, (zero < claimed) & (zero <= _box(moved, box))
 
 
-def pixel_grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """(columns, rows) float32 coordinates of every pixel of an image of ``shape``."""
+def pixel_grid(shape: tuple[int, int]) -> np.ndarray:
+    """(H, W, 2) float32: the (column, row) coordinates of every pixel of an image of ``shape``."""
     rows, cols = np.indices(shape, dtype=np.float32)
-    return cols, rows
+    return np.stack([cols, rows], axis=-1)
 
 
-def _at_source(image: np.ndarray, flow: np.ndarray, grid: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """``image`` sampled (bilinear, edges replicated) at every pixel's source x - u."""
-    cols, rows = grid
-    return cv2.remap(
-        image, cols - flow[..., 0], rows - flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
+def _at_source(image: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """``image`` sampled (bilinear, edges replicated) at ``source`` (H, W, 2), every pixel's
+    x - u (``pixel_grid`` less the flow): one two-channel map, which OpenCV remaps with the
+    bits of the two one-channel maps in about 0.6 times their time."""
+    return cv2.remap(image, source, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def unsourced(
@@ -374,24 +373,24 @@ def unsourced(
     grey: np.ndarray,
     flow: np.ndarray,
     box: int = SOURCE_BOX,
-    grid: tuple[np.ndarray, np.ndarray] | None = None,
+    grid: np.ndarray | None = None,
 ) -> np.ndarray:
     """(H, W) bool, the source test (module doc): a flow u of at least ``SOURCE_MIN_PX`` px
     whose source x - u kept its content: there, averaged over ``box`` x ``box``, |I_k - I_{k-1}|
     is at most ``SOURCE_STILL`` grey levels, where its texture, had it moved by u, would have
     changed by |grad I_{k-1}| |u| >= ``SOURCE_TEXTURE`` (grad I by 3 x 3 Sobel / 8, in grey
     levels a px)."""
-    grid = pixel_grid(grey.shape) if grid is None else grid
+    source = (pixel_grid(grey.shape) if grid is None else grid) - flow
     change = _box(cv2.absdiff(grey, prev_grey), box)
     gradient = _box(
         cv2.magnitude(cv2.Sobel(prev_grey, cv2.CV_32F, 1, 0), cv2.Sobel(prev_grey, cv2.CV_32F, 0, 1)), box
     )
     speed = cv2.magnitude(flow[..., 0], flow[..., 1])
     # Sobel's 3 x 3 kernel weighs a unit step 8 times: / 8 gives grey levels a px.
-    texture = _at_source(gradient, flow, grid) * speed * np.float32(1 / 8)
+    texture = _at_source(gradient, source) * speed * np.float32(1 / 8)
     return (
         (speed >= np.float32(SOURCE_MIN_PX))
-        & (_at_source(change, flow, grid) <= np.float32(SOURCE_STILL))
+        & (_at_source(change, source) <= np.float32(SOURCE_STILL))
         & (texture >= np.float32(SOURCE_TEXTURE))
     )
 

@@ -262,6 +262,13 @@ class SelfRecognizer:
 
     def update(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray:
         """Run Algorithm 1 when due (every ``kmeans_every`` frames), then Algorithm 2."""
+        self.advance(J, evidence)
+        return self.assign(J, evidence)
+
+    def advance(self, J: np.ndarray, evidence: np.ndarray | None = None) -> None:
+        """One frame of ``update`` without Algorithm 2: the clustering when due. ``assign``
+        with the same J and evidence then gives ``update``'s label (``DIJEWrapper`` labels
+        only frames whose label is asked for)."""
         if self.frames % self.kmeans_every == 0:
             if self.background:
                 if self._thread is None or not self._thread.is_alive():
@@ -271,7 +278,6 @@ class SelfRecognizer:
             else:
                 self.cluster(J, evidence)
         self.frames += 1
-        return self.assign(J, evidence)
 
     def join(self) -> None:
         """Wait for a background clustering to finish."""

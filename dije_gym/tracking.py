@@ -73,6 +73,8 @@ servos return there after exploring for this.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import cv2
 import numpy as np
 
@@ -353,12 +355,13 @@ class SelfPointTracker:
         s_pred: np.ndarray,
         variance: float,
         image: np.ndarray | None = None,
-        label: np.ndarray | None = None,
+        label: np.ndarray | Callable[[], np.ndarray] | None = None,
     ) -> np.ndarray:
         """Advance one frame with the measured flow (H, W, 2) px and the current camera image
         (for the appearance anchor; optional); returns the new point. ``label`` (H, W), the
-        self label, restricts a new key to the robot's own pixels, so that the background
-        seen around a thin limb or tool does not drag the match."""
+        self label, or a function returning it (called only where a new key needs it),
+        restricts a new key to the robot's own pixels, so that the background seen around a
+        thin limb or tool does not drag the match."""
         s_obs = self._measure(flow, s_pred)
         if s_obs is not None:
             d2 = float(np.sum((s_obs - s_pred) ** 2))
@@ -426,7 +429,7 @@ class SelfPointTracker:
     def _take_key(
         self,
         grey: np.ndarray,
-        label: np.ndarray | None = None,
+        label: np.ndarray | Callable[[], np.ndarray] | None = None,
         motion: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """The key patch around the point, masked to the pixels that moved with it where
@@ -455,7 +458,7 @@ class SelfPointTracker:
             tolerance = max(self.key_motion, MOTION_TOLERANCE * float(np.linalg.norm(s)))
             yield np.linalg.norm(flow[np.ix_(rows, cols)] * self.scale - s, axis=-1) <= tolerance
         if label is not None:
-            mask = label[np.ix_(rows, cols)] > 0
+            mask = (label() if callable(label) else label)[np.ix_(rows, cols)] > 0
             if mask.mean() >= 0.5:
                 yield mask
 
@@ -463,7 +466,7 @@ class SelfPointTracker:
         self,
         grey: np.ndarray,
         rekey: bool,
-        label: np.ndarray | None = None,
+        label: np.ndarray | Callable[[], np.ndarray] | None = None,
         motion: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> bool:
         """Match the key (and retake it where the appearance changed); whether it matched well."""
@@ -494,11 +497,19 @@ class SelfPointTracker:
         return score >= self.key_score
 
     def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
+        from dije_gym import _kernels
+
         s = np.asarray(s_pred, np.float64)
-        for _ in range(self.iterations):
-            s = self.field_at(flow, self.point + s)
-            if not np.all(np.isfinite(s)):
-                return None
+        if flow.dtype.kind != "f":  # the kernel weighs in the field's type (as ``sample``)
+            flow = flow.astype(np.float64)
+        height, width = flow.shape[:2]
+        x, y = (float(c) for c in self.point)
+        *s, finite = _kernels.flow_fixed_point(
+            flow.reshape(height, width, -1), x, y, float(s[0]), float(s[1]), self.scale, self.iterations
+        )
+        if not finite:
+            return None
+        s = np.array(s)
         if self.key_motion and not np.any(s) and np.linalg.norm(s_pred) >= self.key_motion:
             # Exactly zero where the joints move the point: the flow's still test zeroed it (on
             # a thin tool tip the frames around the point can change less than DIS's blended

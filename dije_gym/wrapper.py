@@ -39,7 +39,17 @@ def _build(cls, argument: str, kwargs: dict | None, **fixed):
 
 
 # What a copy carries besides the env: the learnt state and the previous frame.
-DIJE_STATE = ("estimator", "recognizer", "gate", "tracker", "_self_point", "_image", "_flow_now", "_labels")
+DIJE_STATE = (
+    "estimator",
+    "recognizer",
+    "gate",
+    "tracker",
+    "_self_point",
+    "_image",
+    "_flow_now",
+    "_labels",
+    "_keep",
+)
 
 
 class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
@@ -227,6 +237,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             added["flow"] = spaces.Box(-max_flow, max_flow, (h, w, 2), np.float32)
         self.observation_space = spaces.Dict({**space.spaces, **added})
         self._image: np.ndarray | None = None
+        self._labels = self._keep = None  # this frame's label, the gate's verdict (1: kept)
+        self._all_self = np.ones((grid_height, grid_width), np.uint8)  # the gate's input: its verdict
 
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -241,7 +253,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self._self_point = np.array(obs["self_point"])
         self._image = downsample_image(grey, self.scale)
         self._flow_now = np.zeros((*self.estimator.J.shape[:2], 2), np.float32)
-        self._labels = self.recognizer.assign(self.estimator.J, self.estimator.evidence)
+        self._labels = self._keep = None
         if self.gate is not None:
             self.gate.reset()
         info["tracker_accepted"] = False
@@ -263,14 +275,18 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         redefined = not np.array_equal(obs["self_point"], self._self_point)
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
         self.estimator.step(flow, dq, getattr(self._flow, "unsourced", None))
-        self._labels = self.recognizer.update(self.estimator.J, self.estimator.evidence)
+        self.recognizer.advance(self.estimator.J, self.estimator.evidence)
+        # The gate's averages follow every frame; its verdict is kept as a mask, and Algorithm
+        # 2 runs only where this frame's label is asked for (``self_label``): the RL envs'
+        # vector sets do not observe it, and the tracker needs it only for some new keys.
+        self._labels = None
         if self.gate is not None:
-            self._labels = self.gate.update(self._labels, flow, self.estimator.innovation)
+            self._keep = self.gate.update(self._all_self, flow, self.estimator.innovation)
         if redefined:  # the user clicked a new self point: start there
             self.tracker.reset(obs["self_point"], grey)
             self._self_point = np.array(obs["self_point"])
         else:
-            self.tracker.update(tracked, s_pred, variance, grey, self._labels)
+            self.tracker.update(tracked, s_pred, variance, grey, lambda: self.self_label)
         self._image = image
         self._flow_now = flow
         info["tracker_accepted"] = self.tracker.accepted
@@ -284,7 +300,7 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             step = self.stride // s
             J = est.J[::step, ::step]
             out["dense_jacobian"] = np.clip(J if s == 1 else J * np.float32(s), -J_BOUND, J_BOUND)
-            out["self_label"] = upsample(self._labels, s)
+            out["self_label"] = upsample(self.self_label, s)
         out["p_self_est"] = np.clip(point, box.low, box.high).astype(np.float32)
         J_self, J_self_var = tracker.jacobian(est.J, est.p)
         out["J_self"] = np.clip(J_self, -J_BOUND, J_BOUND).astype(np.float32)
@@ -294,6 +310,16 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             flow = np.clip(np.nan_to_num(self._flow_now, nan=0.0), -limit, limit)
             out["flow"] = upsample(flow * np.float32(s), s).astype(np.float32, copy=False)
         return out
+
+    @property
+    def self_label(self) -> np.ndarray:
+        """(H, W) uint8 self label of the current frame on the working grid (1 = self):
+        Algorithm 2 with the latest clustering, less what the motion gate rejected; computed
+        on first use each frame."""
+        if self._labels is None:
+            label = self.recognizer.assign(self.estimator.J, self.estimator.evidence)
+            self._labels = label if self._keep is None else label & self._keep
+        return self._labels
 
     def close(self) -> None:
         self.recognizer.join()

@@ -37,6 +37,31 @@ def test_sample_gives_the_bits_of_the_numpy_bilinear_sample(shape, dtype, scale)
         np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("scale", [1, 2])
+def test_the_compiled_measurement_iteration_gives_the_bits_of_one_sample_an_iteration(scale):
+    """``flow_fixed_point``: s <- flow(p + s) as ``field_at`` samples it, iteration by
+    iteration; it stops at the first iterate that is not finite."""
+    from dije_gym._kernels import flow_fixed_point
+
+    rng = np.random.default_rng(4)
+    flow = (rng.standard_normal((12, 16, 2)) * 3).astype(np.float32)
+    flow[9:, 12:] = np.nan
+    for point in rng.uniform(-2, 16 * scale + 2, (30, 2)):
+        s = rng.normal(0.0, 2.0, 2)
+        want, finite = s.copy(), True
+        for _ in range(5):
+            want = sample(flow, point + want, scale) * float(scale)
+            if not np.all(np.isfinite(want)):
+                finite = False
+                break
+        *got, ok = flow_fixed_point(
+            flow, float(point[0]), float(point[1]), float(s[0]), float(s[1]), scale, 5
+        )
+        assert ok == finite
+        if finite:
+            np.testing.assert_array_equal(got, want)
+
+
 def test_tracker_rejects_flow_the_joints_do_not_explain():
     tracker = SelfPointTracker(64, 48)
     tracker.reset((30.0, 20.0))

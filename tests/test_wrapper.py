@@ -61,6 +61,26 @@ def test_without_the_dense_keys_the_rest_is_the_same(make_wrapped):
             np.testing.assert_array_equal(a[key], b[key])
 
 
+def test_the_label_is_made_only_where_asked_for_and_is_the_observed_one(make_wrapped):
+    """Without the dense keys Algorithm 2 runs only on frames whose label something asks for
+    (``self_label``; the tracker for some new keys), and the label it then gives is the one
+    the env with the dense keys observes, motion gate and all."""
+    lean = make_wrapped({"include_dense": False}, distractor="walk")
+    calls = []
+    assign = lean.recognizer.assign
+    lean.recognizer.assign = lambda *args: calls.append(1) or assign(*args)
+    full = make_wrapped(distractor="walk")
+    obs = [env.reset(seed=4)[0] for env in (lean, full)]
+    policies = [MotorBabbling(env, seed=4) for env in (lean, full)]
+    steps = 40
+    for k in range(steps):
+        obs = [env.step(p.act(o))[0] for env, p, o in zip((lean, full), policies, obs, strict=True)]
+        if k % 10 == 9:  # asked for: the observed label of that frame
+            np.testing.assert_array_equal(lean.self_label, obs[1]["self_label"])
+    assert obs[1]["self_label"].any()
+    assert len(calls) < steps // 2, len(calls)  # the frames asked for, and a few new keys
+
+
 def test_gymnasium_check_env_passes_on_the_wrapped_env(make_wrapped):
     env = make_wrapped({"stride": 4}, distractor="walk")
     with warnings.catch_warnings():

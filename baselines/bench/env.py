@@ -118,7 +118,9 @@ def _stage_breakdown(env: gym.Env, steps: int) -> dict[str, tuple[float, float]]
     stages = {
         "flow (DIS, still test)": [(wrapper, "_flow")],
         "estimator step": [(wrapper.estimator, "step")],
-        "labels (Algorithms 1 and 2)": [(wrapper.recognizer, "update")],
+        # Algorithm 2 runs where a frame's label is asked for (the tracker's new keys, for
+        # some): its time then counts in the tracker's stage as well.
+        "labels (Algorithms 1 and 2)": [(wrapper.recognizer, "advance"), (wrapper.recognizer, "assign")],
         "motion gate": [(wrapper.gate, "update")],
         "tracker": [(wrapper.tracker, "predict"), (wrapper.tracker, "update")],
         "observation": [(wrapper, "_augment")]
