@@ -83,6 +83,11 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     ``info["tracker_accepted"]`` says whether the tracker used the observed flow this frame
     (False when it fell back to the prediction J dq).
 
+    ``wrapper.self_label`` is the current frame's label on the working grid, with or without
+    ``include_dense``: Algorithm 2 runs only on frames whose label is asked for (the
+    observation's key, this property, the tracker's new keys), with the bits it would have
+    had every frame (the clustering and the motion gate's averages advance every frame).
+
     Args:
         env: a DIJE task (observations with ``image``, ``joint_delta`` and ``self_point``).
         flow: ``"gt"`` (the env's exact flow) or one of ``dije_gym.flow.FLOW_BACKENDS``.
