@@ -635,9 +635,10 @@ def motion_gate(
     """``self_recognition.MotionGate.update`` in one pass over the pixels (flat views): the
     energies |u|^2, |u - innovation|^2 and |innovation|^2 folded into their exponential
     averages (``first``: the averages start at this frame's), then the label with rejected
-    pixels set to 0; with ``moving_now`` a pixel is judged only while this frame's own energy
-    is above ``min_motion`` too. Non-finite flow counts as no motion."""
-    for i in range(label.shape[0]):
+    pixels set to 0 (``label`` None: the verdict, 1 where kept); with ``moving_now`` a pixel is
+    judged only while this frame's own energy is above ``min_motion`` too. Non-finite flow
+    counts as no motion."""
+    for i in range(out.shape[0]):
         fx = flow[2 * i]
         fy = flow[2 * i + 1]
         fx = fx if np.isfinite(fx) else np.float32(0.0)
@@ -658,7 +659,8 @@ def motion_gate(
         predicted[i] = pr
         unexplained[i] = un
         energy = m if m > pr else pr
-        out[i] = 0 if (now and energy > min_motion and un > ratio * energy) else label[i]
+        kept = 1 if label is None else label[i]
+        out[i] = 0 if (now and energy > min_motion and un > ratio * energy) else kept
 
 
 @numba.njit(cache=True, nogil=True)

@@ -335,24 +335,29 @@ class MotionGate:
     def update(self, label: np.ndarray, flow: np.ndarray, innovation: np.ndarray) -> np.ndarray:
         """Fold in one frame's flow and innovation (H, W, 2) px; return ``label`` (H, W)
         with the pixels whose motion J does not explain set to 0."""
+        label = np.ascontiguousarray(label)
+        return self._fold(label, flow, innovation, label.shape)
+
+    def advance(self, flow: np.ndarray, innovation: np.ndarray) -> np.ndarray:
+        """``update`` without a label: fold in the frame and return its verdict, (H, W) uint8,
+        1 where a label is kept (``label & advance(...)`` is ``update(label, ...)``)."""
+        return self._fold(None, flow, innovation, np.shape(flow)[:2])
+
+    def _fold(self, label: np.ndarray | None, flow, innovation, shape: tuple[int, ...]) -> np.ndarray:
         flow = np.ascontiguousarray(flow, np.float32)
         innovation = np.ascontiguousarray(innovation, np.float32)
-        label = np.ascontiguousarray(label)
-        if flow.shape != innovation.shape or flow.shape[:2] != label.shape or flow.shape[2:] != (2,):
+        if flow.shape != innovation.shape or flow.shape[:2] != shape or flow.shape[2:] != (2,):
             raise ValueError(
-                f"flow {flow.shape} and innovation {innovation.shape} must be (H, W, 2) "
-                f"for a label {label.shape}"
+                f"flow {flow.shape} and innovation {innovation.shape} must be (H, W, 2) for a label {shape}"
             )
-        first = self.motion is None or self.motion.shape != label.shape
+        first = self.motion is None or self.motion.shape != shape
         if first:
-            self.motion, self.predicted, self.unexplained = (
-                np.empty(label.shape, np.float32) for _ in range(3)
-            )
-        out = np.empty_like(label)
+            self.motion, self.predicted, self.unexplained = (np.empty(shape, np.float32) for _ in range(3))
+        out = np.empty(shape, np.uint8) if label is None else np.empty_like(label)
         _kernels.motion_gate(
             flow.reshape(-1),
             innovation.reshape(-1),
-            label.reshape(-1),
+            None if label is None else label.reshape(-1),
             self.motion.reshape(-1),
             self.predicted.reshape(-1),
             self.unexplained.reshape(-1),

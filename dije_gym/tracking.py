@@ -91,11 +91,16 @@ def sample(field: np.ndarray, point: np.ndarray, scale: int = 1) -> np.ndarray:
     # numba loads on first use: the servos' module and the CLI import this one without it
     from dije_gym import _kernels
 
-    height, width = field.shape[:2]
-    if field.dtype.kind != "f":  # the kernel weighs in the field's type
-        field = field.astype(np.float64)
-    values = _kernels.bilinear_at(field.reshape(height, width, -1), float(point[0]), float(point[1]), scale)
+    values = _kernels.bilinear_at(_as_float(field), float(point[0]), float(point[1]), scale)
     return values.reshape(field.shape[2:])
+
+
+def _as_float(field: np.ndarray) -> np.ndarray:
+    """``field`` (H, W, ...) as the compiled samples take it: (H, W, K), in a float type (they
+    weigh in the field's own type; an integer field goes to float64)."""
+    if field.dtype.kind != "f":
+        field = field.astype(np.float64)
+    return field.reshape(*field.shape[:2], -1)
 
 
 def _peak(values: np.ndarray, i: int) -> float:
@@ -500,12 +505,9 @@ class SelfPointTracker:
         from dije_gym import _kernels
 
         s = np.asarray(s_pred, np.float64)
-        if flow.dtype.kind != "f":  # the kernel weighs in the field's type (as ``sample``)
-            flow = flow.astype(np.float64)
-        height, width = flow.shape[:2]
         x, y = (float(c) for c in self.point)
         *s, finite = _kernels.flow_fixed_point(
-            flow.reshape(height, width, -1), x, y, float(s[0]), float(s[1]), self.scale, self.iterations
+            _as_float(flow), x, y, float(s[0]), float(s[1]), self.scale, self.iterations
         )
         if not finite:
             return None

@@ -243,7 +243,6 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         self.observation_space = spaces.Dict({**space.spaces, **added})
         self._image: np.ndarray | None = None
         self._labels = self._keep = None  # this frame's label, the gate's verdict (1: kept)
-        self._all_self = np.ones((grid_height, grid_width), np.uint8)  # the gate's input: its verdict
 
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -281,12 +280,12 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         s_pred, variance = self.tracker.predict(self.estimator.J, self.estimator.p, dq)
         self.estimator.step(flow, dq, getattr(self._flow, "unsourced", None))
         self.recognizer.advance(self.estimator.J, self.estimator.evidence)
-        # The gate's averages follow every frame; its verdict is kept as a mask, and Algorithm
-        # 2 runs only where this frame's label is asked for (``self_label``): the RL envs'
-        # vector sets do not observe it, and the tracker needs it only for some new keys.
+        # The gate's averages follow every frame and its verdict is kept; Algorithm 2 runs only
+        # where this frame's label is asked for (``self_label``): the RL envs' vector sets do
+        # not observe it, and the tracker needs it only for some new keys.
         self._labels = None
         if self.gate is not None:
-            self._keep = self.gate.update(self._all_self, flow, self.estimator.innovation)
+            self._keep = self.gate.advance(flow, self.estimator.innovation)
         if redefined:  # the user clicked a new self point: start there
             self.tracker.reset(obs["self_point"], grey)
             self._self_point = np.array(obs["self_point"])

@@ -238,6 +238,23 @@ def test_motion_gate_averages_by_hand(moving_now):
     assert gate.update(label, np.zeros_like(flow), np.zeros_like(flow)).all()
 
 
+def test_the_gates_verdict_masks_a_label_as_update_does():
+    """``advance`` folds in the frame as ``update`` does and returns its verdict, so that a
+    label masked with it afterwards is ``update``'s output, frame after frame."""
+    rng = np.random.default_rng(2)
+    with_label, verdict_only = MotionGate(), MotionGate()
+    for _ in range(12):
+        label = rng.integers(0, 2, (6, 8)).astype(np.uint8)
+        flow = rng.normal(0.0, 1.0, (6, 8, 2)).astype(np.float32)
+        innovation = (flow * rng.uniform(0.0, 1.0, (6, 8, 1))).astype(np.float32)
+        out = with_label.update(label, flow, innovation)
+        keep = verdict_only.advance(flow, innovation)
+        assert keep.dtype == np.uint8 and set(np.unique(keep)) <= {0, 1}
+        np.testing.assert_array_equal(label & keep, out)
+        np.testing.assert_array_equal(verdict_only.unexplained, with_label.unexplained)
+    assert 0 < keep.sum() < keep.size  # some kept, some rejected
+
+
 @pytest.mark.parametrize("kwargs", [{"ratio": 0}, {"alpha": 0}, {"alpha": 1.5}, {"min_motion": -1}])
 def test_motion_gate_bad_parameters_raise(kwargs):
     with pytest.raises(ValueError):
@@ -247,6 +264,8 @@ def test_motion_gate_bad_parameters_raise(kwargs):
 def test_motion_gate_shape_mismatch_raises():
     with pytest.raises(ValueError, match="must be"):
         MotionGate().update(np.ones((4, 4), np.uint8), np.zeros((4, 5, 2)), np.zeros((4, 5, 2)))
+    with pytest.raises(ValueError, match="must be"):
+        MotionGate().advance(np.zeros((4, 5, 2)), np.zeros((4, 4, 2)))
 
 
 def test_motion_magnitude_label():
