@@ -121,7 +121,7 @@ def _stage_breakdown(env: gym.Env, steps: int) -> dict[str, tuple[float, float]]
         # Algorithm 2 runs where a frame's label is asked for (the tracker's new keys, for
         # some): its time then counts in the tracker's stage as well.
         "labels (Algorithms 1 and 2)": [(wrapper.recognizer, "advance"), (wrapper.recognizer, "assign")],
-        "motion gate": [(wrapper.gate, "update")],
+        "motion gate": [(wrapper.gate, "advance")],
         "tracker": [(wrapper.tracker, "predict"), (wrapper.tracker, "update")],
         "observation": [(wrapper, "_augment")]
         + ([(env, "observation")] if isinstance(env, RLObservation) else []),
