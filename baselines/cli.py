@@ -956,7 +956,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--distractor", choices=DISTRACTORS, default="walk")
     train.add_argument(
-        "--out", type=_out_dir, default="runs", help="run folder: model, checkpoints, TensorBoard logs"
+        "--out",
+        type=_out_dir,
+        default="runs",
+        help="parent of the run's folder OUT/<task>_<algo>_<obs_set>_s<seed>, which holds the model "
+        "(model.zip), checkpoints, TensorBoard logs and the learning curve's evaluations",
     )
     train.add_argument(
         "--hyperparams", type=_json_object, default=None, help="JSON overrides of the defaults"

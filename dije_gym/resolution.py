@@ -30,12 +30,17 @@ MIN_SIDE = 16
 
 
 def check_scale(scale, height: int, width: int) -> int:
-    """``scale`` as an int that divides the image into a grid of at least ``MIN_SIDE`` px a
+    """``scale`` as an int that divides the image into a grid of at least ``MIN_SIDE`` cells a
     side; ValueError naming the valid choices otherwise."""
+    if min(height, width) < MIN_SIDE:
+        raise ValueError(
+            f"a {width}x{height} image is too small for the DIJE pipeline: it needs at least "
+            f"{MIN_SIDE} px a side"
+        )
     valid = [s for s in range(1, min(height, width) // MIN_SIDE + 1) if height % s == 0 and width % s == 0]
     if not is_int(scale) or int(scale) not in valid:
         raise ValueError(
-            f"scale must divide the {width}x{height} image into cells of at least {MIN_SIDE} px a "
+            f"scale must divide the {width}x{height} image into a grid of at least {MIN_SIDE} cells a "
             f"side; valid: {', '.join(map(str, valid))}; got {scale!r}"
         )
     return int(scale)

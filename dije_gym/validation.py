@@ -34,3 +34,17 @@ def check_count(name: str, value: Any, what: str, optional: bool = False) -> int
         none = "None or " if optional else ""
         raise ValueError(f"{name} must be {none}a positive int number of {what}, got {value!r}")
     return int(value)
+
+
+def check_seed(name: str, value: Any) -> int:
+    """A non-negative int seed."""
+    if not is_int(value) or value < 0:
+        raise ValueError(f"{name} must be a non-negative int seed, got {value!r}")
+    return int(value)
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """A bool (numpy's too): a truthy string such as "no" is an error, not True."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)

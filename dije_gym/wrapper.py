@@ -22,7 +22,7 @@ from dije_gym.resolution import check_scale, downsample_flow, downsample_image, 
 from dije_gym.seeding import child_seed
 from dije_gym.self_recognition import MotionGate, SelfRecognizer
 from dije_gym.tracking import SelfPointTracker
-from dije_gym.validation import check_count
+from dije_gym.validation import check_bool, check_count
 
 REQUIRED_KEYS = ("image", "joint_delta", "self_point")
 # Observation bound of J (px/rad): |J| of a point 5 cm in front of a 320 px camera moving
@@ -179,9 +179,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
         if self.stride % self.scale:
             raise ValueError(f"stride ({stride}) must be a multiple of scale ({scale})")
         grid_height, grid_width = self.height // self.scale, self.width // self.scale
-        self.include_flow = bool(include_flow)
-        self.include_dense = bool(include_dense)
-        self.keep_estimate = bool(keep_estimate)
+        self.include_flow = check_bool("include_flow", include_flow)
+        self.include_dense = check_bool("include_dense", include_dense)
+        self.keep_estimate = check_bool("keep_estimate", keep_estimate)
         self.flow_name = flow
         self._flow = _build(
             make_flow,
@@ -212,7 +212,9 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
                 f"evidence_max ({self.estimator.evidence_max}): no pixel could be self; lower it or raise "
                 "evidence_max"
             )
-        self.gate = _build(MotionGate, "gate_kwargs", gate_kwargs) if motion_gate else None
+        self.gate = (
+            _build(MotionGate, "gate_kwargs", gate_kwargs) if check_bool("motion_gate", motion_gate) else None
+        )
         self.tracker = _build(
             SelfPointTracker,
             "tracker_kwargs",
@@ -247,7 +249,12 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
     # -- gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         options = dict(options or {})
-        keep = bool(options.pop("keep_estimate", self.keep_estimate))
+        env_options = getattr(self.env.unwrapped, "reset_options", None)  # a DIJE task's
+        unknown = [] if env_options is None else sorted(set(options) - {"keep_estimate", *env_options})
+        if unknown:  # before the env resets: a bad call changes nothing
+            valid = ["keep_estimate", *env_options]
+            raise ValueError(f"unknown reset options {unknown}; valid options: {valid}")
+        keep = check_bool("options['keep_estimate']", options.pop("keep_estimate", self.keep_estimate))
         obs, info = self.env.reset(seed=seed, options=options or None)
         if not keep:
             self.estimator.reset()

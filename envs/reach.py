@@ -91,7 +91,7 @@ class ReachEnv(ServoEnv):
     | `distance_reward_weight`, `success_reward_weight` | 1.0, 1.0 | reward weights |
     | `target_margin`, `target_joint_spread`, `min_target_distance` | 0.1, 0.5, 0.0 | target sampling: image margin fraction, joint spread (rad), least distance from the tracked point (image width fraction) |
     | `reset_noise_scale` | 0.05 | rad of start noise on the active joints |
-    | `retarget_every` | None | draw a new target every N frames |
+    | `retarget_every` | None | draw a new target every N frames (where no draw is acceptable, a `RuntimeWarning` says so and the target stays) |
     | `redefine_self_at`, `redefine_self_site` | None, `"l_elbow"` | at frame N (or the first later frame where that site is in view) the tracked point becomes that site, with a new target for it (the paper's wrist-to-elbow click) |
     | `shadows`, `multisample` | False, False | costlier rendering of the colour image (ground truth is unaffected) |
     | `tool`, `tool_hand` | None, `"left"` | an MJCF tool file (a body with `grip` and `tip` sites) held in that hand; its tip becomes the self point (`dije_gym.envs.tools`); the grip site lands on the hand's attachment frame, z out of the fist |

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -27,10 +28,12 @@ from dije_gym.envs.gt_cache import DepthCache
 from dije_gym.envs.physics import ROBOT_JOINTS, FramePoses, HumanoidPhysics
 from dije_gym.envs.posture import fit_posture
 from dije_gym.envs.self_point import SelfPoint
-from dije_gym.envs.targets import DRAWS, in_margin, joint_space_target
+from dije_gym.envs.targets import DRAWS, NoTargetError, in_margin, joint_space_target
 from dije_gym.envs.task_config import RENDER_MODES, TaskConfig
 from dije_gym.envs.tools import describe_direction, robot_contacts, tool_path
 from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
+from dije_gym.seeding import generator_state, restore_generator
+from dije_gym.validation import check_count
 from dije_gym.viz import draw_markers
 
 FPS = 30
@@ -76,6 +79,7 @@ class ServoEnv(gym.Env, EzPickle):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": FPS}
     default_config: ClassVar[TaskConfig]
+    reset_options: ClassVar[tuple[str, ...]] = ("target",)  # reset(options=...)'s keys
 
     def __init__(self, **kwargs: Any) -> None:
         EzPickle.__init__(self, **kwargs)
@@ -198,9 +202,12 @@ class ServoEnv(gym.Env, EzPickle):
         labels = self.physics.body_labels
         contacts = robot_contacts(self.model, data, labels == LABEL_TOOL, labels == LABEL_ROBOT)
         if contacts:
+            first = {}  # a pair of geoms may touch at several points: the first one's direction
+            for mine, other, way in contacts:
+                first.setdefault((mine, other), way)
             where = "; ".join(
                 f"tool geom {mine!r} touches robot geom {other!r}: move it along {describe_direction(way)}"
-                for mine, other, way in contacts
+                for (mine, other), way in first.items()
             )
             raise ValueError(
                 f"tool {str(self.tool)!r} in the {self.tool_hand} hand collides with the robot in the "
@@ -241,12 +248,26 @@ class ServoEnv(gym.Env, EzPickle):
 
         q = fit_posture(self._posture[active], self._range, shows, accept)
         if q is None:
+            held = self.tool is not None
+            side = self.tool_hand[0] + "_"
+            if held and not any(j.startswith(side) for j in self.active_joints):
+                arm = [j for j in ROBOT_JOINTS if j.startswith(side) and "wrist" not in j][:4]
+                raise ValueError(
+                    f"the tool in the {self.tool_hand} hand cannot be brought into view: none of the "
+                    f"active joints {list(self.active_joints)} moves that arm; give its joints, e.g. "
+                    f"active_joints={arm}"
+                )
             raise ValueError(
                 f"the tracked point {site!r} is not in view inside a {self.config.target_margin:.0%} "
                 f"image margin in the task posture, nor in any posture of the active joints "
-                f"{list(self.active_joints)} within their range that keeps the tool clear of the body: "
-                "point the tool out of the fist (+z of the hand's attachment frame), choose other "
-                "active_joints or self_site, or lower target_margin"
+                f"{list(self.active_joints)} within their range"
+                + (
+                    " that keeps the tool clear of the body: point the tool out of the fist (+z of "
+                    "the hand's attachment frame), choose other"
+                    if held
+                    else ": choose other"
+                )
+                + " active_joints or self_site, or lower target_margin"
             )
         self._posture[active] = q
 
@@ -299,6 +320,10 @@ class ServoEnv(gym.Env, EzPickle):
         dp = J dq over those runs (dq the measured joint motion, dp the pixel motion, both
         relative to a run with the targets unchanged). Nothing of the env's state changes.
         """
+        real = isinstance(delta, (int, float, np.integer, np.floating)) and not isinstance(delta, bool)
+        if not (real and math.isfinite(delta) and delta != 0):
+            raise ValueError(f"delta must be a finite, nonzero number (rad), got {delta!r}")
+        frames = check_count("frames", frames, "frames")
         if not self.config.simulate_targets:
             return self.self_point_jacobian()
         runs = []
@@ -378,7 +403,7 @@ class ServoEnv(gym.Env, EzPickle):
             self.np_random, centres, self._range, config.target_joint_spread, project, self._acceptable_target
         )
         if uv is None:
-            raise RuntimeError(
+            raise NoTargetError(
                 f"no reachable target for site {self.self_site!r} inside a {config.target_margin:.0%} "
                 f"image margin in {3 * DRAWS} draws (around the current angles, the task posture and "
                 "anywhere in the joints' range): lower target_margin or min_target_distance"
@@ -416,9 +441,11 @@ class ServoEnv(gym.Env, EzPickle):
         return self._obs(), self._info(self._distance())
 
     def _target_option(self, options: dict) -> np.ndarray | None:
-        unknown = set(options) - {"target"}
+        unknown = set(options) - set(self.reset_options)
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; valid options: ['target']")
+            raise ValueError(
+                f"unknown reset options {sorted(unknown)}; valid options: {list(self.reset_options)}"
+            )
         if "target" not in options:
             return None
         target = np.asarray(options["target"], dtype=np.float32)
@@ -472,7 +499,12 @@ class ServoEnv(gym.Env, EzPickle):
             self._self_point = self.self_point_pixel().astype(np.float32)
             retarget = True  # the old target was the old point's
         if retarget:
-            self._target = self._sample_target()
+            try:
+                self._target = self._sample_target()
+            except NoTargetError as err:
+                # The step has happened: raising now would leave it half done, and a long run
+                # would die at a random frame. The point keeps its target until the next draw.
+                warnings.warn(f"{err}; the current target is kept", RuntimeWarning, stacklevel=2)
             self._success_count = 0
         self._image = self.physics.render_rgb()
 
@@ -567,7 +599,7 @@ class ServoEnv(gym.Env, EzPickle):
         return {
             "sim": sim,
             "distractor": self.distractor.get_state(),
-            "np_random": self.np_random.bit_generator.state,
+            "np_random": generator_state(self.np_random),
             "own": copy.deepcopy(own),
         }
 
@@ -578,7 +610,8 @@ class ServoEnv(gym.Env, EzPickle):
         mujoco.mj_setState(self.model, self.data, state["sim"], SIM_STATE)
         self.physics.forward()
         self.distractor.set_state(state["distractor"])
-        self.np_random.bit_generator.state = state["np_random"]
+        # Its SeedSequence too: the wrapper spawns the clustering's seed from it.
+        self.np_random = restore_generator(self.np_random, state["np_random"])
         for name, value in copy.deepcopy(state["own"]).items():
             setattr(self, name, value)
         self._depth.clear()

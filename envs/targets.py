@@ -14,6 +14,11 @@ import numpy as np
 DRAWS = 100
 
 
+class NoTargetError(RuntimeError):
+    """No draw put a target where the task accepts one (inside the margin, far enough from the
+    tracked point)."""
+
+
 def in_margin(uv: np.ndarray, width: int, height: int, margin: float) -> bool:
     """Is pixel ``uv`` at least ``margin`` (image fraction) inside every image edge?"""
     mu, mv = margin * width, margin * height

@@ -8,13 +8,14 @@ before any model is built. The env pickles from the keyword arguments it was giv
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from dije_gym.envs.distractor import DISTRACTOR_MODES, Stage
 from dije_gym.envs.physics import MAX_IMAGE_SIZE, ROBOT_JOINTS
 from dije_gym.envs.tools import TIP_SITE, TOOL_PREFIX, hand_site
-from dije_gym.validation import check_count, check_number, is_int
+from dije_gym.validation import check_bool, check_count, check_number, is_int
 
 RENDER_MODES = ("rgb_array",)
 TOOL_TIP_SITE = TOOL_PREFIX + TIP_SITE
@@ -117,6 +118,10 @@ class TaskConfig:
             "redefine_self_at": check_count(
                 "redefine_self_at", self.redefine_self_at, "frames", optional=True
             ),
+            **{
+                name: check_bool(name, getattr(self, name))
+                for name in ("shadows", "multisample", "tool_texture")
+            },
         }
         if self.settle_frames is not None:
             checked["settle_frames"] = int(self.settle_frames)
@@ -126,6 +131,21 @@ class TaskConfig:
             checked["success_px"] = check_number("success_px", self.success_px, "px")
         if checked["target_margin"] >= 0.5:
             raise ValueError(f"target_margin must be below 0.5 of the image, got {self.target_margin}")
+        if min(checked["width"], checked["height"]) * (1.0 - 2.0 * checked["target_margin"]) < 1.0:
+            raise ValueError(
+                f"a {checked['width']}x{checked['height']} image inside a {self.target_margin:.0%} margin "
+                "leaves no pixel for the tracked point and its targets: use a larger image or a lower "
+                "target_margin"
+            )
+        # The farthest a target inside the margin can lie from a point in view: from one image
+        # corner to the margin's far corner.
+        reach = (1.0 - checked["target_margin"]) * math.hypot(checked["width"], checked["height"])
+        if checked["min_target_distance"] * checked["width"] > reach:
+            raise ValueError(
+                f"min_target_distance ({self.min_target_distance} image widths) is further than any "
+                f"target inside the {self.target_margin:.0%} margin can lie from a point in view "
+                f"({reach / checked['width']:.2f} image widths): lower it or target_margin"
+            )
         if self.distractor not in DISTRACTOR_MODES:
             raise ValueError(
                 f"unknown distractor mode {self.distractor!r}; valid modes: {', '.join(DISTRACTOR_MODES)}"

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dije_gym.validation import check_bool, check_count, check_seed
+
 KINDS = ("stick", "L", "T", "Y", "bent", "offset")
 LENGTH = (0.2, 0.8)  # m, the rod from the grip
 MASS = (0.1, 1.5)  # kg, the whole tool
@@ -102,12 +104,12 @@ def _segments(kind: str, length: float, rng: np.random.Generator) -> tuple[list[
 
 def generate_tool(seed: int, kind: str | None = None, hinge: bool | None = None) -> ToolSpec:
     """The tool of ``seed`` (its kind and hinge drawn unless given)."""
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed("seed", seed))
     kind = KINDS[int(rng.integers(len(KINDS)))] if kind is None else kind
     if kind not in KINDS:
         raise ValueError(f"unknown tool kind {kind!r}; valid: {', '.join(KINDS)}")
     drawn_hinge = bool(rng.random() < HINGE_SHARE)
-    hinge = drawn_hinge if hinge is None else bool(hinge)
+    hinge = drawn_hinge if hinge is None else check_bool("hinge", hinge)
     length = float(rng.uniform(*LENGTH))
     mass = float(rng.uniform(*MASS))
     radius = float(rng.uniform(*RADIUS))
@@ -166,4 +168,5 @@ def generate_tool(seed: int, kind: str | None = None, hinge: bool | None = None)
 def tool_family(n: int, seed: int = 0) -> list[ToolSpec]:
     """``n`` tools from seeds ``seed``, ``seed + 1``, ...: every kind in turn (so a family of
     6 or more holds each), the rest drawn."""
+    n, seed = check_count("n", n, "tools"), check_seed("seed", seed)
     return [generate_tool(seed + i, kind=KINDS[i % len(KINDS)]) for i in range(n)]

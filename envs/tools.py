@@ -39,6 +39,8 @@ def tool_path(tool: str | Path) -> Path:
         shipped = resources.files("dije_gym.assets") / "tools" / f"{tool}.xml"
         if shipped.is_file():
             return Path(str(shipped))
+    if path.is_dir():
+        raise ValueError(f"tool {str(tool)!r} is a folder; give the path of an MJCF file in it")
     if not path.is_file():
         folder = resources.files("dije_gym.assets") / "tools"
         shipped = sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".xml"))
@@ -86,6 +88,24 @@ def attach_tool(spec: mujoco.MjSpec, tool: str | Path, hand: str, texture: bool 
             f"found {[b.name for b in bodies]}"
         )
     top = bodies[0]
+    free = [
+        j.name or f"joint {i} (unnamed)"
+        for i, j in enumerate(child.joints)
+        if j.type == mujoco.mjtJoint.mjJNT_FREE
+    ]
+    if free:
+        raise ValueError(
+            f"tool file {str(path)!r} has the free joint(s) {free}: a held tool hangs from the hand's "
+            "attachment frame, so its top body must not be free; remove them (joints inside the tool, "
+            "hinges, slides or balls, stay passive)"
+        )
+    if child.actuators:
+        names = [a.name or f"actuator {i} (unnamed)" for i, a in enumerate(child.actuators)]
+        raise ValueError(
+            f"tool file {str(path)!r} has the actuator(s) {names}: "
+            "a tool's joints are passive (the actions drive the robot's active joints only); remove its "
+            "<actuator> section"
+        )
     sites = {s.name: s for s in child.sites}
     missing = [name for name in (GRIP_SITE, TIP_SITE) if name not in sites]
     if missing:

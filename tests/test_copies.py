@@ -59,3 +59,17 @@ def test_wrapper_copy_carries_the_estimate():
     _same_steps(env, [twin], 50, seed=2)
     env.close()
     twin.close()
+
+
+def test_wrapper_copy_steps_alike_after_an_unseeded_reset():
+    """The next episode, reset without a seed (as vector envs do), too: the clustering's seed
+    is spawned from the env's SeedSequence, which the copy carries with its bits."""
+    env = dije_gym.DIJEWrapper(gym.make("DIJE/Reach-v0", distractor="walk"), flow="dis_changed", scale=2)
+    env.reset(seed=0)
+    _same_steps(env, [], 5)
+    copies = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    for e in (env, *copies):
+        e.reset()
+    _same_steps(env, copies, 40, seed=1)  # past the first clustering (frame 15)
+    for e in (env, *copies):
+        e.close()

@@ -255,6 +255,10 @@ def test_bad_actions_raise_and_leave_state_untouched(make_reach, action, match):
         ({"min_target_distance": -0.1}, "min_target_distance"),
         ({"active_joints": "l_elbow_p"}, "list of joint names"),
         ({"redefine_self_site": "knee"}, "valid sites"),
+        ({"min_target_distance": 3.0}, "further than any target inside the 10% margin"),
+        ({"width": 1, "height": 1}, "1x1 image inside a 10% margin leaves no pixel"),
+        ({"shadows": "no"}, "shadows must be True or False"),
+        ({"tool_texture": 1}, "tool_texture must be True or False"),
     ],
 )
 def test_bad_arguments_raise_with_the_valid_choices(kwargs, match):
@@ -342,3 +346,27 @@ def test_a_target_is_drawn_from_the_whole_range_where_no_centre_shows_one():
     assert uv is not None and uv[0] > 2.5 and uv.dtype == np.float32
     # Where nothing in the range is accepted, None (the env's error then names what to change).
     assert joint_space_target(rng, (np.zeros(2),), joint_range, 0.5, project, lambda uv: False) is None
+
+
+def test_a_target_no_draw_can_place_keeps_the_step_whole(make_reach):
+    """Far targets redrawn every 5 frames: where a draw finds none the step still happens in
+    full (a fresh image, the frame counted) and the point keeps its target, with a warning."""
+    env = make_reach(min_target_distance=0.45, retarget_every=5)
+    obs, info = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        target, image, frame = obs["target"], obs["image"], info["frame"]
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            obs, _, _, _, info = env.step(rng.uniform(-1, 1, 4))
+        if caught:
+            break
+    assert [w.category for w in caught] == [RuntimeWarning]
+    assert "no reachable target" in str(caught[0].message) and "current target is kept" in str(
+        caught[0].message
+    )
+    assert info["frame"] == frame + 1 and info["frame"] % 5 == 0
+    np.testing.assert_array_equal(obs["target"], target)
+    assert not np.array_equal(obs["image"], image)
+    obs, _, _, _, info = env.step(np.zeros(4))
+    assert info["frame"] == frame + 2

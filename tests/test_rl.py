@@ -1,8 +1,12 @@
 """SB3 on the DIJE tasks: observation sets, the float-map extractor, tiny training runs."""
 
+import warnings
+
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from gymnasium.utils.env_checker import check_env
 
 from dije_gym.baselines.rl.observations import OBS_SETS, make_rl_env, map_extractor_class
 from dije_gym.baselines.rl.train import (
@@ -43,6 +47,25 @@ def test_observation_sets_fit_their_spaces(obs_set):
     tolerance = 1e-5 if obs_set == "privileged" else 0.1
     np.testing.assert_allclose(vector[:2], expected, atol=tolerance)
     env.close()
+
+
+@pytest.mark.parametrize("obs_set", ["privileged", "dije"])
+def test_rl_envs_pass_check_env_and_rebuild_from_their_spec(obs_set):
+    """Every wrapper records its arguments in env.spec: gym.make(env.spec) is the same stack,
+    stepping alike."""
+    env = make_rl_env("reach", obs_set, max_episode_steps=20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the vector's unbounded Box is legitimate
+        check_env(env, skip_render_check=True)
+    twin = gym.make(env.spec)
+    a, _ = env.reset(seed=3)
+    b, _ = twin.reset(seed=3)
+    for _ in range(5):
+        action = env.action_space.sample()
+        a, b = env.step(action)[0], twin.step(action)[0]
+    np.testing.assert_array_equal(a, b)
+    env.close()
+    twin.close()
 
 
 def _dije_wrapper(env):

@@ -196,20 +196,30 @@ def test_servo_episode_reports_every_metric():
 
 
 def test_one_env_seed_reproduces_a_tool_episode():
-    """No controller seed: the exploration takes one from the env's seed, so a second run of
-    the same env seed is the same episode, bit for bit, and another env seed differs."""
+    """No controller seed: the exploration takes one from the env's state after its reset, so
+    a second run of the same env seed is the same episode, bit for bit, with a new env and
+    servo or with the last episode's servo reset (however often it was reset before), and
+    another env seed differs."""
     from dije_gym.baselines.runner import run_episode
 
-    def episode(seed):
-        env = dije_gym.DIJEWrapper(gym.make("DIJE/Vacuum-v0", distractor="walk"), flow="dis")
+    def make():
+        return dije_gym.DIJEWrapper(gym.make("DIJE/Vacuum-v0", distractor="walk"), flow="dis")
+
+    def episode(env, policy, seed):
         trace = []
-        run_episode(env, DIJEServo(env), seed, 40, lambda k, obs, info: trace.append(obs["joint_pos"]))
-        env.close()
+        run_episode(env, policy, seed, 40, lambda k, obs, info: trace.append(obs["joint_pos"]))
         return np.array(trace)
 
-    first = episode(5)
-    np.testing.assert_array_equal(first, episode(5))
-    assert not np.array_equal(first, episode(6))
+    env = make()
+    servo = DIJEServo(env)
+    first = episode(env, servo, 5)
+    servo.reset()
+    np.testing.assert_array_equal(first, episode(env, servo, 5))
+    other = make()
+    np.testing.assert_array_equal(first, episode(other, DIJEServo(other), 5))
+    assert not np.array_equal(first, episode(env, servo, 6))
+    env.close()
+    other.close()
 
 
 def test_servo_summary_counts_successes_worst_seed_and_runaways():

@@ -17,6 +17,15 @@ def test_same_seed_same_tool_and_family_covers_every_kind():
     assert len({t.name for t in family}) == 12
     with pytest.raises(ValueError, match="unknown tool kind 'fork'; valid: stick, L, T, Y, bent, offset"):
         generate_tool(0, kind="fork")
+    for call, match in [
+        (lambda: tool_family(0), "n must be a positive int number of tools"),
+        (lambda: tool_family(2.5), "n must be a positive int"),
+        (lambda: tool_family(3, seed=-1), "seed must be a non-negative int seed"),
+        (lambda: generate_tool(1.5), "seed must be a non-negative int seed"),
+        (lambda: generate_tool(0, hinge="no"), "hinge must be True or False"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            call()
 
 
 @pytest.mark.parametrize("kind", KINDS)

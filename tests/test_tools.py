@@ -1,5 +1,6 @@
 """Tools: a user's tool file attached to a hand (errors included), and DIJE/Vacuum-v0."""
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -89,6 +90,17 @@ def test_a_user_tool_moves_with_the_hand_and_is_labelled_tool(tmp_path):
             "must be on the tool's body",
         ),
         ("<mujoco><worldbody><body></mujoco>", "not valid MJCF"),
+        (
+            HOOK.replace('euler="10 20 30">', 'euler="10 20 30"><freejoint name="loose"/>'),
+            r"free joint\(s\) \['loose'\]",
+        ),
+        (
+            HOOK.replace(
+                '<body name="bend" pos="0 0 0.2" euler="0 60 0">',
+                '<body name="bend" pos="0 0 0.2" euler="0 60 0"><joint name="knuckle"/>',
+            ).replace("</worldbody>", '</worldbody><actuator><position joint="knuckle" kp="1"/></actuator>'),
+            r"actuator\(s\) \['actuator 0 \(unnamed\)'\]: a tool's joints are passive",
+        ),
     ],
 )
 def test_bad_tool_files_raise(tmp_path, text, match):
@@ -101,6 +113,8 @@ def test_missing_tool_file_and_unknown_hand_raise(tmp_path):
         gym.make("DIJE/Reach-v0", tool=str(tmp_path / "nope.xml"))
     with pytest.raises(ValueError, match="unknown tool_hand 'middle'; valid: left, right"):
         gym.make("DIJE/Reach-v0", tool=write(tmp_path, HOOK), tool_hand="middle")
+    with pytest.raises(ValueError, match="is a folder; give the path of an MJCF file in it"):
+        gym.make("DIJE/Reach-v0", tool=str(tmp_path))
 
 
 def test_a_tool_that_collides_with_the_robot_at_reset_raises(tmp_path):
@@ -338,14 +352,29 @@ def test_a_stick_out_of_the_fist_is_held_textured_with_its_tip_in_view(tmp_path)
 def test_a_tool_no_posture_can_show_raises(tmp_path):
     with pytest.raises(ValueError, match="not in view inside a 10% image margin in the task posture, nor"):
         gym.make("DIJE/Reach-v0", tool=write(tmp_path, STICK), active_joints=["l_wrist_r"])
-    with pytest.raises(
-        ValueError, match="choose other active_joints"
-    ):  # the left arm cannot show the right hand
+    # the left arm cannot show the right hand: the message names the right arm's joints
+    right_arm = r"\['r_shoulder_p', 'r_shoulder_r', 'r_shoulder_y', 'r_elbow_p'\]"
+    with pytest.raises(ValueError, match=f"none of the active joints .* moves that arm; .*{right_arm}"):
         gym.make("DIJE/Reach-v0", tool=write(tmp_path, STICK), tool_hand="right")
 
 
 def test_the_collision_message_says_which_way_to_move(tmp_path):
     # The stick turned back along -z, through the forearm, and collidable.
     back = STICK.replace('fromto="0 0 0.02 0 0 0.5"', 'fromto="0 0 -0.02 0 0 -0.3"')
-    with pytest.raises(ValueError, match=r"tool geom 'rod' touches robot geom '\w+': move it along \+z"):
+    with pytest.raises(
+        ValueError, match=r"tool geom 'rod' touches robot geom '\w+': move it along \+z"
+    ) as err:
         gym.make("DIJE/Reach-v0", tool=write(tmp_path, back))
+    pairs = re.findall(r"tool geom '\w+' touches robot geom '\w+'", str(err.value))
+    assert len(pairs) == len(set(pairs))  # each pair once, however many points it touches at
+
+
+def test_motion_jacobian_rejects_bad_arguments(vacuum):
+    vacuum.reset(seed=0)
+    for kwargs, match in [
+        ({"delta": 0}, "delta must be a finite, nonzero"),
+        ({"delta": np.nan}, "delta"),
+        ({"frames": 0}, "frames must be a positive int"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            vacuum.unwrapped.motion_jacobian(**kwargs)

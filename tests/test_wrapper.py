@@ -192,11 +192,35 @@ def test_wrapped_env_pickles(make_wrapped):
         ({"scale": 3}, "scale must divide the 320x240 image"),
         ({"scale": 2, "stride": 3}, "multiple of scale"),
         ({"estimator_kwargs": {"q": -1.0}, "scale": 2}, "q must be"),
+        ({"include_dense": "no"}, "include_dense must be True or False"),
+        ({"motion_gate": "off"}, "motion_gate must be True or False"),
     ],
 )
 def test_bad_configuration_raises(make_reach, kwargs, match):
     with pytest.raises(ValueError, match=match):
         dije_gym.DIJEWrapper(make_reach(), **kwargs)
+
+
+def test_an_image_too_small_for_the_grid_says_so(make_reach):
+    with pytest.raises(
+        ValueError, match="16x12 image is too small for the DIJE pipeline: it needs at least 16 px"
+    ):
+        dije_gym.DIJEWrapper(make_reach(width=16, height=12))
+
+
+def test_bad_reset_options_name_the_wrappers_and_change_nothing(make_reach):
+    env = dije_gym.DIJEWrapper(make_reach(), flow="dis_changed", scale=2)
+    env.reset(seed=0)
+    env.step(np.ones(4, np.float32))
+    frame, J = env.unwrapped.frame, env.estimator.J.copy()
+    with pytest.raises(
+        ValueError, match=r"unknown reset options \['foo'\]; valid options: \['keep_estimate', 'target'\]"
+    ):
+        env.reset(options={"foo": 1})
+    with pytest.raises(ValueError, match=r"options\['keep_estimate'\] must be True or False"):
+        env.reset(options={"keep_estimate": "no"})
+    assert env.unwrapped.frame == frame
+    np.testing.assert_array_equal(env.estimator.J, J)
 
 
 def test_the_raw_flow_is_kept_on_request(make_wrapped):

@@ -85,7 +85,9 @@ def bench_flow(
     names = tuple(VARIANTS) if variants is None else variants
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
-        raise ValueError(f"unknown flow variants {unknown}; valid: {', '.join(VARIANTS)}")
+        raise ValueError(
+            f"unknown flow variants {unknown}; valid (';'-separated for --variants): {'; '.join(VARIANTS)}"
+        )
     check_scale(scale, 240, 320)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})

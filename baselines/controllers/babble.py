@@ -40,7 +40,7 @@ class MotorBabbling:
         self.reset()
 
     def reset(self) -> None:
-        self.rng = policy_rng(self.env, self._seed)
+        self.rng = policy_rng(self.env, self._seed, type(self).__name__)
         self._center: np.ndarray | None = None
         self._frame = 0
 

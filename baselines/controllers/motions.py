@@ -54,7 +54,7 @@ class _FromStart:
     _seed: int | None
 
     def reset(self) -> None:
-        self.rng = policy_rng(self.env, self._seed)
+        self.rng = policy_rng(self.env, self._seed, type(self).__name__)
         self._start: np.ndarray | None = None
         self._frame = 0
 
@@ -138,7 +138,7 @@ class OUMotion:
         self.reset()
 
     def reset(self) -> None:
-        self.rng = policy_rng(self.env, self._seed)
+        self.rng = policy_rng(self.env, self._seed, type(self).__name__)
         self._start: np.ndarray | None = None
 
     def act(self, obs: dict) -> np.ndarray:

@@ -17,7 +17,7 @@ class RandomPolicy:
         self.reset()
 
     def reset(self) -> None:
-        self.rng = policy_rng(self.env, self._seed)
+        self.rng = policy_rng(self.env, self._seed, type(self).__name__)
 
     def act(self, obs: dict) -> np.ndarray:
         low, high = self.action_space.low, self.action_space.high

@@ -122,7 +122,7 @@ def _cell_means(grid: np.ndarray, pitch: int) -> np.ndarray:
     return grid
 
 
-class RLObservation(gym.Wrapper):
+class RLObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Turns a DIJE task's (or ``DIJEWrapper``'s) Dict observation into one of ``OBS_SETS``,
     and adds ``info["is_success"]`` (the name SB3's success-rate logging reads) from
     ``info["success"]``.
@@ -137,7 +137,9 @@ class RLObservation(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, obs_set: str) -> None:
-        super().__init__(env)
+        gym.Wrapper.__init__(self, env)
+        # recorded in env.spec, so that gym.make(env.spec) rebuilds the stack
+        gym.utils.RecordConstructorArgs.__init__(self, obs_set=obs_set)
         _check_obs_set(obs_set)
         space = env.observation_space
         if obs_set != "privileged" and "J_self" not in space.spaces:
