@@ -91,7 +91,10 @@ def test_help_loads_neither_the_simulator_nor_the_rl_extra():
         (["bench", "rl", "--runs", "reach/a2c/dije/100"], "unknown algo 'a2c'"),
         (["bench", "rl", "--distractor", "dance"], "invalid choice: 'dance'"),
         (["bench", "estimator-speed", "--transport", "teleport"], "invalid choice: 'teleport'"),
-        (["bench", "flow", "--variants", "dis_lean;lk"], "unknown flow variants ['lk']; valid: dis_lean,"),
+        (
+            ["bench", "flow", "--variants", "dis_lean;lk"],
+            "unknown flow variants ['lk']; valid (';'-separated for --variants): dis_lean; ",
+        ),
         (["bench", "flow", "--scale", "7"], "scale must divide the 320x240 image"),
         (["eval", "--scripted", "pid"], "invalid choice: 'pid'"),
         (["eval", "missing.zip"], "no model file missing.zip"),
