@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from dije_gym import _kernels
-from dije_gym.validation import check_count, check_number
+from dije_gym.validation import check_count, check_number, is_int
 
 TRANSPORTS = ("hybrid", "fixed_point", "predicted", "observed", "none")
 ENTERING = ("keep", "prior")
@@ -287,6 +287,8 @@ class DenseJacobianEstimator:
         dq = np.ascontiguousarray(dq, dtype=np.float32)
         if dq.shape != (self.n_joints,):
             raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
+        if not np.all(np.isfinite(dq)) or np.abs(dq).max(initial=0) > MAX_DQ:
+            raise ValueError(f"dq must be finite and within +-{MAX_DQ} rad/frame, got {dq}")
         out = np.empty((self.height, self.width, 2), np.float32)
         dq_joints = tuple(np.float32(x) for x in dq)
         _kernels.call(_kernels.predicted_flow, self.n_joints, self.J.reshape(-1), dq_joints, out.reshape(-1))
@@ -306,9 +308,16 @@ class DenseJacobianEstimator:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore ``state_dict()`` output (or an ``np.load`` of it); shapes must match. A state
         without ``evidence`` or ``flow_prev`` (saved before they existed) starts with none."""
-        J, p = np.asarray(state["J"]), np.asarray(state["p"])
-        evidence = np.asarray(state.get("evidence", np.zeros(self.evidence.shape, np.float32)))
-        flow_prev = np.asarray(state.get("flow_prev", np.zeros(self.flow_prev.shape, np.float32)))
+        # As the estimator holds them (float32, where 1e39 is inf), all checked before any is set.
+        with np.errstate(over="ignore"):  # an overflow is an inf, which the checks below reject
+            J, p = np.asarray(state["J"], np.float32), np.asarray(state["p"], np.float32)
+            evidence = np.asarray(state.get("evidence", np.zeros(self.evidence.shape)), np.float32)
+            flow_prev = np.asarray(state.get("flow_prev", np.zeros(self.flow_prev.shape)), np.float32)
+        frames = state.get("frames", 0)
+        if isinstance(frames, np.ndarray) and frames.shape == ():  # as np.load gives it
+            frames = frames.item()
+        if not is_int(frames) or frames < 0:
+            raise ValueError(f"frames must be an int >= 0, got {frames!r}")
         if J.shape != self.J.shape or p.shape != self.p.shape:
             raise ValueError(
                 f"state of shapes J {J.shape}, p {p.shape} does not fit this estimator "
@@ -326,4 +335,4 @@ class DenseJacobianEstimator:
         self.p[...] = p
         self.evidence[...] = np.clip(evidence, -self.evidence_max, self.evidence_max)
         self.flow_prev[...] = flow_prev
-        self.frames = int(state.get("frames", 0))
+        self.frames = int(frames)

@@ -286,8 +286,16 @@ class OpenCVFlow:
         prev_grey, grey = to_grey(previous), to_grey(current)
         if prev_grey.shape != grey.shape:
             raise ValueError(f"frames differ in shape: {prev_grey.shape} and {grey.shape}")
+        if min(grey.shape) == 0:
+            raise ValueError(f"frames must hold pixels, got shape {grey.shape}")
         if self._dis is not None:
-            backward = self._dis.calc(grey, prev_grey, None)
+            try:
+                backward = self._dis.calc(grey, prev_grey, None)
+            except cv2.error as err:  # OpenCV's assertion, for frames too small for its pyramid
+                reason = err.msg.strip().splitlines()[-1] if err.msg else str(err)
+                raise ValueError(
+                    f"{self.name} cannot compute flow on {grey.shape[1]}x{grey.shape[0]} frames: {reason}"
+                ) from None
         else:
             backward = cv2.calcOpticalFlowFarneback(grey, prev_grey, None, 0.5, 3, 15, 3, 5, 1.2, 0)
         flow = np.negative(backward, out=backward).astype(np.float32, copy=False)

@@ -89,6 +89,14 @@ def nearest(data: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return out
 
 
+def _check_jacobian(J, finite: bool = False) -> None:
+    """J must be a dense Jacobian (H, W, 2, Nj), and with ``finite`` finite."""
+    if np.ndim(J) != 4 or np.shape(J)[2] != 2:
+        raise ValueError(f"J must be a dense Jacobian of shape (H, W, 2, Nj), got shape {np.shape(J)}")
+    if finite and not np.all(np.isfinite(J)):
+        raise ValueError("J must be finite (it holds NaN or inf)")
+
+
 def update_evaluations(centres: np.ndarray, previous: np.ndarray, evaluations: np.ndarray) -> np.ndarray:
     """Algorithm 1's evaluation step: each centre inherits the evaluation of the closest
     previous centre, times 0.1 (Consistency - 1) + 1 with Consistency = 1 / sqrt(dist /
@@ -185,6 +193,7 @@ class SelfRecognizer:
     def cluster(self, J: np.ndarray, evidence: np.ndarray | None = None) -> None:
         """Algorithm 1 on a dense Jacobian (H, W, 2, Nj): new centres and self clusters;
         ``evidence`` (H, W) is needed by ``evaluation="evidence"``."""
+        _check_jacobian(J, finite=True)  # before the generator draws: a bad J changes nothing
         data = J.reshape(-1, J.shape[-2] * J.shape[-1]).astype(np.float32, copy=False)
         if self.evaluation == "evidence":
             if evidence is None or evidence.shape != J.shape[:2]:
@@ -233,6 +242,7 @@ class SelfRecognizer:
     def clusters(self, J: np.ndarray, evidence: np.ndarray | None = None) -> np.ndarray | None:
         """(H, W) index of every pixel's nearest centre (None before the first clustering);
         ``evidence`` is needed where the clustering used it."""
+        _check_jacobian(J)
         centres, _, _ = self.snapshot()
         if centres is None:
             return None
@@ -272,6 +282,7 @@ class SelfRecognizer:
         if self.frames % self.kmeans_every == 0:
             if self.background:
                 if self._thread is None or not self._thread.is_alive():
+                    _check_jacobian(J, finite=True)  # here, where the caller sees the error
                     args = (J.copy(), None if evidence is None else evidence.copy())
                     self._thread = threading.Thread(target=self.cluster, args=args, daemon=True)
                     self._thread.start()

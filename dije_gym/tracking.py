@@ -262,8 +262,12 @@ class SelfPointTracker:
     def reset(self, point, image: np.ndarray | None = None) -> None:
         """Start at the pixel (u, v) the user gave, in ``image`` (RGB or grey; the first key)."""
         point = np.asarray(point, np.float64)
-        if point.shape != (2,) or not np.all(np.isfinite(point)):
-            raise ValueError(f"point must be a finite pixel (u, v), got {point!r}")
+        inside = point.shape == (2,) and bool(np.all(np.isfinite(point)))
+        if not (inside and 0 <= point[0] <= self.width - 1 and 0 <= point[1] <= self.height - 1):
+            raise ValueError(
+                f"point must be a finite pixel (u, v) of the {self.width}x{self.height} image, got {point!r}"
+            )
+        self._check_image(image)
         self.point = point.copy()
         self.accepted = False
         self.unconfirmed = self.unconfirmed_rejected = self.unmatched = 0
@@ -281,6 +285,33 @@ class SelfPointTracker:
         self._still = 0
 
     @property
+    def grid_shape(self) -> tuple[int, int]:
+        """(rows, columns) of the fields J, p, flow and label: the image's over ``scale``."""
+        return self.height // self.scale, self.width // self.scale
+
+    def _check_field(self, name: str, field, trailing: tuple[int, ...]) -> None:
+        expected = (*self.grid_shape, *trailing)
+        if np.shape(field) != expected:
+            raise ValueError(
+                f"{name} must have shape {expected} (the {self.width}x{self.height} image on a grid "
+                f"{self.scale} times coarser), got {np.shape(field)}"
+            )
+
+    def _check_fields(self, J, p) -> int:
+        """The joint count of J (H, W, 2, Nj) and p (H, W, Nj) on the grid; ValueError else."""
+        n_joints = np.shape(J)[-1] if np.ndim(J) == 4 else 0
+        self._check_field("J", J, (2, n_joints))
+        self._check_field("p", p, (n_joints,))
+        return n_joints
+
+    def _check_image(self, image) -> None:
+        if image is not None and np.shape(image)[:2] != (self.height, self.width):
+            raise ValueError(
+                f"image must be the {self.width}x{self.height} camera frame (H, W) or (H, W, 3), got "
+                f"shape {np.shape(image)}"
+            )
+
+    @property
     def own_jacobian(self) -> np.ndarray | None:
         """The point's own J (2, Nj) px/rad, learnt from its track (None before the first
         frame and with ``local_memory=0``)."""
@@ -295,6 +326,7 @@ class SelfPointTracker:
         """J (2, Nj) px/rad at the point and its column variances (Nj,) (px/rad)^2, from the
         dense J (H, W, 2, Nj) and its variance p (H, W, Nj); with ``fuse_jacobian``, fused
         with the point's own J (``fuse``)."""
+        self._check_fields(J, p)
         dense, variance = self.field_at(J, self.point), self.field_at(p, self.point, 2)
         return self.fuse(dense, variance) if self.fuse_jacobian else (dense, variance)
 
@@ -321,6 +353,8 @@ class SelfPointTracker:
         """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
         estimator's variance p (H, W, Nj) of the frame before, at the current point."""
         dq = np.asarray(dq, np.float64)
+        if dq.shape != (self._check_fields(J, p),) or not np.all(np.isfinite(dq)):
+            raise ValueError(f"dq must be finite, one value per column of J ({np.shape(J)[-1]}), got {dq!r}")
         self._near_home(J, dq)
         s_pred = self.field_at(J, self.point) @ dq
         dense_var = float(self.field_at(p, self.point, 2) @ (dq * dq))
@@ -367,6 +401,21 @@ class SelfPointTracker:
         self label, or a function returning it (called only where a new key needs it),
         restricts a new key to the robot's own pixels, so that the background seen around a
         thin limb or tool does not drag the match."""
+        self._check_field("flow", flow, (2,))
+        self._check_image(image)
+        if label is not None and not callable(label):
+            self._check_field("label", label, ())
+        s_pred = np.asarray(s_pred, np.float64)
+        if (
+            s_pred.shape != (2,)
+            or not np.all(np.isfinite(s_pred))
+            or not np.isfinite(variance)
+            or variance < 0
+        ):
+            raise ValueError(
+                f"s_pred must be a finite displacement (2,) px and variance a finite px^2 >= 0 (predict's "
+                f"output), got {s_pred!r} and {variance!r}"
+            )
         s_obs = self._measure(flow, s_pred)
         if s_obs is not None:
             d2 = float(np.sum((s_obs - s_pred) ** 2))

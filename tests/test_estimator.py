@@ -299,6 +299,15 @@ def test_state_save_load_roundtrip(tmp_path):
         other.load_state_dict({**est.state_dict(), "p": np.full_like(est.p, 2 * est.p_max)})
     with pytest.raises(ValueError, match="evidence"):
         other.load_state_dict({**est.state_dict(), "evidence": np.zeros((2, 2))})
+    # Checked as the estimator holds it (float32: 1e39 is inf), and all before any is set.
+    with pytest.raises(ValueError, match="finite"):
+        other.load_state_dict({**est.state_dict(), "J": np.full(est.J.shape, 1e39)})
+    with pytest.raises(ValueError, match="flow_prev must be finite"):
+        other.load_state_dict({**est.state_dict(), "flow_prev": np.full(est.flow_prev.shape, 1e39)})
+    for frames in ("x", -5):
+        with pytest.raises(ValueError, match="frames must be an int >= 0"):
+            other.load_state_dict({**est.state_dict(), "J": np.zeros_like(est.J), "frames": frames})
+    np.testing.assert_array_equal(other.J, est.J)
     est.reset()
     assert not est.J.any() and np.all(est.p == est.p0)
 
@@ -317,3 +326,6 @@ def test_predict_flow_is_j_times_dq():
     np.testing.assert_allclose(est.predict_flow(dq), est.J @ dq, rtol=1e-5, atol=1e-4)
     with pytest.raises(ValueError, match="dq must have shape"):
         est.predict_flow(np.zeros(2))
+    for bad in ([np.nan, 0, 0], [1e30, 0, 0]):
+        with pytest.raises(ValueError, match="dq must be finite and within"):
+            est.predict_flow(np.array(bad))

@@ -473,6 +473,31 @@ def test_bad_dis_settings_raise(name, settings, message):
         make_flow(name, dis_settings=settings)
 
 
+@pytest.mark.parametrize("name", ["dis", "dis_lean", "farneback"])
+def test_frames_too_small_for_a_flow_raise_a_value_error(name):
+    with pytest.raises(ValueError, match="frames must hold pixels"):
+        make_flow(name)(np.zeros((0, 0), np.uint8), np.zeros((0, 0), np.uint8))
+    if name != "farneback":
+        with pytest.raises(ValueError, match=f"{name} cannot compute flow on 4x4 frames: .*12"):
+            make_flow(name)(np.zeros((4, 4), np.uint8), np.zeros((4, 4), np.uint8))
+
+
+def test_a_bad_jacobian_is_rejected_before_the_clustering_draws():
+    rng = np.random.default_rng(0)
+    J = rng.normal(0, 1, (12, 16, 2, 3)).astype(np.float32)
+    evidence = rng.uniform(-5, 20, (12, 16)).astype(np.float32)
+    recognizer, twin = SelfRecognizer(seed=5), SelfRecognizer(seed=5)
+    bad = J.copy()
+    bad[0, 0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="J must be finite"):
+        recognizer.update(bad, evidence)
+    with pytest.raises(ValueError, match=r"J must be a dense Jacobian of shape \(H, W, 2, Nj\)"):
+        recognizer.update(J[..., 0, :], evidence)
+    # its generator untouched
+    np.testing.assert_array_equal(recognizer.update(J, evidence), twin.update(J, evidence))
+    np.testing.assert_array_equal(recognizer.centres, twin.centres)
+
+
 def test_a_guided_flow_follows_a_thin_limb_that_dis_alone_loses():
     # A textured bar 14 px wide moves 16 px a frame over textured background: DIS's coarsest
     # level loses it; started from the predicted flow it follows it.

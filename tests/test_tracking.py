@@ -419,3 +419,31 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_tho
 def test_bad_tracker_arguments_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SelfPointTracker(64, 48, **kwargs)
+
+
+def test_bad_fields_raise_and_leave_the_tracker_as_it_was():
+    """J, p, flow, image and dq of the wrong shape, or a NaN dq, are errors before anything
+    moves: a NaN dq would make the point NaN for good, a smaller field would be read at its
+    border."""
+    rng = np.random.default_rng(0)
+    tracker = SelfPointTracker(32, 24)
+    tracker.reset((10.0, 10.0))
+    J, p = rng.normal(0, 50, (24, 32, 2, 3)), np.full((24, 32, 3), 10.0)
+    flow, image = np.zeros((24, 32, 2), np.float32), np.zeros((24, 32), np.uint8)
+    s, variance = tracker.predict(J, p, np.full(3, 0.01))
+    tracker.update(flow, s, variance, image)
+    before = (tracker.point.copy(), tracker.own_jacobian)
+    for call, match in [
+        (lambda: tracker.predict(J, p, np.array([np.nan, 0.0, 0.0])), "dq must be finite"),
+        (lambda: tracker.predict(J, p, np.zeros(2)), "one value per column of J"),
+        (lambda: tracker.predict(J[:5, :5], p[:5, :5], np.zeros(3)), r"J must have shape \(24, 32, 2, 3\)"),
+        (lambda: tracker.jacobian(J, p[..., :2]), r"p must have shape \(24, 32, 3\)"),
+        (lambda: tracker.update(flow[:5, :5], s, variance), r"flow must have shape \(24, 32, 2\)"),
+        (lambda: tracker.update(flow, s, variance, image[:10, :10]), "image must be the 32x24 camera frame"),
+        (lambda: tracker.update(flow, np.array([np.nan, 0.0]), variance), "s_pred must be a finite"),
+        (lambda: tracker.reset((1000.0, -5.0)), "finite pixel .* of the 32x24 image"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            call()
+    np.testing.assert_array_equal(tracker.point, before[0])
+    np.testing.assert_array_equal(tracker.own_jacobian, before[1])

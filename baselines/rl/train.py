@@ -10,7 +10,7 @@ The defaults are SB3's and RL Zoo's usual ones for small continuous-control task
 short episodes (200 frames), a 100,000-entry replay buffer and Gaussian action noise 0.1 for
 TD3 (SB3's TD3 has none by default: it would not explore). Two choices
 around them were measured on Reach (docs/rl.md): the observation's
-arm state (``rl.RLObservation``) and the distance-reward weight (``rl.TASK_KWARGS``).
+arm state (``rl.RLObservation``) and the distance-reward weight (``observations.TASK_KWARGS``).
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ def train(
     Every ``eval_every`` env steps the deterministic policy runs ``eval_episodes`` episodes
     on a separate env (seeds from ``seed + EVAL_SEED``): the learning curve
     (``<run>/eval/evaluations.npz``, SB3's ``EvalCallback`` format). ``task_kwargs`` go to
-    ``gym.make`` over ``rl.TASK_KWARGS``.
+    ``gym.make`` over ``observations.TASK_KWARGS``.
     """
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
