@@ -73,6 +73,7 @@ servos return there after exploring for this.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import cv2
@@ -353,7 +354,7 @@ class SelfPointTracker:
         """Predicted displacement (2,) px and its variance (px^2) from J (H, W, 2, Nj) and the
         estimator's variance p (H, W, Nj) of the frame before, at the current point."""
         dq = np.asarray(dq, np.float64)
-        if dq.shape != (self._check_fields(J, p),) or not np.all(np.isfinite(dq)):
+        if dq.shape != (self._check_fields(J, p),) or not math.isfinite(float(dq @ dq)):
             raise ValueError(f"dq must be finite, one value per column of J ({np.shape(J)[-1]}), got {dq!r}")
         self._near_home(J, dq)
         s_pred = self.field_at(J, self.point) @ dq
@@ -406,12 +407,8 @@ class SelfPointTracker:
         if label is not None and not callable(label):
             self._check_field("label", label, ())
         s_pred = np.asarray(s_pred, np.float64)
-        if (
-            s_pred.shape != (2,)
-            or not np.all(np.isfinite(s_pred))
-            or not np.isfinite(variance)
-            or variance < 0
-        ):
+        finite = s_pred.shape == (2,) and math.isfinite(float(s_pred @ s_pred) + float(variance))
+        if not finite or variance < 0:
             raise ValueError(
                 f"s_pred must be a finite displacement (2,) px and variance a finite px^2 >= 0 (predict's "
                 f"output), got {s_pred!r} and {variance!r}"
