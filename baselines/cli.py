@@ -250,6 +250,21 @@ def _check_servo_kwargs(controllers: tuple[str, ...], servo_kwargs: dict[str, An
             )
 
 
+def _check_wrapper_kwargs(wrapper_kwargs: dict[str, Any] | None) -> None:
+    """Every key of ``--wrapper-kwargs`` is a ``DIJEWrapper`` argument (``--flow`` gives the
+    flow), before any job runs."""
+    from dije_gym.wrapper import DIJEWrapper
+
+    accepted = _init_parameters(DIJEWrapper) - {"flow"}
+    unknown = sorted(set(wrapper_kwargs or {}) - accepted)
+    if unknown:
+        hint = " (give the flow with --flow)" if "flow" in unknown else ""
+        raise UserError(
+            f"--wrapper-kwargs {unknown} are not DIJEWrapper arguments{hint}; "
+            f"valid: {', '.join(sorted(accepted))}"
+        )
+
+
 def _check_hyperparams(algo: str, overrides: dict[str, Any] | None) -> None:
     """Every key of ``--hyperparams`` is an argument of the SB3 model (before a run folder exists)."""
     import stable_baselines3 as sb3
@@ -351,8 +366,11 @@ def _bench_env(args: argparse.Namespace) -> int:
 
 def _bench_flow(args: argparse.Namespace) -> int:
     """``dije-gym bench flow``."""
-    from dije_gym.baselines.bench.flow import bench_flow, format_rows
+    from dije_gym.baselines.bench.flow import SETTLE_FRAMES, bench_flow, format_rows
     from dije_gym.baselines.bench.report import machine, write_report
+
+    if args.frames <= SETTLE_FRAMES:
+        raise UserError(f"--frames must exceed the {SETTLE_FRAMES} settling frames the bench leaves out")
 
     variants = None if args.variants is None else tuple(v.strip() for v in args.variants.split(";"))
     rows = bench_flow(args.seeds, args.frames, args.scale, variants)
@@ -399,7 +417,7 @@ def _bench_estimator_speed(args: argparse.Namespace) -> int:
     rows = bench_estimator_speed(args.transport, args.repeats, runs=args.runs)
     setup = (
         f"pinned to one core; transport={args.transport}; each row the best of "
-        f"{args.runs} passes of {args.repeats}-step medians"
+        f"{args.runs} passes of {args.repeats}-step medians (the numpy reference: of 3-step medians)"
     )
     tables = (
         format_rows(rows, bench_assignment(args.repeats))
@@ -419,6 +437,11 @@ def _bench_estimator(args: argparse.Namespace) -> int:
         raise UserError(
             f"--measure-from {args.measure_from:g} must be in [0, --seconds {args.seconds:g}): "
             "the metrics are averaged from it to the end of the motion"
+        )
+    if 0 < args.still_seconds < 1:
+        raise UserError(
+            f"--still-seconds {args.still_seconds:g} must be 0 (no stillness) or at least 1: the "
+            "stillness columns compare its first and last second with the last second of motion"
         )
     stray = sorted(set(args.motion_kwargs or {}) - set(args.motions))
     if stray:
@@ -476,8 +499,11 @@ def _bench_estimator(args: argparse.Namespace) -> int:
     plot_over_time(results, args.out / "estimator_over_time.png")
     figure = None
     if not args.no_figure:
-        figure = record_process_figure(args.out, motion=args.motions[0], seconds=args.seconds)
-    table = format_summary(summarize(results, args.measure_from))
+        first = args.motions[0]
+        figure = record_process_figure(
+            args.out, motion=first, seconds=args.seconds, motion_kwargs=(args.motion_kwargs or {}).get(first)
+        )
+    table = format_summary(summarize(results, args.measure_from), args.still_seconds)
     (args.out / "summary.md").write_text(f"{stamp(args.argv)}\n\n{table}\n")
     params = (
         ", ".join(f"{k}={v}" if isinstance(v, bool) else f"{k}={v:g}" for k, v in kwargs.items())
@@ -526,6 +552,7 @@ def _bench_vacuum(args: argparse.Namespace) -> int:
 def _bench_servo(args: argparse.Namespace) -> int:
     """``dije-gym bench servo``."""
     _check_servo_kwargs(args.controllers, args.servo_kwargs)
+    _check_wrapper_kwargs(args.wrapper_kwargs)
     if args.tools == "family" and tuple(args.tasks) != ("reach",):
         raise UserError("--tools family holds each generated tool on the reach task: add --tasks reach")
 
@@ -549,7 +576,6 @@ def _bench_servo(args: argparse.Namespace) -> int:
         args.wrapper_kwargs,
     )
     table = format_summary(summarize(results))
-    (args.out / "summary.md").write_text(table + "\n")
     extra = f"; servo_kwargs={args.servo_kwargs}" if args.servo_kwargs else ""
     extra += f"; wrapper_kwargs={args.wrapper_kwargs}" if args.wrapper_kwargs else ""
     if args.tools == "family":
@@ -559,13 +585,21 @@ def _bench_servo(args: argparse.Namespace) -> int:
         )
     seeds = f"seeds {args.first_seed}..{args.first_seed + args.seeds - 1}"
     setup = f"{seeds}, {args.frames} frames, flow={args.flow}{extra}"
+    (args.out / "summary.md").write_text(f"machine: {machine()}; {setup}\n\n{table}\n")
     print(f"machine: {machine()}; {setup}")
     print(table)
     if args.doc:
         write_report(args.doc, "Servo benchmark", f"{_setup(setup)}\n\n{table}", args.argv)
     if not args.no_video and args.tools == "shipped":
         for task in args.tasks:
-            video = record_servo(args.out, flow=args.flow, task=task, wrapper_kwargs=args.wrapper_kwargs)
+            video = record_servo(
+                args.out,
+                flow=args.flow,
+                task=task,
+                wrapper_kwargs=args.wrapper_kwargs,
+                controller_kwargs=args.servo_kwargs,
+                frames=args.frames,
+            )
             print(f"wrote {video}.mp4, {video}.png")
     return 0
 
@@ -824,7 +858,12 @@ def _add_bench_parsers(sub: argparse._SubParsersAction, names: dict[str, tuple[s
     est.add_argument("--gate-ratio", type=_positive_float, default=None, help="MotionGate ratio")
     est.add_argument("--gate-alpha", type=_fraction, default=None, help="MotionGate alpha, in (0, 1]")
     est.add_argument("--no-transport-p", action="store_true", help="leave p in place (transport_p=False)")
-    est.add_argument("--no-figure", action="store_true", help="skip the process figure episode")
+    est.add_argument(
+        "--no-figure",
+        action="store_true",
+        help="skip the process figure episode (the paper's figure: the first motion with its "
+        "--motion-kwargs, the seated person, DIS medium, the defaults)",
+    )
     _add_ray(est)
     _add_doc(est)
     est.set_defaults(handler=_bench_estimator)

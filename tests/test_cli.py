@@ -108,6 +108,16 @@ def test_help_loads_neither_the_simulator_nor_the_rl_extra():
         (["bench", "estimator", "--dis-settings", '{"Stride": 6}'], "--dis-settings: unknown DIS setting"),
         (["bench", "estimator", "--dis-settings", '{"PatchStride": 6}', "--flows", "gt"], "needs a DIS flow"),
         (["bench", "servo", "--servo-kwargs", '{"w": 1}'], "['w'] are not arguments of the dije servo"),
+        (
+            ["bench", "servo", "--wrapper-kwargs", '{"bogus": 1}'],
+            "--wrapper-kwargs ['bogus'] are not DIJEWrapper",
+        ),
+        (["bench", "servo", "--wrapper-kwargs", '{"flow": "dis"}'], "(give the flow with --flow)"),
+        (
+            ["bench", "estimator", "--still-seconds", "0.5"],
+            "--still-seconds 0.5 must be 0 (no stillness) or at least 1",
+        ),
+        (["bench", "flow", "--frames", "5"], "--frames must exceed the 5 settling frames"),
         (["bench", "env", "--doc", "."], "argument --doc: . is a folder"),
         (["bench"], "required: BENCHMARK"),
     ],

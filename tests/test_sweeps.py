@@ -73,6 +73,21 @@ def test_the_key_is_stable_and_covers_the_files_a_job_names(tmp_path):
     assert key != job_key(square_job, {"x": 1, "calls": str(tool)})
 
 
+def test_the_key_covers_a_user_motion_module_in_the_folder_it_runs_from(tmp_path, monkeypatch):
+    """``bench estimator --motions mymotion:factory`` from the module's folder: found without
+    PYTHONPATH, and an edit to the module is another job."""
+    from dije_gym.baselines.controllers.motions import resolve_motion
+
+    monkeypatch.setattr(sys, "path", list(sys.path))  # resolving adds the folder: undone after
+    monkeypatch.chdir(tmp_path)
+    module = tmp_path / "user_motion_s33.py"
+    module.write_text("def factory(env, seed=None):\n    return 1\n")
+    assert resolve_motion("user_motion_s33:factory")(None) == 1
+    key = job_key(square_job, {"x": 1, "motion": "user_motion_s33:factory"})
+    module.write_text("def factory(env, seed=None):\n    return 2\n")
+    assert job_key(square_job, {"x": 1, "motion": "user_motion_s33:factory"}) != key
+
+
 def test_the_key_covers_the_package_code(monkeypatch):
     import dije_gym.baselines.bench.jobs as jobs
 

@@ -43,8 +43,10 @@ def _steps_per_second(env: gym.Env, steps: int, render: bool, label: str) -> flo
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(steps)]
-    for a in actions[:20]:  # warm-up: GL context, caches
+    for a in actions[:20]:  # warm-up: GL context (Reacher's opens on its first render), caches
         env.step(a)
+        if render:
+            env.render()
     start = time.perf_counter()
     for a in tqdm(actions, desc=label, unit="step", leave=False):
         _, _, terminated, truncated, _ = env.step(a)

@@ -381,12 +381,19 @@ def record_process_figure(
     flow: str = "dis_medium",
     config: str = "dije",
     seconds: float = 20.0,
+    motion_kwargs: dict | None = None,
 ) -> Path:
-    """One episode of one configuration, written as the paper's process figure (PNG + MP4)."""
+    """One episode of one configuration, written as the paper's process figure (PNG + MP4):
+    by default the paper's (babbling, the seated person, DIS medium, the defaults);
+    ``motion_kwargs`` the motion's parameters."""
     if CONFIGS[config].get("scale", 1) != 1:
         raise ValueError(f"the process figure shows the camera's pixels; {config!r} works on coarser cells")
-    path = Path(out_dir) / f"process_{motion}_{distractor}_{flow}_{config}"
-    estimator_episode(seed, distractor, motion, seconds, 0.0, (flow,), (config,), record=path)
+    # a user's "package.module:factory" motion makes a file name too
+    name = "".join(c if c.isalnum() or c in "-_" else "_" for c in str(motion))
+    path = Path(out_dir) / f"process_{name}_{distractor}_{flow}_{config}"
+    estimator_episode(
+        seed, distractor, motion, seconds, 0.0, (flow,), (config,), motion_kwargs=motion_kwargs, record=path
+    )
     return path
 
 
@@ -492,11 +499,13 @@ def _mean_worst(values: np.ndarray, worst_is_max: bool) -> tuple[float, float]:
     return float(np.nanmean(values)), float(worst)
 
 
-def format_summary(rows: list[dict]) -> str:
-    """A Markdown table: mean (worst seed) of each metric."""
+def format_summary(rows: list[dict], still_seconds: float = 2.0) -> str:
+    """A Markdown table: mean (worst seed) of each metric; ``still_seconds``, the runs' stillness
+    (the last column of the drops is its last second)."""
     lines = [
         "| motion | distractor | flow / configuration | seeds | median J rel. error | self IoU | "
-        "person labelled self | IoU drop, first s still | IoU drop after 2 s still | motion-magnitude IoU |",
+        f"person labelled self | IoU drop, first s still | IoU drop after {still_seconds:g} s still | "
+        "motion-magnitude IoU |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

@@ -75,15 +75,17 @@ def _time_setups(
     setups: list[dict], repeats: int, reference_repeats: int, runs: int, desc: str
 ) -> list[dict]:
     """Each setup's step: (restore + step) minus restore, each the median of ``repeats`` in a
-    hot loop; the best of ``runs`` passes over all setups, so that a burst of load on a shared
-    machine during one pass does not decide a row."""
+    hot loop, and the numpy reference's (the median of ``reference_repeats``); each the best of
+    ``runs`` passes over all setups, so that a burst of load on a shared machine during one pass
+    does not decide a row, nor favour one side of the ratio."""
     best = [np.inf] * len(setups)
+    best_reference = [np.inf] * len(setups)
     for _ in tqdm(range(runs), desc=desc, unit="pass"):
         for k, s in enumerate(setups):
             best[k] = min(best[k], _median_ms(s["fast"], repeats) - _median_ms(s["restore"], repeats))
+            best_reference[k] = min(best_reference[k], _median_ms(s["reference"], reference_repeats))
     rows = []
-    for fast_ms, s in zip(best, setups, strict=True):
-        ref_ms = _median_ms(s["reference"], reference_repeats)
+    for fast_ms, ref_ms, s in zip(best, best_reference, setups, strict=True):
         rows.append(
             s["row"]
             | {

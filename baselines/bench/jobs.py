@@ -5,7 +5,8 @@ Each job's result is written once, atomically, to ``out_dir/jobs/<key>.json`` th
 finishes; a rerun with the same ``out_dir`` loads the finished jobs instead of running them
 again, so a sweep that died (or was stopped) resumes where it stopped. The key is a hash of
 the episode function's qualified name, the job's keyword arguments and the content of every
-file an argument names (a retrained model, a rewritten tool), and of the package's own code
+file an argument names (a retrained model, a rewritten tool, the module of a user's
+``"module:factory"`` motion), and of the package's own code
 (``code_fingerprint``), so a changed job, or a job of changed code, runs anew: a benchmark
 never mixes results of two versions.
 """
@@ -72,13 +73,33 @@ def job_key(episode: Callable[..., dict], job: dict) -> str:
     the sorted arguments, the SHA-256 of each argument that names a file, and the package's
     ``code_fingerprint``."""
     files = {
-        name: hashlib.sha256(Path(value).read_bytes()).hexdigest()
+        name: hashlib.sha256(Path(path).read_bytes()).hexdigest()
         for name, value in sorted(job.items())
-        if isinstance(value, str | Path) and str(value) and os.path.isfile(value)
+        if (path := _named_file(value)) is not None
     }
     key = {"episode": _name(episode), "job": job, "files": files, "code": code_fingerprint()}
     text = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _named_file(value: Any) -> str | None:
+    """The file a job argument names: a path, or the module file of a user's
+    ``"package.module:factory"`` (a motion policy), whose edits must not reuse old results."""
+    if not isinstance(value, str | Path) or not str(value):
+        return None
+    if os.path.isfile(value):
+        return str(value)
+    module, colon, attr = str(value).partition(":")
+    if not colon or not attr or not module.replace(".", "").replace("_", "").isalnum():
+        return None
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return None
+    origin = getattr(spec, "origin", None)
+    return origin if origin and os.path.isfile(origin) else None
 
 
 def run_jobs(

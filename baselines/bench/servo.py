@@ -298,8 +298,11 @@ def record_servo(
     flow: str = "dis",
     task: str = "reach",
     wrapper_kwargs: dict | None = None,
+    controller_kwargs: dict | None = None,
+    frames: int = 600,
 ) -> Path:
-    """One recorded episode: MP4 and the p_self vs p_target plot (PNG)."""
+    """One recorded episode, as ``bench servo`` runs it with the same arguments: MP4 and the
+    p_self vs p_target plot (PNG)."""
     path = Path(out_dir) / f"servo_{task}_{controller}_{distractor}"
     result = run_servo_episode(
         controller,
@@ -307,7 +310,9 @@ def record_servo(
         seed,
         task=task_id(task),
         flow=flow,
+        frames=frames,
         record=path,
+        controller_kwargs=controller_kwargs,
         wrapper_kwargs=wrapper_kwargs,
     )
     plot_trace(result, path.with_suffix(".png"))

@@ -1,5 +1,5 @@
 """Motion families of the arm: the motions the estimator is measured under (``bench estimator
---motion``).
+--motions``).
 
 Every family is a policy with ``reset()`` / ``act(obs)``, seeded by its own generator and built
 by ``make_motion(name, env, seed, **params)``:
@@ -16,12 +16,16 @@ by ``make_motion(name, env, seed, **params)``:
 | `random` | uniformly random actions every frame (what an RL agent starts with) | - |
 
 A user's own motion is any callable ``factory(env, seed) -> policy`` passed where a family name
-goes (``bench estimator --motion package.module:factory`` on the command line).
+goes (``bench estimator --motions package.module:factory`` on the command line; a module in
+the folder the command runs from is found too, and a change to its file runs the benchmark's
+jobs anew).
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -280,6 +284,22 @@ MOTIONS: dict[str, Callable[..., Any]] = {
 WRAPPED_MOTIONS = ("servo",)
 
 
+def _import_user_module(module: str):
+    """``module``, looked up on the path and then in the folder the command runs from (as
+    ``python -m`` would; a console script's path lacks it). That folder goes to the end of
+    ``sys.path``, where spawned benchmark workers find it too and it shadows nothing."""
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as err:
+        top = module.partition(".")[0]
+        here = os.getcwd()
+        local = os.path.exists(os.path.join(here, f"{top}.py")) or os.path.isdir(os.path.join(here, top))
+        if err.name != top or not local or here in sys.path:
+            raise
+        sys.path.append(here)
+        return importlib.import_module(module)
+
+
 def resolve_motion(name: str | Callable[..., Any]) -> Callable[..., Any]:
     """A family name, ``"package.module:factory"``, or a callable ``factory(env, seed, **params)``."""
     if callable(name):
@@ -289,7 +309,7 @@ def resolve_motion(name: str | Callable[..., Any]) -> Callable[..., Any]:
     if isinstance(name, str) and ":" in name:
         module, _, attr = name.partition(":")
         try:
-            factory = getattr(importlib.import_module(module), attr)
+            factory = getattr(_import_user_module(module), attr)
         except (ImportError, AttributeError) as err:
             raise ValueError(f"cannot load the motion {name!r}: {err}") from None
         if not callable(factory):
