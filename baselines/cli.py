@@ -688,8 +688,9 @@ def _eval(args: argparse.Namespace) -> int:
     )
     print("|---|---|---|---|---|---|")
     first = "-" if math.isnan(r["median_first_success"]) else f"{r['median_first_success']:.0f}"
+    trained = r.get("timesteps", r["steps"])  # runs saved before it was recorded: the budget
     print(
-        f"| {r['task']} | {agent} | {r['steps']} | {r['success_rate']:.0%} | {first} | "
+        f"| {r['task']} | {agent} | {trained} | {r['success_rate']:.0%} | {first} | "
         f"{r['median_final_px']:.1f} |"
     )
     return 0

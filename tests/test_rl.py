@@ -173,6 +173,7 @@ def test_each_algorithm_trains_saves_reloads_and_evaluates(tmp_path, algo, obs_s
     ]
     result = evaluate(path, episodes=1, frames=10)
     assert result["algo"] == algo and result["obs_set"] == obs_set and 0 <= result["success_rate"] <= 1
+    assert result["steps"] == 64 and result["timesteps"] >= 64  # the budget, and what ran
 
 
 def test_subproc_vec_env_trains_with_the_wrapped_env(tmp_path):

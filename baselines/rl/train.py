@@ -166,6 +166,8 @@ def train(
     model.save(path)
     config = {"task": task, "algo": algo, "obs_set": obs_set, "steps": steps, "seed": seed}
     extra = {"distractor": distractor, "n_envs": n_envs, "episode_frames": max_episode_steps}
+    # what it ran: PPO rounds the budget up to whole rollouts (steps stays the budget asked for)
+    extra["timesteps"] = int(model.num_timesteps)
     extra["task_kwargs"] = task_kwargs or {}
     # the pipeline its observations came from
     extra["dije"] = {"flow": RL_FLOW, "scale": RL_SCALE, "flow_kwargs": rl_flow_kwargs(obs_set)}
