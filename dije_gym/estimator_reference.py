@@ -218,9 +218,20 @@ def reference_step_for(
         evidence,
         est.evidence_ratio,
         est.evidence_max,
-        est.decay_for(dq),
+        _decay(est, dq),
         est.entering == "keep",
         flow_prev,
         est.refuted_evidence,
         unsourced,
     )
+
+
+def _decay(est, dq: np.ndarray) -> float:
+    """The evidence lost this frame, from the definition (not ``est.decay_for``): the full decay
+    from ``DECAY_DQ`` rad/frame, in proportion to |dq|^2 below it, none under ``min_dq``."""
+    from dije_gym.estimator import DECAY_DQ
+
+    moved = float(np.dot(dq, dq))
+    if moved < est.min_dq**2:
+        return 0.0
+    return est.evidence_decay * min(1.0, moved / DECAY_DQ**2)

@@ -385,6 +385,7 @@ class MotionGate:
 def motion_magnitude_label(flow: np.ndarray, threshold: float = 0.5) -> np.ndarray:
     """The baseline family the paper argues against: self where |flow| > ``threshold`` px.
 
-    It cannot tell the robot's motion from anybody else's; non-finite flow is not self."""
+    It cannot tell the robot's motion from anybody else's. A non-finite component counts as 0:
+    a pixel with no finite component is not self."""
     magnitude = np.linalg.norm(np.nan_to_num(flow, nan=0.0, posinf=0.0, neginf=0.0), axis=-1)
     return (magnitude > threshold).astype(np.uint8)

@@ -203,14 +203,20 @@ def test_p_stays_bounded_while_the_robot_stands_still():
 def test_non_finite_state_written_by_hand_keeps_the_gathers_in_bounds(transport):
     """J is assignable in place: NaN and inf there make NaN shifts, which the kernel must park
     (outside the image, or in the fixed-point padding) rather than turn into wild indices."""
-    est = DenseJacobianEstimator(12, 16, 3, transport=transport)
+    est, twin = (DenseJacobianEstimator(24, 32, 3, transport=transport) for _ in range(2))
     est.J[2:5, 3:9] = np.nan
     est.J[7, 10] = np.inf
     est.J[8, 1] = 1e38
-    flow = np.full((12, 16, 2), 0.5, np.float32)
+    flow = np.full((24, 32, 2), 0.5, np.float32)
     for _ in range(3):
-        est.step(flow, np.array([0.02, -0.01, 0.03], np.float32))
-    assert np.isfinite(est.J[-1, -1]).all()  # far from the bad pixels
+        for e in (est, twin):  # the twin without the bad values
+            e.step(flow, np.array([0.02, -0.01, 0.03], np.float32))
+    # Rows 7 px and more from every bad pixel read none of them in 3 steps of < 1 px: the same
+    # bits as without them (a wild index would read or write elsewhere, or crash).
+    np.testing.assert_array_equal(est.J[15:], twin.J[15:])
+    np.testing.assert_array_equal(est.p[15:], twin.p[15:])
+    np.testing.assert_array_equal(est.evidence[15:], twin.evidence[15:])
+    assert np.isfinite(est.J[15:]).all() and np.abs(est.J[15:]).max() > 0
 
 
 def test_100000_steps_of_zero_tiny_huge_and_non_finite_inputs():

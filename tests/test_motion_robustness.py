@@ -78,6 +78,21 @@ def test_the_decay_stops_while_the_joints_are_still():
     np.testing.assert_allclose(before - est.evidence, 10 * 0.5, atol=1e-4)
 
 
+def test_below_decay_dq_the_decay_scales_with_the_squared_joint_motion():
+    """evidence_decay * min(1, |dq|^2 / DECAY_DQ^2), computed here, not by the estimator: half
+    of DECAY_DQ loses a quarter of the decay a frame, on a pixel whose J predicts no motion."""
+    from dije_gym.estimator import DECAY_DQ
+
+    est = DenseJacobianEstimator(1, 2, 2, transport="none", evidence_decay=0.5)
+    est.evidence[...] = 10.0
+    for scale in (0.5, 0.9, 1.0, 3.0):
+        dq = np.array([scale * DECAY_DQ, 0.0], np.float32)
+        expected = 0.5 * min(1.0, float(dq @ dq) / DECAY_DQ**2)
+        before = est.evidence.copy()
+        est.step(np.zeros((1, 2, 2), np.float32), dq)
+        np.testing.assert_allclose(before - est.evidence, expected, rtol=1e-4)
+
+
 def test_the_papers_consistency_rule_keeps_a_steady_ghost_as_self():
     """Why the evidence evaluation exists: a ghost's J is as steady as the arm's, which is all
     that Algorithm 1's Consistency rewards."""

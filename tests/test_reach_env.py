@@ -85,7 +85,10 @@ def test_close_twice(make_reach):
     env = make_reach()
     env.reset(seed=0)
     env.close()
-    env.close()
+    env.close()  # a no-op, not an error
+    assert env.unwrapped._closed
+    with pytest.raises(RuntimeError, match="closed"):
+        env.reset(seed=0)
 
 
 @pytest.mark.parametrize("mode", DISTRACTOR_MODES)
@@ -178,7 +181,12 @@ def test_any_active_joint_subset(make_reach):
     env = make_reach(active_joints=["r_elbow_p", "l_wrist_p", "neck_y"], self_site="l_hand")
     obs, _ = env.reset(seed=0)
     assert obs["joint_pos"].shape == (3,) and env.action_space.shape == (3,)
-    env.step(np.array([0.3, -0.2, 0.0], np.float32))
+    start = obs["joint_target"].copy()
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.3, -0.2, 0.0], np.float32))
+    # each active joint's servo target moved by its actions times max_dq, and the joints follow
+    np.testing.assert_allclose(obs["joint_target"] - start, [0.075, -0.05, 0.0], atol=1e-6)
+    assert obs["joint_delta"][0] > 0 and obs["joint_delta"][1] < 0
 
 
 def test_costly_render_options_change_only_the_colour_image(make_reach):

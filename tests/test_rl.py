@@ -44,7 +44,7 @@ def test_observation_sets_fit_their_spaces(obs_set):
     vector = obs["vector"] if obs_set == "dije_maps" else obs
     # the first two entries are p_self in [-1, 1] image coordinates: true or tracked
     expected = 2 * info["p_self"] / np.array([319, 239]) - 1
-    tolerance = 1e-5 if obs_set == "privileged" else 0.1
+    tolerance = 1e-5 if obs_set == "privileged" else 0.02  # the tracked point, within ~3 px
     np.testing.assert_allclose(vector[:2], expected, atol=tolerance)
     env.close()
 

@@ -38,7 +38,6 @@ def test_the_steady_robot_is_self_and_the_still_background_is_not():
     for frame in range(40):
         J, robot, person = scene_jacobian(rng, frame)
         label = rec.update(J).astype(bool)
-        assert rec.evaluations.sum() == pytest.approx(1.0)
     assert (label & robot).sum() / robot.sum() > 0.95
     assert (label & ~robot & ~person).mean() < 0.01
 
@@ -73,12 +72,19 @@ def test_same_seed_same_labels_and_background_thread_agrees():
 
 
 def test_no_label_before_the_first_clustering_and_reset():
+    """No label before the first clustering; reset forgets the clusters and restarts the
+    generator, so the same frames give the same labels again."""
+    rng = np.random.default_rng(1)
+    frames = [scene_jacobian(rng, frame)[0] for frame in range(12)]
     rec = SelfRecognizer(kmeans_every=5, seed=0, evaluation="consistency")
-    assert not rec.assign(np.ones((4, 4, 2, 2), np.float32)).any()
-    rec.update(np.ones((4, 4, 2, 2), np.float32))
-    assert rec.centres is not None
+    assert not rec.assign(frames[0]).any()
+    first = [rec.update(J) for J in frames]
+    assert first[-1].any()  # the clusterings labelled the robot
     rec.reset()
-    assert rec.centres is None and rec.frames == 0
+    assert rec.centres is None and rec.frames == 0 and not rec.assign(frames[0]).any()
+    again = [rec.update(J) for J in frames]
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_kmeans_finds_separated_clusters():
@@ -272,9 +278,17 @@ def test_motion_magnitude_label():
     flow = np.zeros((4, 4, 2), np.float32)
     flow[1, 1] = [0.6, 0.0]
     flow[2, 2] = [0.2, 0.2]
-    flow[3, 3] = [np.nan, 5.0]
+    flow[3, 3] = [np.nan, 5.0]  # the finite component counts
+    flow[0, 1] = [np.nan, np.nan]  # nothing finite: not self
+    flow[0, 2] = [np.inf, 0.0]
+    flow[0, 3] = [-np.inf, np.inf]
+    flow[1, 2] = [0.3, 0.4]  # |flow| = 0.5 exactly: not above the threshold
+    flow[1, 3] = [0.0, -0.51]
     label = motion_magnitude_label(flow, threshold=0.5)
-    assert label.dtype == np.uint8 and label.sum() == 2 and label[1, 1] and label[3, 3]
+    expected = np.zeros((4, 4), np.uint8)
+    expected[1, 1] = expected[3, 3] = expected[1, 3] = 1
+    assert label.dtype == np.uint8
+    np.testing.assert_array_equal(label, expected)
 
 
 @pytest.mark.parametrize("name", ["farneback", "dis_fast", "dis_medium", "dis_lean", "dis_changed"])

@@ -188,11 +188,14 @@ def test_servo_episode_runs_on_the_tool_tasks(task):
 
 
 def test_servo_episode_reports_every_metric():
-    result = run_servo_episode("dije", "walk", 0, frames=40, retarget_every=20, redefine_at=30)
-    assert len(result["segments"]) == 2
-    assert 30 <= result["explored_frames"] <= 150  # explore_min..explore_max
-    assert result["track_error_px"] < 20.0
-    assert result["trace"] is None and result["redefined_at"] in (None, *range(30, 41))
+    """Long enough to explore, servo, be redefined and measure the label: every metric is a
+    number (loose floors, seed 0)."""
+    result = run_servo_episode("dije", "walk", 0, frames=100, retarget_every=50, redefine_at=70)
+    assert len(result["segments"]) == 2 and result["trace"] is None
+    assert 30 <= result["explored_frames"] < 70  # explore_min and on; then it servoed
+    assert result["redefined_at"] == 70  # the elbow is in view at frame 70
+    assert result["back_after_redefine"] is not None and result["first_success"] is not None
+    assert result["track_error_px"] < 5.0 and 0.3 < result["label_iou"] <= 1.0
 
 
 def test_one_env_seed_reproduces_a_tool_episode():
@@ -338,13 +341,21 @@ def test_the_babbling_is_sized_from_the_measured_image_gain(wrapped, gain):
 
 
 def test_the_babbling_turns_back_near_the_image_border(wrapped):
-    servo = DIJEServo(wrapped, explore_min=50)
+    """Near the border the babbling heads for its centre (the start angles), exactly; the same
+    servo state with the point mid-image heads for its random target instead."""
+    servos = [DIJEServo(wrapped, explore_min=50, seed=3) for _ in range(2)]
     obs = _obs(np.zeros((2, 3)), [1e4] * 3, (160.0, 120.0), (50.0, 50.0))
-    servo.act(obs)  # the babbling's centre: these joint angles
-    obs["joint_pos"] = np.array([0.1, 0.1, 0.1], np.float32)
+    for servo in servos:
+        servo.act(obs)  # the babbling's centre: these joint angles (0)
+    obs["joint_pos"] = np.array([0.002, -0.001, 0.0015], np.float32)
+    mid = servos[0].act(obs)
     obs["p_self_est"] = np.array([316.0, 120.0], np.float32)  # 3 px from the right edge
-    action = servo.act(obs)
-    assert np.all(action < 0)  # every joint heads back to where it started
+    border = servos[1].act(obs)
+    babble = servos[1]._babble
+    expected = np.clip(-obs["joint_pos"] / babble.max_dq, -babble.speed, babble.speed)
+    np.testing.assert_allclose(border, expected, rtol=1e-6)
+    assert np.abs(expected).max() < babble.speed  # not at the speed limit: the target itself
+    assert not np.allclose(mid, border)
 
 
 def test_a_point_that_stops_following_the_joints_is_lost_and_the_servo_holds(wrapped):

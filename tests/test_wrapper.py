@@ -169,8 +169,12 @@ def test_wrapped_env_pickles(make_wrapped):
     try:
         a, _ = env.reset(seed=3)
         b, _ = clone.reset(seed=3)
-        np.testing.assert_array_equal(a["image"], b["image"])
         assert clone.stride == 4 and clone.flow_name == "dis_fast"
+        actions = np.random.default_rng(0).uniform(-1, 1, (20, 4)).astype(np.float32)
+        for action in actions:  # the pickled pipeline (flow, estimator, labels, tracker) steps alike
+            for key in a:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+            a, b = env.step(action)[0], clone.step(action)[0]
     finally:
         clone.close()
 
