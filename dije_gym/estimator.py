@@ -196,21 +196,22 @@ class DenseJacobianEstimator:
 
     def _check(self, flow: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         flow = np.asarray(flow)
-        dq = np.asarray(dq)
         if flow.shape != (self.height, self.width, 2):
             raise ValueError(f"flow must have shape {(self.height, self.width, 2)}, got {flow.shape}")
         if not np.issubdtype(flow.dtype, np.floating):
             raise ValueError(f"flow must be a float array (px/frame), got dtype {flow.dtype}")
+        return np.ascontiguousarray(flow, dtype=np.float32), self._check_dq(dq)
+
+    def _check_dq(self, dq: np.ndarray) -> np.ndarray:
+        """dq as float32 (Nj,): real, finite and within MAX_DQ; ValueError otherwise."""
+        dq = np.asarray(dq)
         if dq.shape != (self.n_joints,):
             raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
         if not np.issubdtype(dq.dtype, np.floating) and not np.issubdtype(dq.dtype, np.integer):
             raise ValueError(f"dq must be a real array (rad/frame), got dtype {dq.dtype}")
         if not np.all(np.isfinite(dq)) or np.abs(dq).max(initial=0) > MAX_DQ:
             raise ValueError(f"dq must be finite and within +-{MAX_DQ} rad/frame, got {dq}")
-        return (
-            np.ascontiguousarray(flow, dtype=np.float32),
-            np.ascontiguousarray(dq, dtype=np.float32),
-        )
+        return np.ascontiguousarray(dq, dtype=np.float32)
 
     def step(self, flow: np.ndarray, dq: np.ndarray, unsourced: np.ndarray | None = None) -> np.ndarray:
         """Advance one frame with the measured flow (H, W, 2) px and joint displacement dq (Nj,)
@@ -284,11 +285,7 @@ class DenseJacobianEstimator:
 
     def predict_flow(self, dq: np.ndarray) -> np.ndarray:
         """The flow J dq (H, W, 2) px that the current estimate expects for dq."""
-        dq = np.ascontiguousarray(dq, dtype=np.float32)
-        if dq.shape != (self.n_joints,):
-            raise ValueError(f"dq must have shape ({self.n_joints},), got {dq.shape}")
-        if not np.all(np.isfinite(dq)) or np.abs(dq).max(initial=0) > MAX_DQ:
-            raise ValueError(f"dq must be finite and within +-{MAX_DQ} rad/frame, got {dq}")
+        dq = self._check_dq(dq)
         out = np.empty((self.height, self.width, 2), np.float32)
         dq_joints = tuple(np.float32(x) for x in dq)
         _kernels.call(_kernels.predicted_flow, self.n_joints, self.J.reshape(-1), dq_joints, out.reshape(-1))
