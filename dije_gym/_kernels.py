@@ -45,6 +45,9 @@ NONE, OBSERVED, PREDICTED, FIXED_POINT, HYBRID = 0, 1, 2, 3, 4
 # Zero border of the fixed-point transport's predicted flow, px: clamping a sample into it reads
 # the 0 that the reference reads outside the image.
 PAD = 2
+# Predicted motion, px^2, from which a flow against it counts as a contradiction of J (the
+# estimator's ``contradicted_evidence``): a J that predicts next to nothing is not contradicted.
+CONTRADICTED_MOTION = np.float32(1.0)
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 _jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 _inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
@@ -362,6 +365,7 @@ def step(
     keep_entering,
     flow_prev,
     refuted,
+    contradicted,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
@@ -369,7 +373,10 @@ def step(
     its ``innovation`` 0), and so does, with ``keep_entering``, a pixel whose predicted source
     x - J(x) dq lies outside the image; elsewhere ``innovation`` is u - J_{k|k-1} dq. With
     ``flow_prev`` (H W 2, the last frame's flow at the pixel; None: off), a pixel whose
-    transported record is at most -``refuted`` gains only min(|J dq|^2, |J dq - flow_prev|^2)."""
+    transported record is at most -``refuted`` gains only min(|J dq|^2, |J dq - flow_prev|^2).
+    With ``contradicted`` > 0, a pixel whose flow goes against the motion J predicts (u . J dq
+    < 0, |J dq|^2 >= ``CONTRADICTED_MOTION``) may fall to -``contradicted``, and a record below
+    -``evidence_max`` is not pushed further by other losses."""
     nj = len(dq)
     m = 2 * nj
     height = p.shape[0] // (nj * width)
@@ -547,7 +554,12 @@ def step(
                 excess = (mx * mx + my * my) - (cx0 * cx0 + cx1 * cx1)
                 en = en - excess if excess > np.float32(0.0) else en
             en = en if en < evidence_max else evidence_max
-            evidence_out[i] = en if en > -evidence_max else -evidence_max
+            # selects, not branches: whether a pixel is contradicted follows no pattern
+            against = (fx * mx + fy * my < np.float32(0.0)) & (mx * mx + my * my >= CONTRADICTED_MOTION)
+            low = et if et < -evidence_max else -evidence_max
+            deep = -contradicted if against else low
+            floor = deep if contradicted > np.float32(0.0) else -evidence_max
+            evidence_out[i] = en if en > floor else floor
             for j in range(nj):
                 pj = pv[j] + q
                 gain = pj * dq[j] * inv

@@ -114,6 +114,14 @@ class DenseJacobianEstimator:
             anything moving steadily (a walking person) is predicted once J fits it, and would
             gain a record like the arm's; J foresees a change of the flow only on the robot.
             Off (0) by default (docs/estimator.md#off-this-protocol; 10 measured there).
+        contradicted_evidence: px^2; where > 0, the record of a pixel whose flow goes against the
+            motion its J predicts (u . J dq < 0, |J dq| >= 1 px) may fall to
+            -contradicted_evidence instead of -evidence_max, and other losses do not push a
+            record below -evidence_max further. The record regains at the rate of the motion J
+            predicts, so a pixel contradicted once stays unlabelled for a while: a person whose
+            steady walk J fitted while dq kept one direction is contradicted when dq turns,
+            and fits again within frames. 300 (about a second of a walk at 3 px a frame);
+            0 restores the earlier rule (docs/estimator.md#a-person-that-j-fits-while-dq-keeps-its-direction).
 
     Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
     float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
@@ -141,6 +149,7 @@ class DenseJacobianEstimator:
         evidence_decay: float = 0.0,
         entering: str = "keep",
         refuted_evidence: float = 0.0,
+        contradicted_evidence: float = 300.0,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -168,6 +177,14 @@ class DenseJacobianEstimator:
         self.evidence_decay = check_number("evidence_decay", evidence_decay, "px^2 per frame", allow_low=True)
         self.min_dq = check_number("min_dq", min_dq, "rad/frame", allow_low=True)
         self.refuted_evidence = check_number("refuted_evidence", refuted_evidence, "px^2", allow_low=True)
+        self.contradicted_evidence = check_number(
+            "contradicted_evidence", contradicted_evidence, "px^2", allow_low=True
+        )
+        if 0 < self.contradicted_evidence < self.evidence_max:
+            raise ValueError(
+                f"contradicted_evidence ({contradicted_evidence}) must be 0 (off) or at least "
+                f"evidence_max ({evidence_max}): it is how far below the usual bound a record may fall"
+            )
         # A point cannot move further than the image diagonal in a frame and stay in view.
         self.max_flow = float(np.hypot(height, width))
         shape = (self.height, self.width)
@@ -265,6 +282,7 @@ class DenseJacobianEstimator:
             self.entering == "keep" and mode != _kernels.NONE,
             self.flow_prev.reshape(-1) if self.refuted_evidence else None,
             np.float32(self.refuted_evidence),
+            np.float32(self.contradicted_evidence),
         )
         if self.refuted_evidence:
             usable = np.all(np.abs(flow) <= self.max_flow, axis=-1, keepdims=True)  # False for NaN
@@ -277,6 +295,12 @@ class DenseJacobianEstimator:
             np.minimum(self.evidence, np.float32(0.0), out=self.evidence, where=unsourced)
         self.frames += 1
         return self.J
+
+    @property
+    def lowest_record(self) -> float:
+        """The lowest evidence a pixel can hold, px^2: -evidence_max, or -contradicted_evidence
+        where that is lower."""
+        return -max(self.evidence_max, self.contradicted_evidence)
 
     def decay_for(self, dq: np.ndarray) -> float:
         """The evidence every pixel loses this frame: ``evidence_decay`` once the joints move by
@@ -330,6 +354,6 @@ class DenseJacobianEstimator:
             )
         self.J[...] = J
         self.p[...] = p
-        self.evidence[...] = np.clip(evidence, -self.evidence_max, self.evidence_max)
+        self.evidence[...] = np.clip(evidence, self.lowest_record, self.evidence_max)
         self.flow_prev[...] = flow_prev
         self.frames = int(frames)

@@ -137,6 +137,7 @@ def reference_step(
     flow_prev: np.ndarray | None = None,
     refuted: float = 0.0,
     unsourced: np.ndarray | None = None,
+    contradicted: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
@@ -145,7 +146,10 @@ def reference_step(
     evidence_ratio - evidence_decay (this frame's), clipped to +-evidence_max; with ``refuted``
     > 0, where the transported record is at most -``refuted``, the gain is at most
     |J_{k|k-1} dq - flow_prev|^2 (``flow_prev``: the last frame's flow at the pixel; None:
-    zeros); where ``unsourced`` (H, W) bool is set, the new evidence is at most 0."""
+    zeros); where ``unsourced`` (H, W) bool is set, the new evidence is at most 0. With
+    ``contradicted`` > 0 the lower bound is -``contradicted`` where the flow goes against the
+    predicted motion (u . J dq < 0, |J dq|^2 >= 1 px^2), else -evidence_max or the transported
+    record, whichever is lower."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -174,7 +178,12 @@ def reference_step(
         changed = np.sum((flow_safe - innovation - prev) ** 2, axis=-1)
         explained = np.where(e_pred <= -refuted, np.minimum(explained, changed), explained)
     e_new = e_pred + explained - np.sum(innovation**2, axis=-1) / evidence_ratio - evidence_decay
-    e_new = np.clip(e_new, -evidence_max, evidence_max)
+    floor = np.full(e_new.shape, -evidence_max)
+    if contradicted > 0:
+        predicted = flow_safe - innovation
+        against = (np.sum(flow_safe * predicted, axis=-1) < 0) & (np.sum(predicted**2, axis=-1) >= 1.0)
+        floor = np.where(against, -contradicted, np.minimum(floor, e_pred))
+    e_new = np.clip(e_new, floor, evidence_max)
     update = finite
     if keep_entering and transport != "none":
         height, width = J.shape[:2]
@@ -223,6 +232,7 @@ def reference_step_for(
         flow_prev,
         est.refuted_evidence,
         unsourced,
+        est.contradicted_evidence,
     )
 
 

@@ -29,7 +29,7 @@ def _close(actual, desired, atol, ties):
 
 def assert_matches_reference(est, J0, p0, flow, dq, ties=False):
     rng = np.random.default_rng(1)
-    e0 = rng.uniform(-est.evidence_max, est.evidence_max, J0.shape[:2]).astype(np.float32)
+    e0 = rng.uniform(est.lowest_record, est.evidence_max, J0.shape[:2]).astype(np.float32)
     prev = rng.normal(0, 2, J0.shape[:2] + (2,)).astype(np.float32)  # the last frame's flow
     est.J[...] = J0
     est.p[...] = p0
@@ -61,6 +61,7 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
         evidence_decay=decay,
         entering=entering,
         refuted_evidence=10.0 if seed in (1, 2) else 0.0,  # and the refuted record's rule
+        contradicted_evidence=300.0 if seed in (0, 1) else 0.0,  # and the contradicted one's
     )
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
@@ -277,6 +278,8 @@ def test_bad_step_inputs_raise_and_leave_the_state(flow, dq, match):
         ({"evidence_decay": -0.1}, "evidence_decay must be"),
         ({"evidence_decay": float("nan")}, "evidence_decay must be"),
         ({"height": 5000, "width": 5000}, "exceeds"),
+        ({"contradicted_evidence": 10.0}, r"contradicted_evidence \(10.0\) must be 0 \(off\) or at least"),
+        ({"contradicted_evidence": -1.0}, "contradicted_evidence must be"),
     ],
 )
 def test_bad_parameters_raise(kwargs, match):

@@ -140,7 +140,9 @@ def test_a_refuted_record_regains_only_from_a_change_of_the_flow_that_J_predicts
     J_arm = np.array([[300.0, 0.0], [0.0, 300.0]], np.float32)
     records = {}
     for refuted in (0.0, 10.0):
-        est = DenseJacobianEstimator(10, 20, 2, transport="none", refuted_evidence=refuted)
+        est = DenseJacobianEstimator(
+            10, 20, 2, transport="none", refuted_evidence=refuted, contradicted_evidence=0.0
+        )
         person = []
         for k in range(180):
             dq = directions[(k // 15) % 3]
@@ -153,6 +155,36 @@ def test_a_refuted_record_regains_only_from_a_change_of_the_flow_that_J_predicts
         records[refuted] = np.array(person[45:])
     assert records[0.0].max() > -10.0  # regained within a direction
     np.testing.assert_array_equal(records[10.0], -30.0)  # stays refuted
+
+
+def test_a_contradicted_record_stays_down_while_J_fits_a_steady_walk_again():
+    # Two joints, one at a time for 12 frames, each turning back on its next turn (as
+    # ``JointSteps`` does). The "arm" patch moves as a fixed J says; the "person" walks steadily
+    # right. Within a segment J fits the walk and predicts it; at each new segment the column
+    # fitted a segment or two before predicts the walk backwards. The default rule lets the
+    # record climb back to the top within every segment; with contradicted_evidence it falls
+    # deep at each turn and stays below 0.
+    J_arm = np.array([[150.0, 0.0], [0.0, 150.0]], np.float32)
+    turns = [(0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)]
+    records = {}
+    for contradicted in (0.0, 300.0):
+        est = DenseJacobianEstimator(10, 20, 2, transport="none", contradicted_evidence=contradicted)
+        person, arm = [], []
+        for k in range(192):
+            joint, sign = turns[(k // 12) % 4]
+            dq = np.zeros(2, np.float32)
+            dq[joint] = 0.02 * sign
+            flow = np.zeros((10, 20, 2), np.float32)
+            flow[:, :10] = J_arm @ dq
+            flow[:, 10:] = (3.0, 0.0)
+            est.step(flow, dq)
+            person.append(est.evidence[5, 15])
+            arm.append(est.evidence[5, 5])
+        assert min(arm[48:]) == est.evidence_max  # the arm, through every turn
+        assert est.evidence.min() >= est.lowest_record
+        records[contradicted] = np.array(person[48:])
+    assert records[0.0].max() == 30.0  # the walk regains the full record within a segment
+    assert records[300.0].max() < -100.0
 
 
 def _wake_scene(source_test: bool, frames: int = 20, smear: int = 4):

@@ -63,6 +63,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_min_evidence": {**_DEFAULTS, "recognizer": {"min_evidence": 20.0}},
     # the defaults with refuted records gaining only from a change of the flow J predicts
     "dije_refuted": {**_DEFAULTS, "estimator": {"refuted_evidence": 10.0}},
+    # the defaults with a contradicted record bounded like any other (the earlier rule)
+    "dije_uncontradicted": {**_DEFAULTS, "estimator": {"contradicted_evidence": 0.0}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
     # the defaults with the still test on a 3 x 3 window
