@@ -61,6 +61,33 @@ def test_without_the_dense_keys_the_rest_is_the_same(make_wrapped):
             np.testing.assert_array_equal(a[key], b[key])
 
 
+class _Keeps(gym.Wrapper):
+    """The inner env's last observation, to compare the wrapper's with."""
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.last = out[0]
+        return out
+
+
+@pytest.mark.parametrize("wrapper_kwargs", [{}, {"include_dense": False}])
+def test_a_step_copies_no_array_of_the_tasks_observation(wrapper_kwargs):
+    """The wrapped observation holds the task's arrays themselves (the image is copied once a
+    step, by the task), and its own keys are fresh arrays that share no memory with the
+    estimator's state (an agent that keeps one must not see it change)."""
+    inner = _Keeps(gym.make("DIJE/Reach-v0"))
+    env = dije_gym.DIJEWrapper(inner, **wrapper_kwargs)
+    env.reset(seed=0)
+    obs = env.step(env.action_space.sample())[0]
+    for key, value in inner.last.items():
+        assert obs[key] is value, key
+    est = env.estimator
+    for key in set(obs) - set(inner.last):
+        for state in (est.J, est.p, est.evidence, env.tracker.point):
+            assert not np.shares_memory(obs[key], state), key
+    env.close()
+
+
 def test_the_label_is_made_only_where_asked_for_and_is_the_observed_one(make_wrapped):
     """Without the dense keys Algorithm 2 runs only on frames whose label something asks for
     (``self_label``; the tracker for some new keys), and the label it then gives is the one
