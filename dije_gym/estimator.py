@@ -121,7 +121,8 @@ class DenseJacobianEstimator:
             predicts, so a pixel contradicted once stays unlabelled for a while: a person whose
             steady walk J fitted while dq kept one direction is contradicted when dq turns,
             and fits again within frames. 300 (about a second of a walk at 3 px a frame);
-            0 restores the earlier rule (docs/estimator.md#a-person-that-j-fits-while-dq-keeps-its-direction).
+            0 restores the earlier rule, up to rounding
+            (docs/estimator.md#a-person-that-j-fits-while-dq-keeps-its-direction).
 
     Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
     float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
