@@ -45,9 +45,6 @@ NONE, OBSERVED, PREDICTED, FIXED_POINT, HYBRID = 0, 1, 2, 3, 4
 # Zero border of the fixed-point transport's predicted flow, px: clamping a sample into it reads
 # the 0 that the reference reads outside the image.
 PAD = 2
-# Predicted motion, px^2, from which a flow against it counts as a contradiction of J (the
-# estimator's ``contradicted_evidence``): a J that predicts next to nothing is not contradicted.
-CONTRADICTED_MOTION = np.float32(1.0)
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 _jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 _inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
@@ -366,6 +363,7 @@ def step(
     flow_prev,
     refuted,
     contradicted,
+    contradicted_motion,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
@@ -375,7 +373,7 @@ def step(
     ``flow_prev`` (H W 2, the last frame's flow at the pixel; None: off), a pixel whose
     transported record is at most -``refuted`` gains only min(|J dq|^2, |J dq - flow_prev|^2).
     With ``contradicted`` > 0, a pixel whose flow goes against the motion J predicts (u . J dq
-    < 0, |J dq|^2 >= ``CONTRADICTED_MOTION``) may fall to -``contradicted``, and a record below
+    < 0, |J dq|^2 >= ``contradicted_motion``) may fall to -``contradicted``, and a record below
     -``evidence_max`` is not pushed further by other losses."""
     nj = len(dq)
     m = 2 * nj
@@ -555,7 +553,7 @@ def step(
                 en = en - excess if excess > np.float32(0.0) else en
             en = en if en < evidence_max else evidence_max
             # selects, not branches: whether a pixel is contradicted follows no pattern
-            against = (fx * mx + fy * my < np.float32(0.0)) & (mx * mx + my * my >= CONTRADICTED_MOTION)
+            against = (fx * mx + fy * my < np.float32(0.0)) & (mx * mx + my * my >= contradicted_motion)
             low = et if et < -evidence_max else -evidence_max
             deep = -contradicted if against else low
             floor = deep if contradicted > np.float32(0.0) else -evidence_max

@@ -115,7 +115,7 @@ class DenseJacobianEstimator:
             gain a record like the arm's; J foresees a change of the flow only on the robot.
             Off (0) by default (docs/estimator.md#off-this-protocol; 10 measured there).
         contradicted_evidence: px^2; where > 0, the record of a pixel whose flow goes against the
-            motion its J predicts (u . J dq < 0, |J dq| >= 1 px) may fall to
+            motion its J predicts (u . J dq < 0, |J dq|^2 >= contradicted_motion) may fall to
             -contradicted_evidence instead of -evidence_max, and other losses do not push a
             record below -evidence_max further. The record regains at the rate of the motion J
             predicts, so a pixel contradicted once stays unlabelled for a while: a person whose
@@ -123,6 +123,9 @@ class DenseJacobianEstimator:
             and fits again within frames. 300 (about a second of a walk at 3 px a frame);
             0 restores the earlier rule, up to rounding
             (docs/estimator.md#a-person-that-j-fits-while-dq-keeps-its-direction).
+        contradicted_motion: px^2 per frame^2, the least predicted motion |J dq|^2 whose
+            reversal contradicts J: a J that predicts next to nothing is not contradicted,
+            since a still pixel's flow noise goes against it half the time.
 
     Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
     float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
@@ -151,6 +154,7 @@ class DenseJacobianEstimator:
         entering: str = "keep",
         refuted_evidence: float = 0.0,
         contradicted_evidence: float = 300.0,
+        contradicted_motion: float = 1.0,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -181,6 +185,7 @@ class DenseJacobianEstimator:
         self.contradicted_evidence = check_number(
             "contradicted_evidence", contradicted_evidence, "px^2", allow_low=True
         )
+        self.contradicted_motion = check_number("contradicted_motion", contradicted_motion, "px^2")
         if 0 < self.contradicted_evidence < self.evidence_max:
             raise ValueError(
                 f"contradicted_evidence ({contradicted_evidence}) must be 0 (off) or at least "
@@ -284,6 +289,7 @@ class DenseJacobianEstimator:
             self.flow_prev.reshape(-1) if self.refuted_evidence else None,
             np.float32(self.refuted_evidence),
             np.float32(self.contradicted_evidence),
+            np.float32(self.contradicted_motion),
         )
         if self.refuted_evidence:
             usable = np.all(np.abs(flow) <= self.max_flow, axis=-1, keepdims=True)  # False for NaN

@@ -138,6 +138,7 @@ def reference_step(
     refuted: float = 0.0,
     unsourced: np.ndarray | None = None,
     contradicted: float = 0.0,
+    contradicted_motion: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
@@ -148,8 +149,8 @@ def reference_step(
     |J_{k|k-1} dq - flow_prev|^2 (``flow_prev``: the last frame's flow at the pixel; None:
     zeros); where ``unsourced`` (H, W) bool is set, the new evidence is at most 0. With
     ``contradicted`` > 0 the lower bound is -``contradicted`` where the flow goes against the
-    predicted motion (u . J dq < 0, |J dq|^2 >= 1 px^2), else -evidence_max or the transported
-    record, whichever is lower."""
+    predicted motion (u . J dq < 0, |J dq|^2 >= ``contradicted_motion``), else -evidence_max or
+    the transported record, whichever is lower."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -181,7 +182,9 @@ def reference_step(
     floor = np.full(e_new.shape, -evidence_max)
     if contradicted > 0:
         predicted = flow_safe - innovation
-        against = (np.sum(flow_safe * predicted, axis=-1) < 0) & (np.sum(predicted**2, axis=-1) >= 1.0)
+        against = (np.sum(flow_safe * predicted, axis=-1) < 0) & (
+            np.sum(predicted**2, axis=-1) >= contradicted_motion
+        )
         floor = np.where(against, -contradicted, np.minimum(floor, e_pred))
     e_new = np.clip(e_new, floor, evidence_max)
     update = finite
@@ -233,6 +236,7 @@ def reference_step_for(
         est.refuted_evidence,
         unsourced,
         est.contradicted_evidence,
+        est.contradicted_motion,
     )
 
 

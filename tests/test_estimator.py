@@ -61,7 +61,8 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
         evidence_decay=decay,
         entering=entering,
         refuted_evidence=10.0 if seed in (1, 2) else 0.0,  # and the refuted record's rule
-        contradicted_evidence=300.0 if seed in (0, 1) else 0.0,  # and the contradicted one's
+        contradicted_evidence=300.0 if seed in (0, 1) else 0.0,  # and the contradicted one's,
+        contradicted_motion=0.25 if seed == 1 else 1.0,  # from a smaller motion on one draw
     )
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
@@ -280,6 +281,7 @@ def test_bad_step_inputs_raise_and_leave_the_state(flow, dq, match):
         ({"height": 5000, "width": 5000}, "exceeds"),
         ({"contradicted_evidence": 10.0}, r"contradicted_evidence \(10.0\) must be 0 \(off\) or at least"),
         ({"contradicted_evidence": -1.0}, "contradicted_evidence must be"),
+        ({"contradicted_motion": 0.0}, r"contradicted_motion must be a finite number > 0.0 \(px\^2\)"),
     ],
 )
 def test_bad_parameters_raise(kwargs, match):

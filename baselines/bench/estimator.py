@@ -65,6 +65,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_refuted": {**_DEFAULTS, "estimator": {"refuted_evidence": 10.0}},
     # the defaults with a contradicted record bounded like any other (the earlier rule)
     "dije_uncontradicted": {**_DEFAULTS, "estimator": {"contradicted_evidence": 0.0}},
+    # the defaults with a reversal of a smaller predicted motion (0.5 px a frame) contradicting J
+    "dije_contradicted_small": {**_DEFAULTS, "estimator": {"contradicted_motion": 0.25}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
     # the defaults with the still test on a 3 x 3 window
