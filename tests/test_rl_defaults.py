@@ -19,8 +19,9 @@ from dije_gym.baselines.rl import OBS_SETS, transition_bytes
 
 LIMIT = 4 * 2**30
 STEPS = 256  # SAC and TD3 (learning_starts 100 by default): 156 gradient steps
-# PPO collects n_steps (2048 by default) before its first update, ~60 s with DIJE on a CI core,
-# so it learns with n_steps=256, one rollout and one default update (10 epochs of 64); its
+# PPO collects n_steps (2048 by default) before its first update: ~10 s on the bare task, which
+# it learns on with every default, and ~60 s with DIJE on a CI core, so on the DIJE sets it
+# learns with n_steps=256, one rollout and one default update (10 epochs of 64); their
 # default-size rollout buffer is allocated and counted separately.
 PPO_LEARN_N_STEPS = 256
 
@@ -52,7 +53,7 @@ def run_case(algo: str, obs_set: str) -> dict:
     cls = getattr(sb3, algo.upper())
     model = cls(policy, env, verbose=0, seed=0)
     buffer, size = buffer_nbytes(model), model.n_steps if algo == "ppo" else model.buffer_size
-    if algo == "ppo":
+    if algo == "ppo" and obs_set != "privileged":
         model = cls(policy, env, verbose=0, seed=0, n_steps=PPO_LEARN_N_STEPS)
     model.learn(STEPS)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
@@ -74,6 +75,7 @@ def test_default_arguments_train_within_4_gib(algo, obs_set):
     assert case["steps"] >= STEPS
     if algo == "ppo":
         assert case["buffer_size"] == 2048
+        assert obs_set != "privileged" or case["steps"] == 2048  # one default rollout, then its update
     else:  # the docs' table: transition_bytes is what SB3 allocates per transition
         assert case["buffer_size"] == 1_000_000
         assert case["buffer_bytes"] == 1_000_000 * transition_bytes(obs_set)
