@@ -203,7 +203,12 @@ class OpenCVFlow:
     the refute test (the returned array itself where the test did not run). ``source_test``
     (None: on with the still test; it needs the still test):
     ``unsourced``, the last call's (H, W) bool mask of pixels whose flow comes from content
-    that stayed where it was (None while the test is off)."""
+    that stayed where it was (None while the test is off). ``source_stayed``: the source test's
+    relative bound, 0 (off) or a share: content that moved a little where it was (a swaying
+    person) changes by more than ``SOURCE_STILL``, yet it stayed if its change there is below
+    ``source_stayed`` times what the flow's warp leaves unexplained at the pixel (|I_k(x) -
+    I_{k-1}(x - u)| over the same window): the flow claims content from a source whose own
+    staying explains it better."""
 
     def __init__(
         self,
@@ -216,6 +221,7 @@ class OpenCVFlow:
         guide_px: float = GUIDE_PX,
         refute_box: int | None = None,
         source_test: bool | None = None,
+        source_stayed: float = 0.0,
     ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
@@ -242,6 +248,7 @@ class OpenCVFlow:
         self.still_test = bool(still_test)
         self.refute_box = int(refute_box)
         self.source_test = bool(source_test)
+        self.source_stayed = check_number("source_stayed", source_stayed, "share", allow_low=True)
         self._source_box = max(SOURCE_BOX // int(scale), 1) | 1
         self.unsourced: np.ndarray | None = None
         self._refute = max(self.refute_box // int(scale), 1) | 1 if refute_box else 0
@@ -321,7 +328,9 @@ class OpenCVFlow:
                 self.unrefuted = flow.copy()
                 flow.view(np.complex64)[..., 0][refuted] = 0.0
             if self.source_test:
-                self.unsourced = unsourced(prev_grey, grey, flow, self._source_box, self._grid(grey.shape))
+                self.unsourced = unsourced(
+                    prev_grey, grey, flow, self._source_box, self._grid(grey.shape), self.source_stayed
+                )
         return flow
 
     @property
@@ -382,12 +391,14 @@ def unsourced(
     flow: np.ndarray,
     box: int = SOURCE_BOX,
     grid: np.ndarray | None = None,
+    stayed: float = 0.0,
 ) -> np.ndarray:
     """(H, W) bool, the source test (module doc): a flow u of at least ``SOURCE_MIN_PX`` px
     whose source x - u kept its content: there, averaged over ``box`` x ``box``, |I_k - I_{k-1}|
-    is at most ``SOURCE_STILL`` grey levels, where its texture, had it moved by u, would have
-    changed by |grad I_{k-1}| |u| >= ``SOURCE_TEXTURE`` (grad I by 3 x 3 Sobel / 8, in grey
-    levels a px)."""
+    is at most ``SOURCE_STILL`` grey levels, or with ``stayed`` > 0 below ``stayed`` times
+    |I_k(x) - I_{k-1}(x - u)| over the same window at the pixel, where its texture, had it
+    moved by u, would have changed by |grad I_{k-1}| |u| >= ``SOURCE_TEXTURE`` (grad I by
+    3 x 3 Sobel / 8, in grey levels a px)."""
     source = (pixel_grid(grey.shape) if grid is None else grid) - flow
     change = _box(cv2.absdiff(grey, prev_grey), box)
     gradient = _box(
@@ -396,11 +407,12 @@ def unsourced(
     speed = cv2.magnitude(flow[..., 0], flow[..., 1])
     # Sobel's 3 x 3 kernel weighs a unit step 8 times: / 8 gives grey levels a px.
     texture = _at_source(gradient, source) * speed * np.float32(1 / 8)
-    return (
-        (speed >= np.float32(SOURCE_MIN_PX))
-        & (_at_source(change, source) <= np.float32(SOURCE_STILL))
-        & (texture >= np.float32(SOURCE_TEXTURE))
-    )
+    changed = _at_source(change, source)
+    kept = changed <= np.float32(SOURCE_STILL)
+    if stayed > 0:
+        unexplained = _box(cv2.absdiff(grey, _at_source(prev_grey, source)), box)
+        kept |= changed < np.float32(stayed) * unexplained
+    return (speed >= np.float32(SOURCE_MIN_PX)) & kept & (texture >= np.float32(SOURCE_TEXTURE))
 
 
 def _box(image: np.ndarray, size: int) -> np.ndarray:
@@ -439,6 +451,7 @@ def make_flow(
     guided: bool | None = None,
     refute_box: int | None = None,
     source_test: bool | None = None,
+    source_stayed: float = 0.0,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no
@@ -446,9 +459,10 @@ def make_flow(
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
-        if dis_settings or guided or refute_box or source_test:  # None (the default) is fine
+        if dis_settings or guided or refute_box or source_test or source_stayed:
             raise ValueError(
-                "dis_settings, guided, refute_box and source_test apply to the OpenCV backends, not to 'gt'"
+                "dis_settings, guided, refute_box, source_test and source_stayed apply to the OpenCV "
+                "backends, not to 'gt'"
             )
         return GroundTruthFlow(ground_truth)
     return OpenCVFlow(
@@ -460,4 +474,5 @@ def make_flow(
         guided,
         refute_box=refute_box,
         source_test=source_test,
+        source_stayed=source_stayed,
     )

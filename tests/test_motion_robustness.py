@@ -187,16 +187,22 @@ def test_a_contradicted_record_stays_down_while_J_fits_a_steady_walk_again():
     assert records[300.0].max() < -100.0
 
 
-def _wake_scene(source_test: bool, frames: int = 20, smear: int = 4):
+def _wake_scene(source_test: bool, frames: int = 20, smear: int = 4, sway: bool = False, stayed: float = 0.0):
     """A textured bar sliding right 2 px a frame over a textured still background (the arm's
     forearm over the floor), its J learnt and its record full, with the flow DIS gives such a
     scene: the bar's motion on the bar and, smeared, on the ``smear`` px of background it has
-    just uncovered. Returns the record, the bar's mask and the wake: the smeared strip but its
-    pixel next to the bar (whose source's window holds the bar's change)."""
+    just uncovered. With ``sway`` the background is a smooth texture swaying up and down 1 px
+    a frame (a seated person behind the arm), ``stayed`` the source test's relative bound.
+    Returns the record, the bar's mask and the wake: the smeared strip but its pixel next to
+    the bar (whose source's window holds the bar's change)."""
+    import cv2
+
     from dije_gym.flow import to_grey, unsourced
 
     rng = np.random.default_rng(0)
-    background = rng.integers(0, 256, (H, W, 3), np.uint8)
+    background = rng.integers(0, 256, (H + 1, W, 3), np.uint8)
+    if sway:  # smooth enough that a 1 px sway changes it less than a shift by the smear does
+        background = cv2.normalize(cv2.GaussianBlur(background, (0, 0), 1.5), None, 0, 255, cv2.NORM_MINMAX)
     texture = rng.integers(0, 256, (12, 14, 3), np.uint8)
     # Joint 0 moves the bar 2 px a frame (J = 200 px/rad along u); joint 1, still now, would move
     # it too: the part of J that the frame's dq does not excite.
@@ -206,18 +212,19 @@ def _wake_scene(source_test: bool, frames: int = 20, smear: int = 4):
     est.J[10:22, left : left + 14, 0] = (200.0, 150.0)
     est.evidence[10:22, left : left + 14] = est.evidence_max
 
-    def frame(left):
-        image = background.copy()
+    def frame(left, k=0):
+        shift = k % 2 if sway else 0
+        image = background[shift : shift + H].copy()
         image[10:22, left : left + 14] = texture  # the bar's texture moves with it
         return image
 
     previous = frame(left)
-    for _ in range(frames):
+    for k in range(1, frames + 1):
         left += 2
-        current = frame(left)
+        current = frame(left, k)
         flow = np.zeros((H, W, 2), np.float32)
         flow[10:22, left - smear : left + 14, 0] = 2.0
-        mask = unsourced(to_grey(previous), to_grey(current), flow) if source_test else None
+        mask = unsourced(to_grey(previous), to_grey(current), flow, stayed=stayed) if source_test else None
         est.step(flow, dq, mask)
         previous = current
     bar = np.zeros((H, W), bool)
@@ -238,6 +245,20 @@ def test_the_source_test_keeps_the_wake_behind_a_limb_off_the_record():
     assert evidence[bar].min() == pytest.approx(30.0)
     evidence, bar, wake = _wake_scene(source_test=True)
     assert evidence[wake].max() <= 0
+    assert evidence[bar].min() == pytest.approx(30.0)
+
+
+def test_the_relative_bound_keeps_a_wake_over_a_swaying_background_off_the_record():
+    """Behind the arm sits a person who sways: the content at the smeared flow's sources changes
+    by more than SOURCE_STILL, and the absolute rule leaves the wake its record. Its change is
+    still smaller than what the smeared flow's warp leaves unexplained, so with the relative
+    bound the wake holds at most a frame's gain, (2 px)^2, where a frame's test missed it; the
+    bar keeps its own record either way."""
+    evidence, bar, wake = _wake_scene(source_test=True, sway=True)
+    assert np.median(evidence[wake]) == pytest.approx(30.0)  # most of the wake: a full record
+    assert evidence[bar].min() == pytest.approx(30.0)
+    evidence, bar, wake = _wake_scene(source_test=True, sway=True, stayed=1.0)
+    assert np.median(evidence[wake]) <= 0 and evidence[wake].max() <= 4.0 + 1e-3
     assert evidence[bar].min() == pytest.approx(30.0)
 
 

@@ -435,14 +435,16 @@ def test_the_refute_test_is_on_at_the_camera_pixels_with_the_still_test_only():
         ({"refute_box": -1}, "refute_box must be a positive int"),
         ({"refute_box": 3, "still_test": False}, r"refute_box needs the still test"),
         ({"refute_box": 0, "source_test": True, "still_test": False}, r"source_test needs the still test"),
+        ({"source_stayed": -0.5}, r"source_stayed must be a finite number >= 0.0 \(share\), got -0.5"),
+        ({"source_stayed": float("nan")}, r"source_stayed must be a finite number"),
     ],
 )
 def test_bad_refute_boxes_raise(kwargs, message):
     with pytest.raises(ValueError, match=message):
         make_flow("dis_medium", **kwargs)
-    for option in ("refute_box", "source_test"):
-        with pytest.raises(ValueError, match="source_test apply to the OpenCV backends, not to 'gt'"):
-            make_flow("gt", lambda: None, **{option: 3 if option == "refute_box" else True})
+    for option, value in (("refute_box", 3), ("source_test", True), ("source_stayed", 1.0)):
+        with pytest.raises(ValueError, match="source_stayed apply to the OpenCV backends, not to 'gt'"):
+            make_flow("gt", lambda: None, **{option: value})
 
 
 def test_ground_truth_flow_backend_marks_invalid_pixels_nan(make_reach):

@@ -36,7 +36,8 @@ from dije_gym.flow import REFUTE_BOX
 # dict of MotionGate's arguments, or False), the working resolution's cell size (``scale``, 1
 # where absent; DIJEWrapper's ``scale``) and the flow's still test (``still_test``, on where
 # absent; ``still_box``, its window; ``refute_box``, the refute test's; ``source_test``, on
-# where absent in a configuration with its own (guided or refuting) backend; ``dije_gym.flow``).
+# where absent in a configuration with its own (guided or refuting) backend, ``source_stayed``
+# its relative bound; ``dije_gym.flow``).
 # The defaults of DenseJacobianEstimator, SelfRecognizer and DIJEWrapper; the dije_* rows
 # below are they with one thing changed.
 _DEFAULTS: dict[str, Any] = {
@@ -75,6 +76,10 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_no_refute": _without(_DEFAULTS, "refute_box"),
     # the defaults without the source test (before commit 8e4b80f): the wake behind a limb stays
     "dije_no_source": {**_DEFAULTS, "source_test": False},
+    # the defaults with the source test's relative bound: the source stayed where its own change
+    # is below 1 (0.5) times the flow's warp residual at the pixel (a swaying person's wake)
+    "dije_source_stayed": {**_DEFAULTS, "source_stayed": 1.0},
+    "dije_source_stayed_half": {**_DEFAULTS, "source_stayed": 0.5},
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
     # the same on 2 x 2 cells, unguided, without the source test: a quarter of the pixels (the
@@ -213,7 +218,16 @@ def estimator_episode(
             settings = dis_settings if f in DIS_BACKENDS else None
             source_test = CONFIGS[c].get("source_test", True) and still_test
             guided[f, c] = make_flow(
-                f, None, cell, still_test, settings, still_box, is_guided, refute_box, source_test
+                f,
+                None,
+                cell,
+                still_test,
+                settings,
+                still_box,
+                is_guided,
+                refute_box,
+                source_test,
+                CONFIGS[c].get("source_stayed", 0.0) if source_test else 0.0,
             )
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
