@@ -121,6 +121,11 @@ SOURCE_MIN_PX = 0.5
 SOURCE_STILL = 2.0
 SOURCE_TEXTURE = 8.0
 SOURCE_BOX = 3
+# The source test's relative bound at the camera's pixels (``OpenCVFlow.source_stayed``): the
+# source stayed where its own change is below this times the flow's warp residual at the pixel.
+# 1 removed most of a seated person's wake behind the arm; 2 took the arm's own pixels too
+# (docs/estimator.md#a-person-behind-the-arm). Not measured on coarser grids, so off there.
+SOURCE_STAYED = 1.0
 FLOW_BACKENDS = ("farneback", "dis_ultrafast", "dis_fast", "dis_medium", "dis", "dis_lean", "dis_changed")
 _DIS_PRESETS = {
     "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -204,11 +209,11 @@ class OpenCVFlow:
     (None: on with the still test; it needs the still test):
     ``unsourced``, the last call's (H, W) bool mask of pixels whose flow comes from content
     that stayed where it was (None while the test is off). ``source_stayed``: the source test's
-    relative bound, 0 (off) or a share: content that moved a little where it was (a swaying
-    person) changes by more than ``SOURCE_STILL``, yet it stayed if its change there is below
-    ``source_stayed`` times what the flow's warp leaves unexplained at the pixel (|I_k(x) -
-    I_{k-1}(x - u)| over the same window): the flow claims content from a source whose own
-    staying explains it better."""
+    relative bound (None: ``SOURCE_STAYED`` at the camera's pixels, else 0; 0: off), a share:
+    content that moved a little where it was (a swaying person) changes by more than
+    ``SOURCE_STILL``, yet it stayed if its change there is below ``source_stayed`` times what
+    the flow's warp leaves unexplained at the pixel (|I_k(x) - I_{k-1}(x - u)| over the same
+    window): the flow claims content from a source whose own staying explains it better."""
 
     def __init__(
         self,
@@ -221,7 +226,7 @@ class OpenCVFlow:
         guide_px: float = GUIDE_PX,
         refute_box: int | None = None,
         source_test: bool | None = None,
-        source_stayed: float = 0.0,
+        source_stayed: float | None = None,
     ) -> None:
         if name not in FLOW_BACKENDS:
             raise ValueError(f"unknown flow backend {name!r}; valid: {', '.join(FLOW_BACKENDS)} or 'gt'")
@@ -248,6 +253,8 @@ class OpenCVFlow:
         self.still_test = bool(still_test)
         self.refute_box = int(refute_box)
         self.source_test = bool(source_test)
+        if source_stayed is None:
+            source_stayed = SOURCE_STAYED if int(scale) == 1 else 0.0
         self.source_stayed = check_number("source_stayed", source_stayed, "share", allow_low=True)
         self._source_box = max(SOURCE_BOX // int(scale), 1) | 1
         self.unsourced: np.ndarray | None = None
@@ -451,7 +458,7 @@ def make_flow(
     guided: bool | None = None,
     refute_box: int | None = None,
     source_test: bool | None = None,
-    source_stayed: float = 0.0,
+    source_stayed: float | None = None,
 ):
     """A flow backend by name: one of ``FLOW_BACKENDS`` or ``"gt"`` (needs ``ground_truth``;
     it gives the camera's pixels whatever ``scale``, and takes no still test and no
@@ -459,7 +466,7 @@ def make_flow(
     if name == "gt":
         if ground_truth is None:
             raise ValueError("the 'gt' flow backend needs a ground_truth callable")
-        if dis_settings or guided or refute_box or source_test or source_stayed:
+        if dis_settings or guided or refute_box or source_test or source_stayed is not None:
             raise ValueError(
                 "dis_settings, guided, refute_box, source_test and source_stayed apply to the OpenCV "
                 "backends, not to 'gt'"

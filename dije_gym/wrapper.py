@@ -96,7 +96,8 @@ class DIJEWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs, EzPickle):
             frames, which the wrapper passes each step; ``refute_box``, on by default at
             ``scale=1``: the estimator, the labels and the gate get the refuted flow, the
             tracker the flow before the refute test; ``source_test``, on by default: the
-            estimator gets the backend's ``unsourced`` mask each step).
+            estimator gets the backend's ``unsourced`` mask each step; ``source_stayed``, its
+            relative bound).
         transport: the estimator's transport mode (``DenseJacobianEstimator``).
         estimator_kwargs: more ``DenseJacobianEstimator`` arguments (q, r, p0, p_max, ...).
         recognizer_kwargs: ``SelfRecognizer`` arguments (its seed comes from the env's).

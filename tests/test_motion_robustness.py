@@ -314,6 +314,9 @@ def test_the_source_test_runs_by_default_at_every_scale(make_reach):
     assert on.unsourced.shape == first.shape[:2] and on.unsourced.dtype == bool
     assert off.unsourced is None and coarse.unsourced.shape == (120, 160)
     assert not make_flow("dis", scale=2, still_test=False, refute_box=0).source_test
+    # its relative bound at the camera's pixels, where it was measured; off on coarser grids
+    assert on.source_stayed == 1.0 and coarse.source_stayed == 0.0
+    assert make_flow("dis", scale=2, source_stayed=0.5).source_stayed == 0.5
 
 
 def test_unsourced_pixels_end_the_step_without_a_positive_record():

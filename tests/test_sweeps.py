@@ -194,18 +194,30 @@ def test_the_servo_bench_runs_on_ray_from_the_command_line_and_resumes(tmp_path)
     """``dije-gym bench servo --ray auto`` end to end: the jobs run on a local Ray instance, a
     second run resumes them all, and the results are those of the local pool."""
     pytest.importorskip("ray")
-    bench = [sys.executable, "-m", "dije_gym", "bench", "servo", "--tasks", "reach", "--controllers", "oracle"]
+    bench = [
+        sys.executable,
+        "-m",
+        "dije_gym",
+        "bench",
+        "servo",
+        "--tasks",
+        "reach",
+        "--controllers",
+        "oracle",
+    ]
     bench += ["--distractors", "none", "--seeds", "2", "--frames", "20", "--no-video"]
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # no cluster: a local instance
 
     def run(*extra: str) -> subprocess.CompletedProcess:
-        out = subprocess.run([*bench, *extra], capture_output=True, text=True, timeout=240, cwd=tmp_path, env=env)
+        out = subprocess.run(
+            [*bench, *extra], capture_output=True, text=True, timeout=240, cwd=tmp_path, env=env
+        )
         assert out.returncode == 0, out.stderr[-3000:]
         return out
 
     first = run("--ray", "auto", "--out", "on_ray")
     again = run("--ray", "auto", "--out", "on_ray")
-    local = run("--out", "local")
+    run("--out", "local")
     assert "2 to run on Ray" in first.stderr and "resumed 2 of 2 jobs" in again.stderr
     results = [json.loads((tmp_path / name / "results.json").read_text()) for name in ("on_ray", "local")]
     assert len(results[0]) == 2 and results[0] == results[1]

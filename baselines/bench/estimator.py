@@ -80,6 +80,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     # is below 1 (0.5) times the flow's warp residual at the pixel (a swaying person's wake)
     "dije_source_stayed": {**_DEFAULTS, "source_stayed": 1.0},
     "dije_source_stayed_half": {**_DEFAULTS, "source_stayed": 0.5},
+    # the defaults with the source test's absolute bound alone (before it had the relative one)
+    "dije_source_absolute": {**_DEFAULTS, "source_stayed": 0.0},
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
     # the same on 2 x 2 cells, unguided, without the source test: a quarter of the pixels (the
@@ -227,7 +229,7 @@ def estimator_episode(
                 is_guided,
                 refute_box,
                 source_test,
-                CONFIGS[c].get("source_stayed", 0.0) if source_test else 0.0,
+                CONFIGS[c].get("source_stayed") if source_test else 0.0,
             )
     estimators, recognizers, gates = {}, {}, {}
     for key in keys:
