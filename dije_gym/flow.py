@@ -64,7 +64,13 @@ flow of at least ``SOURCE_MIN_PX`` points at a source; where the content there d
 between the frames (the mean of |I_k - I_{k-1}| over a ``SOURCE_BOX`` window, sampled at x - u,
 at most ``SOURCE_STILL`` grey levels) although its texture would have shown the motion (by
 ``SOURCE_TEXTURE`` levels or more), it is still there, so the content now at the pixel cannot
-have come from it. ``OpenCVFlow.unsourced`` marks those pixels, and the estimator ends their
+have come from it. At the camera's pixels a relative bound (``source_stayed``, default
+``SOURCE_STAYED``) also counts a source as stayed where its change is below that share of the
+flow's own warp residual |I_k(x) - I_{k-1}(x - u)| over the window: a seated person who sways
+behind the arm changes a little everywhere, above the absolute bound, yet far less than the
+limb's wake changes there; on seeds 400-404 it lowered the seated person's leak on seven of
+eight motion families (under one joint at a time 0.07 to 0.03) and left the J error unchanged
+(docs/estimator.md#a-person-behind-the-arm). ``OpenCVFlow.unsourced`` marks those pixels, and the estimator ends their
 step without a positive record (``DenseJacobianEstimator.step(unsourced=...)``); the flow
 itself is kept. A limb's own pixels come from content that moved, so they pass; a still pixel
 (flow 0) is not judged. ``source_test=False`` is the former flow. On 2 x 2 cells (the RL
