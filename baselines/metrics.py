@@ -20,6 +20,12 @@ def moving_self_mask(gt) -> np.ndarray:
     return moving_mask(gt, (LABEL_ROBOT, LABEL_TOOL))
 
 
+def labelled_share(label: np.ndarray, part: np.ndarray) -> float:
+    """The share of ``part``'s pixels that ``label`` covers (NaN where ``part`` is empty)."""
+    count = part.sum()
+    return float((label & part).sum() / count) if count else float("nan")
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     """Intersection over union of two boolean masks (NaN where both are empty)."""
     union = (a | b).sum()

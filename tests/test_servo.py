@@ -196,6 +196,8 @@ def test_servo_episode_reports_every_metric():
     assert result["redefined_at"] == 70  # the elbow is in view at frame 70
     assert result["back_after_redefine"] is not None and result["first_success"] is not None
     assert result["track_error_px"] < 5.0 and 0.3 < result["label_iou"] <= 1.0
+    assert np.isnan(result["tool_labelled"])  # Reach holds no tool
+    assert 0.0 <= result["person_labelled"] < 0.3
 
 
 def test_one_env_seed_reproduces_a_tool_episode():
@@ -244,6 +246,33 @@ def test_servo_summary_counts_successes_worst_seed_and_runaways():
     assert (row["worst_final_px"], row["worst_seed"]) == (90, 1)
     assert row["runaways"] == 2  # seed 1 ended at more than twice its start, seed 2 out of view
     assert "| 2/3 (67%) |" in format_summary([row])
+
+
+def test_the_label_shares_count_the_parts_pixels_and_skip_the_frames_without_them():
+    """The share of a part labelled is over the part's pixels (NaN where it is not in view),
+    and the summary's median skips the episodes without one, as the table's dash does."""
+    from dije_gym.baselines.bench.servo import format_summary, summarize
+    from dije_gym.baselines.metrics import labelled_share
+
+    label = np.zeros((4, 5), bool)
+    label[:2] = True  # 10 pixels
+    part = np.zeros((4, 5), bool)
+    part[1:, 0] = True  # 3 pixels, 1 of them labelled
+    assert labelled_share(label, part) == pytest.approx(1 / 3)
+    assert np.isnan(labelled_share(label, np.zeros_like(part)))
+
+    def run(seed, tool, person):
+        return {
+            **{"task": "t", "controller": "c", "distractor": "d", "seed": seed, "track_error_px": 1.0},
+            **{"explored_frames": None, "redefined_at": None, "back_after_redefine": None},
+            **{"first_success": None, "segments": [{"reached": False, "start_px": 9, "final_px": 9}]},
+            **{"start_px": 9, "final_px": 9, "final_in_view": True, "runaway": False},
+            **{"label_iou": 0.5, "tool_labelled": tool, "person_labelled": person},
+        }
+
+    (row,) = summarize([run(0, 0.2, np.nan), run(1, np.nan, np.nan), run(2, 0.4, np.nan)])
+    assert row["tool_labelled"] == pytest.approx(0.3) and np.isnan(row["person_labelled"])
+    assert "| 0.50 | 0.30 | - |" in format_summary([row])
 
 
 @pytest.mark.parametrize("speed", [1.0, 2.0])

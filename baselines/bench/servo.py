@@ -16,7 +16,9 @@ scene; the learning ones start from J = 0 in every episode. Per episode:
   new site never came into view have no redefinition and count in neither direction);
 - the tracker's error: median |p_self_est - p_self| over the frames p_self is in view;
 - the self label's IoU against the moving robot-and-tool mask (``metrics.moving_self_mask``),
-  median over every ``LABEL_EVERY``-th frame from ``LABEL_FROM`` on;
+  and, apart, the share of the tool's moving pixels it covers and the share of the person's
+  pixels it claims, each the median over every ``LABEL_EVERY``-th frame from ``LABEL_FROM`` on
+  (the shares over the frames where the tool, or the person, is in view);
 - the frames a learning controller explored before its first servo command.
 
 ``tools="family"`` runs Reach with each of ``n_tools`` generated tools
@@ -32,8 +34,9 @@ import numpy as np
 
 from dije_gym.baselines.bench.jobs import run_jobs
 from dije_gym.baselines.controllers import CONTROLLERS, make_controller
-from dije_gym.baselines.metrics import iou, moving_self_mask
+from dije_gym.baselines.metrics import iou, labelled_share, moving_mask, moving_self_mask
 from dije_gym.baselines.runner import run_episode
+from dije_gym.labels import LABEL_DISTRACTOR, LABEL_TOOL
 from dije_gym.tasks import TASKS, task_id
 
 DISTRACTORS = ("none", "walk", "chair")
@@ -83,6 +86,8 @@ def run_servo_episode(
     fps = env.unwrapped.metadata["render_fps"]
     trace: list[list[float]] = []
     label_iou: list[float] = []
+    tool_labelled: list[float] = []
+    person_labelled: list[float] = []
     writer = None
     if record is not None:
         import imageio.v2 as imageio
@@ -92,9 +97,11 @@ def run_servo_episode(
     def on_frame(k: int, obs: dict, info: dict) -> None:
         trace.append([k, *info["p_self"], *obs["p_self_est"], *info["p_target"]])
         if k >= LABEL_FROM and k % LABEL_EVERY == 0:
-            label_iou.append(
-                iou(obs["self_label"].astype(bool), moving_self_mask(env.unwrapped.ground_truth()))
-            )
+            gt = env.unwrapped.ground_truth()
+            label = obs["self_label"].astype(bool)
+            label_iou.append(iou(label, moving_self_mask(gt)))
+            tool_labelled.append(labelled_share(label, moving_mask(gt, (LABEL_TOOL,))))
+            person_labelled.append(labelled_share(label, gt.labels == LABEL_DISTRACTOR))
         if writer is not None:
             frame = overlay_labels(obs["image"], obs["self_label"], alpha=0.35)
             frame = draw_markers(frame, obs["p_self_est"], obs["target"])
@@ -117,6 +124,8 @@ def run_servo_episode(
         "fps": fps,
         **result,
         "label_iou": _median(label_iou),
+        "tool_labelled": _median(tool_labelled),
+        "person_labelled": _median(person_labelled),
         "trace": trace if record is not None else None,
     }
 
@@ -215,6 +224,8 @@ def summarize(results: list[dict]) -> list[dict]:
                 "runaways": sum(r["runaway"] for r in runs),
                 "track_px": _median([r["track_error_px"] for r in runs]),
                 "label_iou": _median([r.get("label_iou", np.nan) for r in runs]),
+                "tool_labelled": _median([r.get("tool_labelled", np.nan) for r in runs]),
+                "person_labelled": _median([r.get("person_labelled", np.nan) for r in runs]),
                 "explored": float(np.median(explored)) if explored else float("nan"),
                 "redefined": len(backs),
                 "back_rate": float(np.mean([b is not None for b in backs])) if backs else float("nan"),
@@ -240,8 +251,9 @@ def format_summary(rows: list[dict]) -> str:
         "first target reached | median frames to first success | "
         "targets reached | median final error px | worst episode's final error px (seed) | runaways | "
         "median tracking error px | median self-label IoU (robot + tool) | "
+        "median share of the moving tool labelled self | median share of the person labelled self | "
         "back within success_px after redefinition (episodes redefined) | median frames back |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -251,6 +263,7 @@ def format_summary(rows: list[dict]) -> str:
             f"{_cell(r['median_first_success'], '.0f')} | {r['targets_reached']:.0%} | "
             f"{r['final_px']:.1f} | {r['worst_final_px']:.0f} ({r['worst_seed']}) | {r['runaways']} | "
             f"{_cell(r['track_px'], '.1f')} | {_cell(r['label_iou'], '.2f')} | "
+            f"{_cell(r['tool_labelled'], '.2f')} | {_cell(r['person_labelled'], '.2f')} | "
             f"{_cell(100 * r['back_rate'], '.0f')} % ({r['redefined']}) | "
             f"{_cell(r['median_back'], '.0f')} |"
         )
