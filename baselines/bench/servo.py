@@ -16,9 +16,10 @@ scene; the learning ones start from J = 0 in every episode. Per episode:
   new site never came into view have no redefinition and count in neither direction);
 - the tracker's error: median |p_self_est - p_self| over the frames p_self is in view;
 - the self label's IoU against the moving robot-and-tool mask (``metrics.moving_self_mask``),
-  and, apart, the share of the tool's moving pixels it covers and the share of the person's
-  pixels it claims, each the median over every ``LABEL_EVERY``-th frame from ``LABEL_FROM`` on
-  (the shares over the frames where the tool, or the person, is in view);
+  median over every ``LABEL_EVERY``-th frame from ``LABEL_FROM`` on; and, apart, the share of
+  the tool's moving pixels it covers and the share of the person's pixels it claims, each the
+  mean over those frames where the tool, or the person, is in view (a mean, as the estimator
+  benchmark's: a person labelled on a few frames would vanish in a median);
 - the frames a learning controller explored before its first servo command.
 
 ``tools="family"`` runs Reach with each of ``n_tools`` generated tools
@@ -124,8 +125,8 @@ def run_servo_episode(
         "fps": fps,
         **result,
         "label_iou": _median(label_iou),
-        "tool_labelled": _median(tool_labelled),
-        "person_labelled": _median(person_labelled),
+        "tool_labelled": _mean(tool_labelled),
+        "person_labelled": _mean(person_labelled),
         "trace": trace if record is not None else None,
     }
 
@@ -241,6 +242,12 @@ def _median(values: list[float]) -> float:
     return float(np.median(kept)) if kept else float("nan")
 
 
+def _mean(values: list[float]) -> float:
+    """The mean of the values that are not NaN (NaN where none is)."""
+    kept = [v for v in values if not np.isnan(v)]
+    return float(np.mean(kept)) if kept else float("nan")
+
+
 def _cell(value: float, fmt: str) -> str:
     return "-" if np.isnan(value) else format(value, fmt)
 
@@ -251,7 +258,8 @@ def format_summary(rows: list[dict]) -> str:
         "first target reached | median frames to first success | "
         "targets reached | median final error px | worst episode's final error px (seed) | runaways | "
         "median tracking error px | median self-label IoU (robot + tool) | "
-        "median share of the moving tool labelled self | median share of the person labelled self | "
+        "share of the moving tool labelled self (median episode) | "
+        "share of the person labelled self (median episode) | "
         "back within success_px after redefinition (episodes redefined) | median frames back |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
