@@ -54,10 +54,10 @@ judges the flow at its point against its own J). Refuting the tracker's flow too
 generated tools 5 first targets of 120; with the tracker on the flow before the test, 1
 (docs/estimator.md#what-limits-it). ``refute_box=0`` is the former flow (without the test).
 
-**The source test** (``source_test``, on by default with the still test, at every
-``scale``): where a limb moves off the background, DIS fills the strip it uncovers with the limb's
-motion. The strip changed (the limb left it), so the still and refute tests keep that flow, and
-the estimator carries the limb's J and record along it into the next strip, frame after frame: a
+**The source test** (``source_test``, on by default with the still test, at every ``scale``):
+where a limb moves off the background, DIS fills the strip it uncovers with the limb's motion.
+The strip changed (the limb left it), so the still and refute tests keep that flow, and the
+estimator carries the limb's J and record along it into the next strip, frame after frame: a
 wake of the limb's J follows it over the floor, and what it leaves behind keeps a positive
 record and the self label where the arm stops (docs/estimator.md#the-wake-behind-a-limb). A
 flow of at least ``SOURCE_MIN_PX`` points at a source; where the content there did not change
@@ -67,16 +67,16 @@ at most ``SOURCE_STILL`` grey levels) although its texture would have shown the 
 have come from it. At the camera's pixels a relative bound (``source_stayed``, default
 ``SOURCE_STAYED``) also counts a source as stayed where its change is below that share of the
 flow's own warp residual |I_k(x) - I_{k-1}(x - u)| over the window: a seated person who sways
-behind the arm changes a little everywhere, above the absolute bound, yet far less than the
-limb's wake changes there; on seeds 400-404 it lowered the seated person's leak on seven of
-eight motion families (under one joint at a time 0.07 to 0.03) and left the J error unchanged
-(docs/estimator.md#a-person-behind-the-arm). ``OpenCVFlow.unsourced`` marks those pixels, and the estimator ends their
-step without a positive record (``DenseJacobianEstimator.step(unsourced=...)``); the flow
-itself is kept. A limb's own pixels come from content that moved, so they pass; a still pixel
-(flow 0) is not judged. ``source_test=False`` is the former flow. On 2 x 2 cells (the RL
-envs' grid, its window then one cell) it raised the self IoU on eight motion families, the
-servo's reaching from 0.65 to 0.75 (docs/bench_estimator_half_source.md); until then it ran
-at the camera's pixels only.
+behind the arm changes a little everywhere, above the absolute bound, yet less than the limb's
+smeared flow leaves unexplained at the wake; on seeds 400-404 it lowered the seated person's
+leak on seven of eight motion families (under one joint at a time 0.07 to 0.03) and left the J
+error unchanged (docs/estimator.md#a-person-behind-the-arm). ``OpenCVFlow.unsourced`` marks
+those pixels, and the estimator ends their step without a positive record
+(``DenseJacobianEstimator.step(unsourced=...)``); the flow itself is kept. A limb's own pixels
+come from content that moved, so they pass; a still pixel (flow 0) is not judged.
+``source_test=False`` is the former flow. On 2 x 2 cells (the RL envs' grid, its window then
+one cell) it raised the self IoU on eight motion families, the servo's reaching from 0.65 to
+0.75 (docs/bench_estimator_half_source.md); until then it ran at the camera's pixels only.
 
 **The guided flow** (``guided``, on by default for the DIS backends): DIS medium follows a
 thin limb up to ~20 px a frame at 320 x 240; beyond, its coarsest pyramid level loses the limb
