@@ -335,14 +335,20 @@ class OpenCVFlow:
         if self.still_test:
             # Through a complex view, one (H, W) boolean assignment zeroes both components of a
             # pixel: several times cheaper than flow[mask] = 0 broadcast over (H, W, 2).
-            still, refuted = self._still(prev_grey, grey, flow, predicted if self.refute_box else None)
+            still, refuted, change, moved = self._still(
+                prev_grey, grey, flow, predicted if self.refute_box else None
+            )
             flow.view(np.complex64)[..., 0][still] = 0.0
             if refuted is not None:
                 self.unrefuted = flow.copy()
                 flow.view(np.complex64)[..., 0][refuted] = 0.0
             if self.source_test:
+                # The warp residual of the flow after the tests, without a second remap: where a
+                # test zeroed the flow, the warp is the frames' own difference.
+                zeroed = still if refuted is None else still | refuted
+                moved[zeroed] = change[zeroed]
                 self.unsourced = unsourced(
-                    prev_grey, grey, flow, self._source_box, self._grid(grey.shape), self.source_stayed
+                    prev_grey, grey, flow, self._source_box, self._grid(grey.shape), self.source_stayed, moved
                 )
         return flow
 
@@ -367,10 +373,11 @@ class OpenCVFlow:
 
     def _still(
         self, prev_grey: np.ndarray, grey: np.ndarray, flow: np.ndarray, predicted: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
         """(H, W) bool: where |I_k - I_{k-1}| is at most |I_k(x) - I_{k-1}(x - u)|, both
-        averaged over the box; and with ``predicted``, (H, W) bool where over the refute box it
-        is at most the flow's and below the predicted flow's (None without)."""
+        averaged over the box; with ``predicted``, (H, W) bool where over the refute box it
+        is at most the flow's and below the predicted flow's (None without); and the two
+        (H, W) uint8 differences themselves, unaveraged."""
         change = cv2.absdiff(grey, prev_grey)
         moved = self._warped_difference(prev_grey, grey, flow)
         still = _box(change, self._box) <= _box(moved, self._box)
@@ -378,11 +385,11 @@ class OpenCVFlow:
         # beside a limb says.
         still |= cv2.dilate(change, np.ones((3, 3), np.uint8)) == 0
         if predicted is None:
-            return still, None
+            return still, None, change, moved
         box = self._refute
         zero = _box(change, box)
         claimed = _box(self._warped_difference(prev_grey, grey, predicted), box)
-        return still, (zero < claimed) & (zero <= _box(moved, box))
+        return still, (zero < claimed) & (zero <= _box(moved, box)), change, moved
 
 
 def pixel_grid(shape: tuple[int, int]) -> np.ndarray:
@@ -405,13 +412,15 @@ def unsourced(
     box: int = SOURCE_BOX,
     grid: np.ndarray | None = None,
     stayed: float = 0.0,
+    warped: np.ndarray | None = None,
 ) -> np.ndarray:
     """(H, W) bool, the source test (module doc): a flow u of at least ``SOURCE_MIN_PX`` px
     whose source x - u kept its content: there, averaged over ``box`` x ``box``, |I_k - I_{k-1}|
     is at most ``SOURCE_STILL`` grey levels, or with ``stayed`` > 0 below ``stayed`` times
     |I_k(x) - I_{k-1}(x - u)| over the same window at the pixel, where its texture, had it
     moved by u, would have changed by |grad I_{k-1}| |u| >= ``SOURCE_TEXTURE`` (grad I by
-    3 x 3 Sobel / 8, in grey levels a px)."""
+    3 x 3 Sobel / 8, in grey levels a px). ``warped``: |I_k(x) - I_{k-1}(x - u)| (H, W) uint8
+    where the caller has it (computed here where None)."""
     source = (pixel_grid(grey.shape) if grid is None else grid) - flow
     change = _box(cv2.absdiff(grey, prev_grey), box)
     gradient = _box(
@@ -423,8 +432,9 @@ def unsourced(
     changed = _at_source(change, source)
     kept = changed <= np.float32(SOURCE_STILL)
     if stayed > 0:
-        unexplained = _box(cv2.absdiff(grey, _at_source(prev_grey, source)), box)
-        kept |= changed < np.float32(stayed) * unexplained
+        if warped is None:
+            warped = cv2.absdiff(grey, _at_source(prev_grey, source))
+        kept |= changed < np.float32(stayed) * _box(warped, box)
     return (speed >= np.float32(SOURCE_MIN_PX)) & kept & (texture >= np.float32(SOURCE_TEXTURE))
 
 
