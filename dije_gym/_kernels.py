@@ -246,7 +246,9 @@ def _judge(px, py, sx, sy, fx, fy, valid):
 
 
 @_inline
-def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, untraced, work, index, tx, ty):
+def _hybrid_row(
+    pred, flow, width, height, v, iterations, max_flow, sx, sy, untraced, work, index, tx, ty, mark
+):
     """The hybrid transport's source shift s for every pixel of row v. Three candidates: the
     fixed-point shift (A), the observed flow u (B) and the predicted flow pred(x) (C, the
     paper's eq. 10). Of those that trace the content (``_judge``), the one whose J predicts u
@@ -257,7 +259,8 @@ def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, untr
     converges on the background (0) and predicts no motion, B traces the limb and predicts u.
     Where its trailing edge uncovers background, A and C both fail to trace (A would land back
     on the limb and leave a ghost of its J). B wins for a person's motion only where J
-    predicts that motion. ``work``: 10 rows of scratch."""
+    predicts that motion. ``work``: 10 rows of scratch; with ``mark`` (not None) work[9] is left
+    holding each pixel's choice (0 A, 1 B, 2 C), and B's is not set without it."""
     cx, cy, ax, ay, bx, by, gx, gy, best, choice = (
         work[0],
         work[1],
@@ -307,6 +310,8 @@ def _hybrid_row(pred, flow, width, height, v, iterations, max_flow, sx, sy, untr
             traced, mismatch = _judge(gx[u], gy[u], bx[u], by[u], bx[u], by[u], True)
             if traced and (mismatch < best[u] or (mismatch == best[u] and choice[u] == np.float32(2.0))):
                 best[u] = mismatch
+                if mark is not None:  # None compiles without it: the loop stays as it was
+                    choice[u] = np.float32(1.0)
                 sx[u] = bx[u]
                 sy[u] = by[u]
         untraced[u] = np.float32(1.0) if best[u] == inf else np.float32(0.0)
@@ -364,6 +369,7 @@ def step(
     refuted,
     contradicted,
     contradicted_motion,
+    forgiven,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
@@ -374,7 +380,9 @@ def step(
     transported record is at most -``refuted`` gains only min(|J dq|^2, |J dq - flow_prev|^2).
     With ``contradicted`` > 0, a pixel whose flow goes against the motion J predicts (u . J dq
     < 0, |J dq|^2 >= ``contradicted_motion``) may fall to -``contradicted``, and a record below
-    -``evidence_max`` is not pushed further by other losses."""
+    -``evidence_max`` is not pushed further by other losses. With ``forgiven`` (hybrid only; a
+    flat uint8 mask, None: off), a record the observed flow carried (candidate B) to a pixel
+    the mask marks, in [-``evidence_max``, 0), starts from 0."""
     nj = len(dq)
     m = 2 * nj
     height = p.shape[0] // (nj * width)
@@ -413,6 +421,7 @@ def step(
                 sample_index,
                 sample_tx,
                 sample_ty,
+                forgiven,
             )
         elif mode == PREDICTED:
             for u in range(width):
@@ -527,6 +536,10 @@ def step(
                         pt[j] = p[nj * i + j]
             if mode == HYBRID and untraced[u] > np.float32(0.5) and et > np.float32(0.0):
                 et = np.float32(0.0)  # uncovered content has no record of its own yet
+            # a leading edge's source lost its record to the J it held a frame ago
+            # (docs/estimator.md#the-last-strips-a-slowing-arm-covers); None compiles without it
+            if forgiven is not None and mode == HYBRID and work[9][u] == np.float32(1.0) and forgiven[i]:
+                et = np.float32(0.0) if et < np.float32(0.0) and et >= -evidence_max else et
             # -- Kalman prediction and update (from tuples: see run)
             jv = run2(jt, 0, dq)
             pv = run1(pt, 0, dq)

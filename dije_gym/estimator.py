@@ -50,6 +50,10 @@ MAX_DQ = 10.0
 # Joint motion, rad/frame, from which a frame takes the record's full decay (``evidence_decay``):
 # a settling arm (|dq| ~ 1e-5) decays nothing, so the label outlasts a pause however long.
 DECAY_DQ = 1e-3
+# With ``carry_deficit=False``: a pixel's content is new where its flow differs from its last
+# frame's by more than this share of itself (background the leading edge covers moved less or
+# not at all; a limb's own inside moves as it did).
+CHANGED_SHARE = 0.5
 
 
 class DenseJacobianEstimator:
@@ -126,6 +130,19 @@ class DenseJacobianEstimator:
         contradicted_motion: px^2 per frame^2, the least predicted motion |J dq|^2 whose
             reversal contradicts J: a J that predicts next to nothing is not contradicted,
             since a still pixel's flow noise goes against it half the time.
+        carry_deficit: with the hybrid transport, whether content the observed flow carries (a
+            limb's leading edge covering background) brings its source's deficit, a record
+            between -``evidence_max`` and 0. The source there is the strip the edge covered a
+            frame before, whose record fell because its J was then the background's; the J it
+            carries now was corrected since, and the observed flow traces it only where it
+            predicts this frame's motion. While the arm moves fast the strip wins its record
+            back within a frame; as it slows down, the gain |J dq|^2 shrinks and the last strips
+            stop unlabelled. ``False`` carries such a record as 0 where the content is new at
+            the pixel (its flow differs from the pixel's last by more than ``CHANGED_SHARE`` of
+            itself: a moving body's inside, whose flow J may fit loosely, keeps its record); a
+            contradicted record (below -``evidence_max``) keeps its depth either way. Off by
+            default: a person's moving part covers background as a limb does
+            (docs/estimator.md#the-last-strips-a-slowing-arm-covers).
 
     Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
     float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
@@ -155,6 +172,7 @@ class DenseJacobianEstimator:
         refuted_evidence: float = 0.0,
         contradicted_evidence: float = 300.0,
         contradicted_motion: float = 1.0,
+        carry_deficit: bool = True,
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -186,6 +204,7 @@ class DenseJacobianEstimator:
             "contradicted_evidence", contradicted_evidence, "px^2", allow_low=True
         )
         self.contradicted_motion = check_number("contradicted_motion", contradicted_motion, "px^2")
+        self.carry_deficit = bool(carry_deficit)
         if 0 < self.contradicted_evidence < self.evidence_max:
             raise ValueError(
                 f"contradicted_evidence ({contradicted_evidence}) must be 0 (off) or at least "
@@ -204,7 +223,7 @@ class DenseJacobianEstimator:
         self.innovation = np.zeros(shape + (2,), np.float32)
         self.evidence = np.zeros(shape, np.float32)
         self._evidence_next = np.empty_like(self.evidence)
-        # The last step's flow (0 where it had none), for ``refuted_evidence``.
+        # The last step's flow (0 where it had none), for ``refuted_evidence`` and ``carry_deficit``.
         self.flow_prev = np.zeros(shape + (2,), np.float32)
         self.reset()
 
@@ -256,6 +275,8 @@ class DenseJacobianEstimator:
             # (a person), which would teach J u dq^T / |dq|^2, unbounded as dq -> 0.
             dq = np.zeros_like(dq)
         mode = _MODES[self.transport]
+        # the flow as the next step's flow_prev, where a rule needs it (computed once)
+        usable = self._usable(flow) if self.refuted_evidence or not self.carry_deficit else None
         dq_joints = tuple(np.float32(x) for x in dq)
         J = self.J.reshape(-1)
         if mode in (_kernels.FIXED_POINT, _kernels.HYBRID):
@@ -290,10 +311,10 @@ class DenseJacobianEstimator:
             np.float32(self.refuted_evidence),
             np.float32(self.contradicted_evidence),
             np.float32(self.contradicted_motion),
+            None if self.carry_deficit else self._new_content(usable).reshape(-1).view(np.uint8),
         )
-        if self.refuted_evidence:
-            usable = np.all(np.abs(flow) <= self.max_flow, axis=-1, keepdims=True)  # False for NaN
-            np.copyto(self.flow_prev, np.where(usable, flow, np.float32(0.0)))
+        if usable is not None:
+            np.copyto(self.flow_prev, usable)
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
         self.p, self._p_next = self._p_next, self.p
@@ -302,6 +323,18 @@ class DenseJacobianEstimator:
             np.minimum(self.evidence, np.float32(0.0), out=self.evidence, where=unsourced)
         self.frames += 1
         return self.J
+
+    def _usable(self, flow: np.ndarray) -> np.ndarray:
+        """The flow with 0 where it is not finite or longer than ``max_flow``."""
+        usable = np.all(np.abs(flow) <= self.max_flow, axis=-1, keepdims=True)  # False for NaN
+        return np.where(usable, flow, np.float32(0.0))
+
+    def _new_content(self, now: np.ndarray) -> np.ndarray:
+        """(H, W) bool: where the usable flow ``now`` differs from the last step's by more
+        than ``CHANGED_SHARE`` of itself: what moves at the pixel now is not what moved there
+        before (``carry_deficit``)."""
+        change = np.sum((now - self.flow_prev) ** 2, axis=-1)
+        return change > np.float32(CHANGED_SHARE**2) * np.sum(now**2, axis=-1)
 
     @property
     def lowest_record(self) -> float:

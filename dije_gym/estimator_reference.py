@@ -56,7 +56,8 @@ def nearest_sample(field: np.ndarray, x: np.ndarray, y: np.ndarray, outside: flo
 
 
 def _hybrid_choice(predicted, fixed, flow, valid, x, y):
-    """The hybrid source shift and the mask of untraced pixels (see ``sources``)."""
+    """The hybrid source shift, the mask of untraced pixels and that of those whose source is
+    the observed flow (see ``sources``)."""
 
     def judge(shift, use_flow):
         at = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
@@ -73,7 +74,7 @@ def _hybrid_choice(predicted, fixed, flow, valid, x, y):
     shift = np.where(take_a[..., None], fixed, predicted)
     shift = np.where(take_b[..., None], flow, shift)
     untraced = ~np.isfinite(np.minimum(best, score_b))
-    return shift, untraced
+    return shift, untraced, take_b
 
 
 def sources(
@@ -94,12 +95,13 @@ def sources(
       (TRACE_REL |s|)^2; of them the one of least |P(x - s) - u|^2 (0 where u is not valid;
       ties: A, then B); C where none traces (then also returned: the untraced mask)
 
-    Returns (x, y) and, for ``hybrid``, the untraced mask (None otherwise).
+    Returns (x, y) and, for ``hybrid``, the untraced mask and the mask of pixels whose source
+    is the observed flow (None otherwise).
     """
     height, width = J.shape[:2]
     y, x = np.mgrid[0:height, 0:width].astype(np.float64)
     valid = np.ones((height, width), bool) if valid is None else valid
-    untraced = None
+    untraced = observed = None
     predicted = J @ dq  # (H, W, 2) px
     if transport == "observed":
         shift = flow
@@ -110,10 +112,10 @@ def sources(
         for _ in range(iterations):
             shift = bilinear(predicted, x - shift[..., 0], y - shift[..., 1], 0.0)
         if transport == "hybrid":
-            shift, untraced = _hybrid_choice(predicted, shift, flow, valid, x, y)
+            shift, untraced, observed = _hybrid_choice(predicted, shift, flow, valid, x, y)
     else:
         raise ValueError(f"no source for transport {transport!r}")
-    return x - shift[..., 0], y - shift[..., 1], untraced
+    return x - shift[..., 0], y - shift[..., 1], untraced, observed
 
 
 def reference_step(
@@ -139,6 +141,7 @@ def reference_step(
     unsourced: np.ndarray | None = None,
     contradicted: float = 0.0,
     contradicted_motion: float = 1.0,
+    forgiven: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
@@ -150,7 +153,9 @@ def reference_step(
     zeros); where ``unsourced`` (H, W) bool is set, the new evidence is at most 0. With
     ``contradicted`` > 0 the lower bound is -``contradicted`` where the flow goes against the
     predicted motion (u . J dq < 0, |J dq|^2 >= ``contradicted_motion``), else -evidence_max or
-    the transported record, whichever is lower."""
+    the transported record, whichever is lower. With ``forgiven`` (H, W) bool (hybrid), a
+    record the observed flow carried to a pixel it marks, in [-evidence_max, 0), is carried as
+    0."""
     J = J.astype(np.float64)
     p = p.astype(np.float64)
     flow = flow.astype(np.float64)
@@ -161,12 +166,15 @@ def reference_step(
     if transport == "none":
         J_pred, p_pred, e_pred = J, p, evidence
     else:
-        sx, sy, untraced = sources(J, flow_safe, dq, transport, iterations, finite)
+        sx, sy, untraced, observed = sources(J, flow_safe, dq, transport, iterations, finite)
         J_pred = bilinear(J, sx, sy, 0.0)
         p_pred = bilinear(p, sx, sy, p0) if transport_p else p
         e_pred = nearest_sample(evidence, sx, sy, 0.0)
         if untraced is not None:  # uncovered content has no record of its own yet
             e_pred = np.where(untraced, np.minimum(e_pred, 0.0), e_pred)
+        if observed is not None and forgiven is not None:
+            forgive = observed & forgiven & (e_pred < 0) & (e_pred >= -evidence_max)
+            e_pred = np.where(forgive, 0.0, e_pred)
     p_pred = p_pred + q
     innovation = flow_safe - J_pred @ dq  # (H, W, 2)
     denom = p_pred @ (dq * dq) + r  # (H, W)
@@ -237,7 +245,19 @@ def reference_step_for(
         unsourced,
         est.contradicted_evidence,
         est.contradicted_motion,
+        None if est.carry_deficit else new_content(flow, flow_prev, est.max_flow),
     )
+
+
+def new_content(flow: np.ndarray, flow_prev: np.ndarray | None, max_flow: float) -> np.ndarray:
+    """Where the (usable) flow differs from the last frame's (zeros: None) by more than
+    ``CHANGED_SHARE`` of itself."""
+    from dije_gym.estimator import CHANGED_SHARE
+
+    flow = flow.astype(np.float64)
+    now = np.where(np.all(np.abs(flow) <= max_flow, axis=-1, keepdims=True), flow, 0.0)
+    prev = 0.0 if flow_prev is None else flow_prev.astype(np.float64)
+    return np.sum((now - prev) ** 2, axis=-1) > CHANGED_SHARE**2 * np.sum(now**2, axis=-1)
 
 
 def _decay(est, dq: np.ndarray) -> float:

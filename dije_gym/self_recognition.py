@@ -132,6 +132,12 @@ class SelfRecognizer:
             energy, on the working grid's pixels like the estimator's ``evidence_max``) of a
             self pixel; 0 (default) labels every pixel of a self cluster. 20 (two thirds of the
             default ``evidence_max``) trims the band beside the arm and costs thin tools' labels.
+        confirmed_in_full: with ``evaluation="evidence"``, Algorithm 2 weighs every pixel
+            with a positive record in full (the clustering still weighs J by the record): a
+            pixel the motion confirmed only a little, such as a strip a slowing arm covered
+            last, then joins the cluster its J is nearest to, instead of falling towards the
+            background's (docs/estimator.md#the-last-strips-a-slowing-arm-covers). Off by
+            default.
     """
 
     def __init__(
@@ -145,6 +151,7 @@ class SelfRecognizer:
         evaluation: str = "evidence",
         evidence_share: float = 0.5,
         min_evidence: float = 0.0,
+        confirmed_in_full: bool = False,
     ) -> None:
         if check_count("n_clusters", n_clusters, "clusters") < 2:
             raise ValueError(f"n_clusters must be >= 2, got {n_clusters!r}")
@@ -163,6 +170,7 @@ class SelfRecognizer:
             raise ValueError(f"evidence_share must be in [0, 1), got {evidence_share!r}")
         self.evidence_share = float(evidence_share)
         self.min_evidence = check_number("min_evidence", min_evidence, "px^2", allow_low=True)
+        self.confirmed_in_full = bool(confirmed_in_full)
         self._seed = seed
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -256,6 +264,8 @@ class SelfRecognizer:
             )
         out = np.empty(len(data), np.int64)
         record = np.ascontiguousarray(evidence.reshape(-1), np.float32)
+        if self.confirmed_in_full:
+            record = np.where(record > 0, np.float32(EVIDENCE_FULL), np.float32(0.0))
         _kernels.nearest_centre_weighted(data, record, np.float32(1.0 / EVIDENCE_FULL), centres, out)
         return out.reshape(height, width)
 

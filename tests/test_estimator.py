@@ -63,6 +63,7 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
         refuted_evidence=10.0 if seed in (1, 2) else 0.0,  # and the refuted record's rule
         contradicted_evidence=300.0 if seed in (0, 1) else 0.0,  # and the contradicted one's,
         contradicted_motion=0.25 if seed == 1 else 1.0,  # from a smaller motion on one draw
+        carry_deficit=seed not in (2, 3),  # a leading edge's record without its deficit
     )
     J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
     p0 = rng.uniform(1.0, 2e4, (height, width, nj)).astype(np.float32)
@@ -104,6 +105,40 @@ def test_a_limb_entering_across_the_image_edge_keeps_its_jacobian_and_record(tra
     assert np.all(evidence_prior <= 0.0)
     # Rows whose source is inside the image are transported alike by both rules.
     np.testing.assert_allclose(J_inside, results["prior"][2], atol=1e-4)
+
+
+@pytest.mark.parametrize("moved_before", [False, True])
+@pytest.mark.parametrize("carry_deficit", [True, False])
+def test_a_leading_edge_carries_its_sources_deficit_only_when_asked(carry_deficit, moved_before):
+    # A limb (x >= 20) with a learned J moves left 2 px a frame over background; the strip at
+    # its leading edge (x = 20, 21) lost its record, as a strip the edge covered a frame before
+    # does. The pixels the edge covers now (x = 18, 19) take the limb's J through the observed
+    # flow and their record from that strip: its deficit, or none where the content is new
+    # there (the pixels did not move so the frame before); the limb's motion then adds
+    # |J dq|^2 = 4 px^2. A contradicted record (below -evidence_max) keeps its depth either way.
+    height, width, nj = 16, 40, 2
+    J_limb = np.array([[-200.0, 50.0], [0.0, 80.0]], np.float32)
+    dq = np.array([0.01, 0.0], np.float32)  # J dq = (-2, 0) px
+    limb = np.zeros((height, width), bool)
+    limb[:, 20:] = True
+    flow = np.zeros((height, width, 2), np.float32)
+    flow[:, 18:] = J_limb @ dq
+    covered = {}
+    for strip in (-20.0, -200.0):
+        est = DenseJacobianEstimator(height, width, nj, carry_deficit=carry_deficit)
+        est.J[limb] = J_limb
+        est.p[limb] = 100.0
+        est.evidence[...] = -25.0  # the background's
+        est.evidence[limb] = 20.0
+        est.evidence[:, 20:22] = strip
+        if moved_before:  # the same motion there a frame ago: a moving inside, not new content
+            est.flow_prev[:, 18:20] = flow[:, 18:20]
+        est.step(flow, dq)
+        np.testing.assert_allclose(est.J[:, 18:20], np.broadcast_to(J_limb, (height, 2, 2, nj)), atol=1e-3)
+        covered[strip] = est.evidence[:, 18:20]
+    expected = 4.0 if not carry_deficit and not moved_before else -16.0
+    np.testing.assert_allclose(covered[-20.0], expected, atol=1e-3)
+    np.testing.assert_allclose(covered[-200.0], -196.0, atol=1e-3)
 
 
 def test_an_unknown_entering_rule_is_refused():

@@ -580,3 +580,32 @@ def test_flow_backend_errors():
         with pytest.raises(ValueError, match="still_box must be (an odd|a positive int) number of pixels"):
             make_flow("dis", still_box=box)
     assert "dis_medium" in FLOW_BACKENDS
+
+
+def test_a_little_confirmed_strip_joins_the_limb_only_when_confirmed_pixels_count_in_full():
+    """The last strip a slowing limb covered, after the clustering: the limb's J with a record
+    of only 2 px^2. Weighed by its record (the default) its J lies nearest the background's
+    centre; ``confirmed_in_full`` weighs it as the limb's. A pixel with no positive record stays
+    out either way."""
+    rng = np.random.default_rng(0)
+    J, robot, _ = scene_jacobian(rng, 0)
+    evidence = np.where(robot, 30.0, -5.0).astype(np.float32)
+    strip = np.zeros_like(robot)
+    strip[20:23, 5:25] = True  # the rows below the robot block
+    unconfirmed = strip.copy()
+    unconfirmed[:, 5:15] = False
+    confirmed = strip & ~unconfirmed
+    J_then = J.copy()
+    J_then[strip] = J[robot][:60]
+    evidence_then = evidence.copy()
+    evidence_then[confirmed] = 2.0
+    evidence_then[unconfirmed] = -1.0
+    labels = {}
+    for full in (False, True):
+        rec = SelfRecognizer(seed=0, confirmed_in_full=full)
+        rec.update(J, evidence)  # the clustering, before the strip was covered
+        labels[full] = rec.assign(J_then, evidence_then).astype(bool)
+        assert labels[full][robot].all()
+        assert not labels[full][unconfirmed].any()
+    assert not labels[False][confirmed].any()
+    assert labels[True][confirmed].all()
