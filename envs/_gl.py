@@ -65,12 +65,14 @@ def _set_backend(backend: str) -> None:
 
 
 # The process that opened an OpenGL context. A child forked from it cannot open one of its
-# own: Mesa's EGL blocks for ever in the child (vector envs hung so).
+# own: Mesa blocks for ever in the child's new context, through EGL (vector envs hung so) and
+# through OSMesa alike (the same llvmpipe rasteriser; tests/test_vector_envs.py).
 _CONTEXT_PID: int | None = None
 
 FORK_HELP = (
     "this process was forked from one that had already rendered with OpenGL, and a forked child "
-    "cannot open a GL context of its own (EGL hangs). Start the workers with spawn or forkserver: "
+    "cannot open a GL context of its own (Mesa's EGL and OSMesa hang). Start the workers with "
+    "spawn or forkserver: "
     'gym.vector.AsyncVectorEnv(fns, context="spawn"), SubprocVecEnv(fns, start_method="spawn"), '
     'or multiprocessing.set_start_method("spawn"); or build and render envs only in the workers'
 )
@@ -82,7 +84,7 @@ def make_renderer(model, height: int, width: int):
     global _CONTEXT_PID
     import mujoco
 
-    if _CONTEXT_PID not in (None, os.getpid()) and os.environ.get("MUJOCO_GL") == "egl":
+    if _CONTEXT_PID not in (None, os.getpid()) and os.environ.get("MUJOCO_GL") in HEADLESS_BACKENDS:
         raise RuntimeError(FORK_HELP)
     try:
         renderer = mujoco.Renderer(model, height, width)

@@ -1,10 +1,14 @@
 """Vector envs: every start method works, and a fork after a render fails with the fix
 instead of hanging. Each case runs in a subprocess with a timeout, so a hang fails the test."""
 
+import ctypes.util
+import os
 import subprocess
 import sys
 
 import pytest
+
+from dije_gym.envs._gl import HEADLESS_BACKENDS
 
 PRELUDE = """
 import sys, numpy as np, gymnasium as gym, dije_gym
@@ -44,13 +48,13 @@ print("ok")
 """
 
 
-def run(code: str, tmp_path) -> subprocess.CompletedProcess:
+def run(code: str, tmp_path, env: dict | None = None) -> subprocess.CompletedProcess:
     script = tmp_path / "case.py"
     script.write_text(
         PRELUDE + 'if __name__ == "__main__":\n' + "".join(f"    {line}\n" for line in code.splitlines())
     )
     return subprocess.run(
-        [sys.executable, str(script)], capture_output=True, text=True, timeout=180, cwd=tmp_path
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=180, cwd=tmp_path, env=env
     )
 
 
@@ -67,13 +71,15 @@ def test_sb3_subproc_vec_env(method, tmp_path):
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
 
 
-def test_a_fork_after_a_render_names_spawn(tmp_path):
-    import os
-
-    import dije_gym.envs  # noqa: F401  (chooses the backend)
-
-    if os.environ.get("MUJOCO_GL") != "egl":
-        pytest.skip("the fork guard is for EGL, whose forked children hang")
+@pytest.mark.parametrize("backend", HEADLESS_BACKENDS)
+def test_a_fork_after_a_render_names_spawn(backend, tmp_path):
+    """Both headless backends hang in a child forked after a render (measured: Mesa's EGL
+    and OSMesa): the guard raises instead. Runs for each backend whose library is installed
+    (OSMesa: `apt-get install libosmesa6`)."""
+    library = {"egl": "EGL", "osmesa": "OSMesa"}[backend]
+    if ctypes.util.find_library(library) is None:
+        pytest.skip(f"{library} is not installed")
+    env = {key: value for key, value in os.environ.items() if key != "PYOPENGL_PLATFORM"}
     code = (
         "import multiprocessing as mp\n"
         "make().reset(seed=0)  # the parent renders\n"
@@ -81,6 +87,6 @@ def test_a_fork_after_a_render_names_spawn(tmp_path):
         "child.start(); child.join(60)\n"
         'print("exit", child.exitcode)'
     )
-    out = run(code, tmp_path)
+    out = run(code, tmp_path, env={**env, "MUJOCO_GL": backend})
     assert out.stdout.strip() == "exit 1", out.stderr[-2000:]
     assert 'context="spawn"' in out.stderr and "forked" in out.stderr
