@@ -2,7 +2,9 @@
 
 A table in ``docs/`` is only worth its numbers if it says how it was made, so every report
 starts with its stamp: the exact command, the commit (``git describe --always --dirty``, so a
-table from uncommitted code says so) and the machine (CPU model and core count).
+table from uncommitted code says so) and the machine (CPU model, core count and the widest
+vector extension: the compiled kernels' speed depends on it, and machines of one model name
+differ in it).
 """
 
 from __future__ import annotations
@@ -15,15 +17,28 @@ from pathlib import Path
 
 
 def machine() -> str:
-    """CPU model and core count, e.g. ``AMD EPYC 7B13, 2 cores``."""
-    model = platform.processor() or platform.machine()
+    """CPU model, core count and vector extension, e.g. ``AMD EPYC 7B13, 2 cores, AVX2``."""
     try:
         with open("/proc/cpuinfo") as cpuinfo:
-            names = [line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")]
-        model = names[0] if names else model
+            lines = cpuinfo.read().splitlines()
     except OSError:  # not Linux: platform's answer is the best there is
-        pass
-    return f"{model}, {os.cpu_count()} cores"
+        lines = []
+    fields = {}
+    for line in lines:
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())  # the first processor's
+    model = fields.get("model name") or platform.processor() or platform.machine()
+    simd = vector_extension(fields.get("flags", ""))
+    return f"{model}, {os.cpu_count()} cores" + (f", {simd}" if simd else "")
+
+
+def vector_extension(flags: str) -> str:
+    """The widest x86 vector extension among ``/proc/cpuinfo``'s ``flags`` ("" if none)."""
+    present = set(flags.split())
+    for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX"), ("sse4_2", "SSE4.2")):
+        if flag in present:
+            return name
+    return ""
 
 
 def commit() -> str:
