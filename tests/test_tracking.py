@@ -329,42 +329,6 @@ def test_a_dense_jacobian_that_underestimates_the_motion_does_not_win_the_fusion
     assert low < share < high, share
 
 
-@pytest.mark.parametrize("disagreement, share", [(1.0, 0.9), (2.0, 0.85)])
-def test_where_the_two_predictions_disagree_the_dense_one_takes_the_blame(disagreement, share):
-    """The setup above, with the dense J at a tenth of the true one (sampled off a thin rod, it
-    is the floor's): the two predictions then differ by far more than their variances explain,
-    and ``disagreement`` raises the dense one's variance until they differ by that many times
-    their summed variance, so that the fused prediction follows the own J."""
-    rng = np.random.default_rng(3)
-    J_true = rng.normal(0.0, 100.0, (2, 4))
-    shares = {}
-    for option in (0.0, disagreement):
-        tracker = SelfPointTracker(80, 60, disagreement=option)
-        tracker.reset((40.0, 30.0))
-        flow = np.zeros((60, 80, 2), np.float32)
-        dense, p = np.broadcast_to(J_true, (60, 80, 2, 4)).copy(), np.full((60, 80, 4), 1e-3)
-        for _ in range(60):
-            dq = rng.normal(0.0, 0.005, 4)
-            flow[:] = J_true @ dq
-            tracker.update(flow, *tracker.predict(dense, p, dq))
-            tracker.point = np.array([40.0, 30.0])
-        dq = 0.03 * J_true[0] / np.linalg.norm(J_true[0])
-        s_pred, variance = tracker.predict(0.1 * dense, p, dq)
-        true = J_true @ dq
-        shares[option] = float(s_pred @ true) / float(true @ true)
-        # the fusion recomputed from the two raw predictions and the excesses
-        s_dense, v_dense, s_local, v_local = tracker._predictions
-        v_dense, v_local = v_dense * tracker._local.dense_excess, v_local * tracker._local.local_excess
-        spread = 0.5 * float(np.sum((s_dense - s_local) ** 2))
-        if option:
-            assert spread > option * (v_dense + v_local)  # the case under test
-            v_dense = spread / option - v_local
-        expected = (v_local * s_dense + v_dense * s_local) / (v_dense + v_local)
-        np.testing.assert_allclose(s_pred, expected, rtol=1e-12)
-        np.testing.assert_allclose(variance, v_dense * v_local / (v_dense + v_local), rtol=1e-12)
-    assert shares[0.0] < 0.82 and shares[disagreement] > share, shares
-
-
 def _lose_the_point_and_come_home(tracker, back_by: float):
     """The point at (40, 40) of a textured scene; the joints move it 1 px a frame to the right
     for 12 frames while the flow says 4 px (a person walking behind it, which the loose
@@ -450,8 +414,6 @@ def test_unconfirmed_counts_the_moving_frames_since_the_key_last_matched_and_tho
         ({"local_prior": 0}, "local_prior must be"),
         ({"local_rel_std": -0.1}, "local_rel_std must be"),
         ({"local_rel_std": float("inf")}, "local_rel_std must be"),
-        ({"disagreement": -1.0}, "disagreement must be"),
-        ({"disagreement": float("nan")}, "disagreement must be"),
     ],
 )
 def test_bad_tracker_arguments_raise(kwargs, match):
