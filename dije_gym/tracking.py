@@ -184,12 +184,6 @@ class SelfPointTracker:
             of the dense J alone (the paper's J_self). Off by default: three times closer to
             the true J on the generated tools, but the servo on it ran away further where
             the track was lost (docs/servo.md#tracking-p_self-dije_gymtrackingpy).
-        disagreement: where the dense and the own prediction differ by more than this many
-            times their summed variance (per axis, the normalised squared difference), the
-            dense prediction's variance is raised until they differ by this much: the dense J
-            takes the blame (sampled a pixel off a thin rod it is the floor's, and its excess
-            learns nothing on frames without a trusted measurement). 0: off (the tracker of
-            0.2.0).
 
     Attributes:
         point: the tracked pixel (u, v).
@@ -229,7 +223,6 @@ class SelfPointTracker:
         home_tolerance: float = HOME_TOLERANCE,
         fuse_jacobian: bool = False,
         local_rel_std: float = LOCAL_REL_STD,
-        disagreement: float = 0.0,
     ) -> None:
         self.width = check_count("width", width, "pixels")
         self.scale = check_count("scale", scale, "pixels")
@@ -255,7 +248,6 @@ class SelfPointTracker:
         self.home_tolerance = check_number("home_tolerance", home_tolerance, "rad", allow_low=True)
         self.fuse_jacobian = bool(fuse_jacobian)
         self.local_rel_std = check_number("local_rel_std", local_rel_std, "relative", allow_low=True)
-        self.disagreement = check_number("disagreement", disagreement, "normalised squared", allow_low=True)
         self.point = np.zeros(2)
         self.accepted = False
         self.unconfirmed = self.unconfirmed_rejected = self.unmatched = 0
@@ -390,10 +382,6 @@ class SelfPointTracker:
             # (the dense J's variance says nothing of the flow it was learnt from).
             variance *= local.dense_excess
             var_local *= local.local_excess
-            if self.disagreement:
-                spread = 0.5 * float(np.sum((s_pred - s_local) ** 2))
-                if spread > self.disagreement * (variance + var_local):
-                    variance = spread / self.disagreement - var_local
             total = variance + var_local
             if total > 0:  # the two predictions weighted by their variances
                 s_pred = (var_local * s_pred + variance * s_local) / total
