@@ -370,6 +370,8 @@ def step(
     contradicted,
     contradicted_motion,
     forgiven,
+    P,
+    P_out,
 ):
     """One estimator step on flat views: J, J_out (H W 2 Nj), p, p_out (H W Nj), flow and
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
@@ -382,13 +384,19 @@ def step(
     < 0, |J dq|^2 >= ``contradicted_motion``) may fall to -``contradicted``, and a record below
     -``evidence_max`` is not pushed further by other losses. With ``forgiven`` (hybrid only; a
     flat uint8 mask, None: off), a record the observed flow carried (candidate B) to a pixel
-    the mask marks, in [-``evidence_max``, 0), starts from 0."""
+    the mask marks, in [-``evidence_max``, 0), starts from 0. With ``P`` and ``P_out`` (H W Nj Nj,
+    None: off) the filter's covariance is the full Nj x Nj matrix P of each pixel, transported as
+    p is, updated along P dq and with its diagonal kept at most ``p_max``
+    (``estimator_reference.reference_step``); ``p_out`` then gets its diagonal and ``p`` is unused."""
     nj = len(dq)
     m = 2 * nj
     height = p.shape[0] // (nj * width)
     one = np.float32(1.0)
     jt = np.empty(m, np.float32)
     pt = np.empty(nj, np.float32)
+    nn = nj * nj
+    full_t = np.empty(nn, np.float32)  # the transported P (full covariance)
+    full_g = np.empty(nj, np.float32)  # P_{k|k-1} dq
     shift_x = np.zeros(width, np.float32)
     shift_y = np.zeros(width, np.float32)
     corner_x = np.zeros(width, np.int32)
@@ -462,6 +470,11 @@ def step(
                     J_out[m * i + k] = J[m * i + k]
                 for j in range(nj):
                     p_out[nj * i + j] = p[nj * i + j]
+                if P is not None:
+                    for k in range(nn):
+                        P_out[nn * i + k] = P[nn * i + k]
+                    for j in range(nj):
+                        p_out[nj * i + j] = P[nn * i + j * nj + j]
                 evidence_out[i] = evidence[i]
                 innovation[2 * i] = 0.0
                 innovation[2 * i + 1] = 0.0
@@ -472,6 +485,9 @@ def step(
                     jt[k] = own[k]
                 for j in range(nj):
                     pt[j] = p[nj * i + j]
+                if P is not None:
+                    for k in range(nn):
+                        full_t[k] = P[nn * i + k]
                 et = evidence[i]
             else:
                 # -- transport: J_{k|k-1} = interp(J_{k-1}, x - s)
@@ -499,6 +515,8 @@ def step(
                                 pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
                         else:
                             _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
+                        if P is not None:
+                            _bilinear(P, b00, b10, nn, w00, w01, w10, w11, full_t)
                     # The record of the nearest source pixel: interpolating it would smear the
                     # arm's record onto the background its trailing edge uncovers.
                     top = w00 + w01 >= w10 + w11
@@ -509,6 +527,9 @@ def step(
                         jt[k] = 0.0
                     for j in range(nj):
                         pt[j] = 0.0
+                    if P is not None:
+                        for k in range(nn):
+                            full_t[k] = 0.0
                     et = np.float32(0.0)
                     best_weight = np.float32(-1.0)
                     for dy in range(2):
@@ -522,6 +543,9 @@ def step(
                                     jt[k] += wt * J[m * b + k]
                                 for j in range(nj):
                                     pt[j] += wt * p[nj * b + j]
+                                if P is not None:
+                                    for k in range(nn):
+                                        full_t[k] += wt * P[nn * b + k]
                                 if wt > best_weight:
                                     best_weight = wt
                                     et = evidence[b]
@@ -531,9 +555,15 @@ def step(
                                     et = np.float32(0.0)
                                 for j in range(nj):
                                     pt[j] += wt * p0
+                                if P is not None:  # outside, P reads p0 I
+                                    for j in range(nj):
+                                        full_t[j * nj + j] += wt * p0
                 if not transport_p:
                     for j in range(nj):
                         pt[j] = p[nj * i + j]
+                    if P is not None:
+                        for k in range(nn):
+                            full_t[k] = P[nn * i + k]
             if mode == HYBRID and untraced[u] > np.float32(0.5) and et > np.float32(0.0):
                 et = np.float32(0.0)  # uncovered content has no record of its own yet
             # a leading edge's source lost its record to the J it held a frame ago
@@ -546,10 +576,22 @@ def step(
             e0 = fx
             e1 = fy
             denom = r
-            for j in range(nj):
-                e0 -= jv[j] * dq[j]
-                e1 -= jv[nj + j] * dq[j]
-                denom += (pv[j] + q) * (dq[j] * dq[j])
+            if P is None:
+                for j in range(nj):
+                    e0 -= jv[j] * dq[j]
+                    e1 -= jv[nj + j] * dq[j]
+                    denom += (pv[j] + q) * (dq[j] * dq[j])
+            else:  # P_{k|k-1} = P + q I; g = P_{k|k-1} dq; denom = dq^T g + r
+                for j in range(nj):
+                    e0 -= jv[j] * dq[j]
+                    e1 -= jv[nj + j] * dq[j]
+                    full_t[j * nj + j] += q
+                for j in range(nj):
+                    acc = np.float32(0.0)
+                    for k in range(nj):
+                        acc += full_t[j * nj + k] * dq[k]
+                    full_g[j] = acc
+                    denom += acc * dq[j]
             inv = one / denom
             innovation[2 * i] = e0
             innovation[2 * i + 1] = e1
@@ -571,13 +613,29 @@ def step(
             deep = -contradicted if against else low
             floor = deep if contradicted > np.float32(0.0) else -evidence_max
             evidence_out[i] = en if en > floor else floor
-            for j in range(nj):
-                pj = pv[j] + q
-                gain = pj * dq[j] * inv
-                J_out[m * i + j] = jv[j] + e0 * gain
-                J_out[m * i + nj + j] = jv[nj + j] + e1 * gain
-                pn = pj - pj * gain * dq[j]
-                p_out[nj * i + j] = pn if pn < p_max else p_max
+            if P is None:
+                for j in range(nj):
+                    pj = pv[j] + q
+                    gain = pj * dq[j] * inv
+                    J_out[m * i + j] = jv[j] + e0 * gain
+                    J_out[m * i + nj + j] = jv[nj + j] + e1 * gain
+                    pn = pj - pj * gain * dq[j]
+                    p_out[nj * i + j] = pn if pn < p_max else p_max
+            else:
+                for j in range(nj):
+                    gain = full_g[j] * inv
+                    J_out[m * i + j] = jv[j] + e0 * gain
+                    J_out[m * i + nj + j] = jv[nj + j] + e1 * gain
+                # P - g g^T / denom, then scaled by D P D (D diagonal <= 1, which keeps it
+                # positive semi-definite) so that its diagonal is at most p_max
+                for j in range(nj):
+                    pn = full_t[j * nj + j] - full_g[j] * full_g[j] * inv
+                    pt[j] = np.sqrt(p_max / pn) if pn > p_max else one
+                for j in range(nj):
+                    for k in range(nj):
+                        pn = full_t[j * nj + k] - full_g[j] * full_g[k] * inv
+                        P_out[nn * i + j * nj + k] = pn * pt[j] * pt[k]
+                    p_out[nj * i + j] = P_out[nn * i + j * nj + j]
 
 
 @numba.njit(nogil=True, fastmath=_FAST, inline="always")

@@ -37,6 +37,7 @@ from dije_gym.validation import check_count, check_number, is_int
 
 TRANSPORTS = ("hybrid", "fixed_point", "predicted", "observed", "none")
 ENTERING = ("keep", "prior")
+COVARIANCES = ("diagonal", "full")
 _MODES = {
     "none": _kernels.NONE,
     "observed": _kernels.OBSERVED,
@@ -143,13 +144,23 @@ class DenseJacobianEstimator:
             contradicted record (below -``evidence_max``) keeps its depth either way. Off by
             default: a person's moving part covers background as a limb does
             (docs/estimator.md#the-last-strips-a-slowing-arm-covers).
+        covariance: ``"diagonal"`` (the paper's simplified filter): one variance per joint,
+            the gain along p * dq. ``"full"``: each pixel's Nj x Nj covariance P (recursive
+            least squares per pixel), transported as p is, P += q I a frame, the gain along
+            P dq, P -= (P dq)(P dq)^T / (dq^T P dq + r), and P scaled as D P D (D diagonal,
+            at most 1) to keep its diagonal at most p_max. The diagonal filter gains along
+            every joint that moved, so once the joints have all moved it corrects J along the
+            whole dq, and what it learnt along the directions dq took before is lost. P knows
+            which directions of J it has learnt, and corrects J in the new directions only
+            (docs/estimator.md#which-directions-j-has-learnt). ``p`` is then P's diagonal.
 
     Attributes ``J`` (H, W, 2, Nj), ``p`` (H, W, Nj) and ``evidence`` (H, W) are the live
-    float32 state, assignable in place (warm starts, tests). ``innovation`` (H, W, 2) px is the
-    last step's flow that the transported J did not predict, u - J_{k|k-1} dq (0 where the flow
-    was invalid): the evidence ``MotionGate`` uses to tell the robot from other moving things.
-    ``step`` double-buffers: after a step they are other arrays, so read ``est.J`` (or the
-    return value) anew rather than keeping an old one.
+    float32 state, assignable in place (warm starts, tests); with ``covariance="full"`` the
+    state is ``P`` (H, W, Nj, Nj) and ``p`` its diagonal, written by each step. ``innovation``
+    (H, W, 2) px is the last step's flow that the transported J did not predict, u - J_{k|k-1}
+    dq (0 where the flow was invalid): the evidence ``MotionGate`` uses to tell the robot from
+    other moving things. ``step`` double-buffers: after a step they are other arrays, so read
+    ``est.J`` (or the return value) anew rather than keeping an old one.
     """
 
     def __init__(
@@ -173,6 +184,7 @@ class DenseJacobianEstimator:
         contradicted_evidence: float = 300.0,
         contradicted_motion: float = 1.0,
         carry_deficit: bool = True,
+        covariance: str = "diagonal",
     ) -> None:
         check_count("height", height, "pixels")
         check_count("width", width, "pixels")
@@ -183,6 +195,9 @@ class DenseJacobianEstimator:
             raise ValueError(f"unknown transport {transport!r}; valid: {', '.join(TRANSPORTS)}")
         if entering not in ENTERING:
             raise ValueError(f"unknown entering {entering!r}; valid: {', '.join(ENTERING)}")
+        if covariance not in COVARIANCES:
+            raise ValueError(f"unknown covariance {covariance!r}; valid: {', '.join(COVARIANCES)}")
+        self.covariance = covariance
         check_count("fixed_point_iterations", fixed_point_iterations, "iterations")
         self.height, self.width, self.n_joints = int(height), int(width), int(n_joints)
         self.transport = transport
@@ -217,6 +232,11 @@ class DenseJacobianEstimator:
         self.p = np.full(shape + (self.n_joints,), self.p0, np.float32)
         self._J_next = np.empty_like(self.J)
         self._p_next = np.empty_like(self.p)
+        # The full covariance (``covariance="full"``), None with the diagonal one.
+        self.P = self._P_next = None
+        if covariance == "full":
+            self.P = np.zeros(shape + (self.n_joints, self.n_joints), np.float32)
+            self._P_next = np.empty_like(self.P)
         # Zero-padded predicted flow of the fixed-point transport (the kernel writes the interior).
         pad = 2 * _kernels.PAD
         self._pred = np.zeros((self.height + pad) * (self.width + pad) * 2, np.float32)
@@ -231,6 +251,8 @@ class DenseJacobianEstimator:
         """Forget everything: J = 0, p = p0."""
         self.J[...] = 0.0
         self.p[...] = self.p0
+        if self.P is not None:
+            self.P[...] = np.eye(self.n_joints, dtype=np.float32) * np.float32(self.p0)
         self.innovation[...] = 0.0
         self.evidence[...] = 0.0
         self.flow_prev[...] = 0.0
@@ -312,12 +334,16 @@ class DenseJacobianEstimator:
             np.float32(self.contradicted_evidence),
             np.float32(self.contradicted_motion),
             None if self.carry_deficit else self._new_content(usable).reshape(-1).view(np.uint8),
+            None if self.P is None else self.P.reshape(-1),
+            None if self.P is None else self._P_next.reshape(-1),
         )
         if usable is not None:
             np.copyto(self.flow_prev, usable)
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
         self.p, self._p_next = self._p_next, self.p
+        if self.P is not None:
+            self.P, self._P_next = self._P_next, self.P
         self.evidence, self._evidence_next = self._evidence_next, self.evidence
         if unsourced is not None:
             np.minimum(self.evidence, np.float32(0.0), out=self.evidence, where=unsourced)
@@ -358,22 +384,30 @@ class DenseJacobianEstimator:
     # -- state -----------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Copies of the state (``np.savez(path, **est.state_dict())`` saves it)."""
-        return {
+        state = {
             "J": self.J.copy(),
             "p": self.p.copy(),
             "evidence": self.evidence.copy(),
             "flow_prev": self.flow_prev.copy(),
             "frames": np.int64(self.frames),
         }
+        if self.P is not None:
+            state["P"] = self.P.copy()
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore ``state_dict()`` output (or an ``np.load`` of it); shapes must match. A state
-        without ``evidence`` or ``flow_prev`` (saved before they existed) starts with none."""
+        without ``evidence`` or ``flow_prev`` (saved before they existed) starts with none; with
+        ``covariance="full"``, one without ``P`` (a diagonal filter's) starts from P = diag(p)."""
         # As the estimator holds them (float32, where 1e39 is inf), all checked before any is set.
         with np.errstate(over="ignore"):  # an overflow is an inf, which the checks below reject
             J, p = np.asarray(state["J"], np.float32), np.asarray(state["p"], np.float32)
             evidence = np.asarray(state.get("evidence", np.zeros(self.evidence.shape)), np.float32)
             flow_prev = np.asarray(state.get("flow_prev", np.zeros(self.flow_prev.shape)), np.float32)
+            P = None if self.P is None else state.get("P")
+            if self.P is not None:
+                eye = np.eye(self.n_joints, dtype=np.float32)
+                P = p[..., :, None] * eye if P is None else np.asarray(P, np.float32)
         frames = state.get("frames", 0)
         if isinstance(frames, np.ndarray) and frames.shape == ():  # as np.load gives it
             frames = frames.item()
@@ -392,8 +426,12 @@ class DenseJacobianEstimator:
             raise ValueError(
                 f"flow_prev must be finite of shape {self.flow_prev.shape}, got {flow_prev.shape}"
             )
+        if P is not None and (P.shape != self.P.shape or not np.all(np.isfinite(P))):
+            raise ValueError(f"P must be finite of shape {self.P.shape}, got shape {P.shape}")
         self.J[...] = J
         self.p[...] = p
+        if P is not None:
+            self.P[...] = P
         self.evidence[...] = np.clip(evidence, self.lowest_record, self.evidence_max)
         self.flow_prev[...] = flow_prev
         self.frames = int(frames)

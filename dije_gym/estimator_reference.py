@@ -8,6 +8,13 @@ III of the paper, per pixel i, with flow u_k, joint displacement dq and the stat
 - update:      J_k = J_{k|k-1} + (u_k - J_{k|k-1} dq)(p_{k|k-1} * dq)^T / (p_{k|k-1}^T dq^2 + r)
                p_k = p_{k|k-1} * (1 - p_{k|k-1} * dq^2 / (r + p_{k|k-1}^T dq^2)),  p_k <= p_max
 
+With a full covariance P (Nj x Nj a pixel, ``covariance="full"``), g = P_{k|k-1} dq with
+P_{k|k-1} = P_{k-1} + q I:
+
+- update:      M = P_{k|k-1} - g g^T / (dq^T g + r)
+               J_k = J_{k|k-1} + (u_k - J_{k|k-1} dq) g^T / (dq^T g + r)
+               P_k = D M D,  D diagonal, D_jj = min(1, sqrt(p_max / M_jj))
+
 Interpolation is bilinear; outside the image J reads 0 and p reads p0 (the prior of content
 that enters the view). Pixels whose flow is not finite, or longer than ``max_flow``, keep their
 J and p, and so do, with ``keep_entering``, pixels whose predicted source x - J(x) dq lies
@@ -143,7 +150,8 @@ def reference_step(
     contradicted_motion: float = 1.0,
     forgiven: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One estimator step; returns the new (J, p), the innovation u - J_{k|k-1} dq (0 where
+    """One estimator step; returns the new (J, p) (p (H, W, Nj) variances, or (H, W, Nj, Nj)
+    full covariances), the innovation u - J_{k|k-1} dq (0 where
     the flow is invalid) and the new evidence, in float64. Evidence (0 when not given) is
     transported from the same source as J, from the nearest pixel (0 outside the image), and
     gains |J_{k|k-1} dq|^2 - |innovation|^2 /
@@ -168,19 +176,33 @@ def reference_step(
     else:
         sx, sy, untraced, observed = sources(J, flow_safe, dq, transport, iterations, finite)
         J_pred = bilinear(J, sx, sy, 0.0)
-        p_pred = bilinear(p, sx, sy, p0) if transport_p else p
+        if p.ndim == 4:  # full: outside the image P reads p0 I
+            eye = p0 * np.eye(p.shape[-1])
+            p_pred = bilinear(p - eye, sx, sy, 0.0) + eye if transport_p else p
+        else:
+            p_pred = bilinear(p, sx, sy, p0) if transport_p else p
         e_pred = nearest_sample(evidence, sx, sy, 0.0)
         if untraced is not None:  # uncovered content has no record of its own yet
             e_pred = np.where(untraced, np.minimum(e_pred, 0.0), e_pred)
         if observed is not None and forgiven is not None:
             forgive = observed & forgiven & (e_pred < 0) & (e_pred >= -evidence_max)
             e_pred = np.where(forgive, 0.0, e_pred)
-    p_pred = p_pred + q
     innovation = flow_safe - J_pred @ dq  # (H, W, 2)
-    denom = p_pred @ (dq * dq) + r  # (H, W)
-    gain = p_pred * dq / denom[..., None]  # (H, W, Nj)
+    if p.ndim == 4:
+        p_pred = p_pred + q * np.eye(p.shape[-1])
+        g = p_pred @ dq  # (H, W, Nj)
+        denom = g @ dq + r
+        gain = g / denom[..., None]
+        p_new = p_pred - g[..., :, None] * g[..., None, :] / denom[..., None, None]
+        diagonal = np.diagonal(p_new, axis1=-2, axis2=-1)
+        D = np.sqrt(np.minimum(1.0, p_max / diagonal))
+        p_new = p_new * D[..., :, None] * D[..., None, :]
+    else:
+        p_pred = p_pred + q
+        denom = p_pred @ (dq * dq) + r  # (H, W)
+        gain = p_pred * dq / denom[..., None]  # (H, W, Nj)
+        p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
     J_new = J_pred + innovation[..., :, None] * gain[..., None, :]
-    p_new = np.minimum(p_pred * (1 - p_pred * dq * dq / denom[..., None]), p_max)
     explained = np.sum((flow_safe - innovation) ** 2, axis=-1)
     if refuted > 0:
         prev = 0.0 if flow_prev is None else flow_prev
@@ -203,7 +225,7 @@ def reference_step(
         sx, sy = x - predicted[..., 0], y - predicted[..., 1]
         update = finite & (sx >= 0) & (sx <= width - 1) & (sy >= 0) & (sy <= height - 1)
     J_new = np.where(update[..., None, None], J_new, J)
-    p_new = np.where(update[..., None], p_new, p)
+    p_new = np.where(update.reshape(update.shape + (1,) * (p.ndim - 2)), p_new, p)
     e_new = np.where(update, e_new, evidence)
     if unsourced is not None:
         e_new = np.where(unsourced, np.minimum(e_new, 0.0), e_new)
@@ -220,8 +242,9 @@ def reference_step_for(
     flow_prev: np.ndarray | None = None,
     unsourced: np.ndarray | None = None,
 ):
-    """``reference_step`` from (J, p, evidence, the last frame's flow: zeros when not given,
-    the source test's mask) with the parameters of ``est``, a DenseJacobianEstimator."""
+    """``reference_step`` from (J, p (P with a full covariance), evidence, the last frame's
+    flow: zeros when not given, the source test's mask) with the parameters of ``est``, a
+    DenseJacobianEstimator."""
     return reference_step(
         J,
         p,

@@ -375,3 +375,96 @@ def test_predict_flow_is_j_times_dq():
     for bad in ([np.nan, 0, 0], [1e30, 0, 0]):
         with pytest.raises(ValueError, match="dq must be finite and within"):
             est.predict_flow(np.array(bad))
+
+
+def _random_covariances(rng, height, width, nj):
+    """(H, W, Nj, Nj) float32 symmetric positive definite, diagonals ~1e3-1e4 (px/rad)^2."""
+    A = rng.normal(0, 1, (height, width, nj, nj))
+    return (A @ np.swapaxes(A, -1, -2) * 3000 + 500 * np.eye(nj)).astype(np.float32)
+
+
+@pytest.mark.parametrize("transport", TRANSPORTS)
+@pytest.mark.parametrize("transport_p", [True, False])
+def test_full_covariance_step_matches_the_reference(transport, transport_p):
+    rng = np.random.default_rng(7)
+    height, width, nj = 48, 64, 3
+    est = DenseJacobianEstimator(
+        height, width, nj, transport=transport, transport_p=transport_p, covariance="full"
+    )
+    J0 = smooth_field(rng, (height, width, 2 * nj), 300).reshape(height, width, 2, nj)
+    P0 = _random_covariances(rng, height, width, nj)
+    P0[5, 6] *= 40  # a diagonal beyond p_max, scaled back by the update
+    dq = rng.normal(0, 0.004 if transport in ("fixed_point", "hybrid") else 0.02, nj).astype(np.float32)
+    flow = (J0 @ dq + rng.normal(0, 0.5, (height, width, 2))).astype(np.float32)
+    flow[3, 4] = np.nan  # skipped: J and P kept
+    e0 = rng.uniform(est.lowest_record, est.evidence_max, (height, width)).astype(np.float32)
+    est.J[...], est.P[...], est.evidence[...] = J0, P0, e0
+    est.step(flow, dq)
+    J_ref, P_ref, innovation_ref, evidence_ref = reference_step_for(est, J0, P0, flow, dq, e0)
+    np.testing.assert_allclose(est.J, J_ref, rtol=0, atol=1e-5 * np.abs(J_ref).max())
+    np.testing.assert_allclose(est.P, P_ref, rtol=0, atol=1e-5 * np.abs(P_ref).max())
+    np.testing.assert_allclose(est.evidence, evidence_ref, rtol=0, atol=1e-4 * est.evidence_max)
+    np.testing.assert_array_equal(est.p, np.diagonal(est.P, axis1=-2, axis2=-1))
+    assert est.p.max() <= est.p_max * (1 + 1e-6)
+    np.testing.assert_array_equal(est.P[3, 4], P0[3, 4])
+    np.testing.assert_allclose(est.P, np.swapaxes(est.P, -1, -2), rtol=1e-5, atol=1e-2)  # stays symmetric
+
+
+def test_full_covariance_is_the_diagonal_filter_when_p_is_diagonal_and_dq_moves_one_joint():
+    """With P diagonal and dq along one joint, g g^T is diagonal too: both filters agree."""
+    rng = np.random.default_rng(3)
+    diagonal = DenseJacobianEstimator(12, 16, 3, transport="none")
+    full = DenseJacobianEstimator(12, 16, 3, transport="none", covariance="full")
+    J0 = rng.normal(0, 100, diagonal.J.shape).astype(np.float32)
+    diagonal.J[...] = full.J[...] = J0
+    flow = rng.normal(0, 1, (12, 16, 2)).astype(np.float32)
+    dq = np.array([0.0, 0.02, 0.0], np.float32)
+    np.testing.assert_allclose(full.step(flow, dq), diagonal.step(flow, dq), rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(full.p, diagonal.p, rtol=1e-6)
+    assert not np.any(full.P[..., 0, 1]) and not np.any(full.P[..., 1, 2])
+
+
+def test_full_covariance_keeps_what_j_learnt_along_directions_dq_no_longer_takes():
+    """A pixel whose dq turns slowly through the joint space (smooth motion): the diagonal
+    filter corrects J along the whole dq and forgets the directions it learnt before; the full
+    covariance corrects only what is new, so J converges about four times closer."""
+    J_true = np.array([[120.0, -40.0, 60.0], [30.0, 90.0, -70.0]], np.float32)
+    rng = np.random.default_rng(0)
+    errors = {}
+    for covariance in ("diagonal", "full"):
+        est = DenseJacobianEstimator(1, 1, 3, transport="none", covariance=covariance)
+        for k in range(150):
+            t = k / 30.0
+            dq = 0.01 * np.array([np.sin(0.7 * t), np.sin(1.1 * t + 1.0), np.sin(0.5 * t + 2.0)], np.float32)
+            flow = (J_true @ dq + rng.normal(0, 0.1, 2)).astype(np.float32).reshape(1, 1, 2)
+            est.step(flow, dq)
+        errors[covariance] = np.linalg.norm(est.J[0, 0] - J_true) / np.linalg.norm(J_true)
+    assert errors["full"] < 0.25  # 0.17 (five seconds of motion with 0.1 px of flow noise)
+    assert errors["full"] < 0.4 * errors["diagonal"], errors  # 0.65
+
+
+def test_full_covariance_state_and_its_errors(tmp_path):
+    rng = np.random.default_rng(0)
+    est = DenseJacobianEstimator(6, 8, 2, covariance="full")
+    np.testing.assert_array_equal(est.P, np.broadcast_to(est.p0 * np.eye(2), est.P.shape))
+    for _ in range(5):
+        est.step(rng.normal(0, 1, (6, 8, 2)).astype(np.float32), rng.normal(0, 0.1, 2))
+    assert np.abs(est.P[..., 0, 1]).max() > 1  # the joints' directions are correlated now
+    np.savez(tmp_path / "state.npz", **est.state_dict())
+    other = DenseJacobianEstimator(6, 8, 2, covariance="full")
+    other.load_state_dict(dict(np.load(tmp_path / "state.npz")))
+    np.testing.assert_array_equal(other.P, est.P)
+    flow, dq = rng.normal(0, 1, (6, 8, 2)).astype(np.float32), rng.normal(0, 0.1, 2)
+    np.testing.assert_array_equal(other.step(flow, dq), est.step(flow, dq))
+    # a diagonal filter's state starts the full one from P = diag(p)
+    diagonal = DenseJacobianEstimator(6, 8, 2)
+    diagonal.p[...] = rng.uniform(10, 100, diagonal.p.shape)
+    other.load_state_dict(diagonal.state_dict())
+    np.testing.assert_array_equal(np.diagonal(other.P, axis1=-2, axis2=-1), diagonal.p)
+    assert not other.P[..., 0, 1].any()
+    with pytest.raises(ValueError, match="P must be finite of shape"):
+        other.load_state_dict({**est.state_dict(), "P": np.zeros((6, 8, 3, 3))})
+    with pytest.raises(ValueError, match="unknown covariance 'dense'; valid: diagonal, full"):
+        DenseJacobianEstimator(6, 8, 2, covariance="dense")
+    est.reset()
+    np.testing.assert_array_equal(est.P, np.broadcast_to(est.p0 * np.eye(2), est.P.shape))
