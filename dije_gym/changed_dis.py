@@ -61,44 +61,16 @@ UNUSED = {
 
 
 @_jit
-def _load(I0, I1, stride, P0, P1, GX, GY, changed, active):
-    """One level's buffers from the uint8 frames I0 and I1 (H, W >= 2), in one pass each: P0 =
-    I0, P1 = I1 with a replicated border of ``BORDER`` px, (GX, GY) = I0's 3 x 3 Sobel
-    gradients (``cv2.spatialGradient``: its default border reflects about the edge pixel), and
-    ``active[a, b]``: whether patch (a, b) holds or touches a pixel where the frames differ
-    (their difference dilated by 3 x 3 within the frame). ``changed`` (H, W) uint8 is scratch."""
-    h, w = I0.shape
-    for i in range(h):
-        for j in range(w):
-            P0[i * ROW + j] = np.float32(I0[i, j])
-    for i in range(h + 2 * BORDER):
-        si = min(max(i - BORDER, 0), h - 1)
-        for j in range(w + 2 * BORDER):
-            P1[i * ROW + j] = np.float32(I1[si, min(max(j - BORDER, 0), w - 1)])
-    for i in range(h):
-        up = i - 1 if i > 0 else 1
-        down = i + 1 if i < h - 1 else h - 2
-        for j in range(w):
-            left = j - 1 if j > 0 else 1
-            right = j + 1 if j < w - 1 else w - 2
-            a0, a1, a2 = np.int32(I0[up, left]), np.int32(I0[up, j]), np.int32(I0[up, right])
-            b0, b2 = np.int32(I0[i, left]), np.int32(I0[i, right])
-            c0, c1, c2 = np.int32(I0[down, left]), np.int32(I0[down, j]), np.int32(I0[down, right])
-            GX[i * ROW + j] = np.float32((a2 - a0) + 2 * (b2 - b0) + (c2 - c0))
-            GY[i * ROW + j] = np.float32((c0 - a0) + 2 * (c1 - a1) + (c2 - a2))
-            changed[i, j] = I0[i, j] != I1[i, j]
-    hs, ws = active.shape
+def active_patches(changed, stride, out):
+    """out[a, b]: whether patch (a, b) holds a nonzero pixel of ``changed``."""
+    hs, ws = out.shape
     for a in range(hs):
-        top = max(a * stride - 1, 0)
-        bottom = min(a * stride + PATCH + 1, h)
         for b in range(ws):
-            left = max(b * stride - 1, 0)
-            right = min(b * stride + PATCH + 1, w)
             hit = False
-            for p in range(top, bottom):
-                for q in range(left, right):
-                    hit |= changed[p, q] != 0
-            active[a, b] = hit
+            for p in range(PATCH):
+                for q in range(PATCH):
+                    hit |= changed[a * stride + p, b * stride + q] != 0
+            out[a, b] = hit
 
 
 @_inline
@@ -348,12 +320,21 @@ class _Level:
         self.GY = np.zeros(height * ROW + ROW, np.float32)
         self.acc = np.zeros((3, height * ROW + ROW), np.float32)
         self.active = np.zeros((rows, cols), np.bool_)
-        self.changed = np.zeros((height, width), np.uint8)
         self.Sx = np.zeros((rows, cols), np.float32)
         self.Sy = np.zeros((rows, cols), np.float32)
 
-    def load(self, I0: np.ndarray, I1: np.ndarray, stride: int) -> None:
-        _load(I0, I1, stride, self.P0, self.P1, self.GX, self.GY, self.changed, self.active)
+    def view(self, buffer: np.ndarray, height: int, width: int) -> np.ndarray:
+        return buffer[: height * ROW].reshape(height, ROW)[:, :width]
+
+    def load(self, I0: np.ndarray, I1: np.ndarray, stride: int, dilation: np.ndarray) -> None:
+        h, w = self.height, self.width
+        np.copyto(self.view(self.P0, h, w), I0, casting="unsafe")
+        bordered = cv2.copyMakeBorder(I1, BORDER, BORDER, BORDER, BORDER, cv2.BORDER_REPLICATE)
+        np.copyto(self.view(self.P1, h + 2 * BORDER, w + 2 * BORDER), bordered, casting="unsafe")
+        gx, gy = cv2.spatialGradient(I0)
+        np.copyto(self.view(self.GX, h, w), gx, casting="unsafe")
+        np.copyto(self.view(self.GY, h, w), gy, casting="unsafe")
+        active_patches(cv2.dilate(cv2.absdiff(I0, I1), dilation), stride, self.active)
 
 
 def _accessors(cls):
@@ -376,6 +357,7 @@ class ChangedDIS:
     def __init__(self) -> None:
         self._settings = {**VARIABLE, **FIXED, **UNUSED}
         self._levels: dict[tuple[int, int], _Level] = {}
+        self._dilation = np.ones((3, 3), np.uint8)
 
     def _set(self, name: str, value) -> None:
         if name in FIXED and value != FIXED[name]:
@@ -426,7 +408,7 @@ class ChangedDIS:
             level = self._levels.get((h, w))
             if level is None:
                 level = self._levels[(h, w)] = _Level(h, w, stride)
-            level.load(a, b, stride)
+            level.load(a, b, stride, self._dilation)
             iterations = self._settings["GradientDescentIterations"]
             _search(
                 level.P0,

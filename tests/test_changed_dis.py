@@ -7,7 +7,7 @@ import pytest
 
 from conftest import rollout
 from dije_gym import LABEL_ROBOT
-from dije_gym.changed_dis import BORDER, MAX_WIDTH, PATCH, ROW, ChangedDIS, _Level
+from dije_gym.changed_dis import MAX_WIDTH, ChangedDIS
 from dije_gym.flow import make_flow, to_grey
 from dije_gym.resolution import downsample_flow, downsample_image
 
@@ -51,40 +51,6 @@ def test_it_gives_opencvs_lean_dis_flow_on_rendered_frames(make_reach):
 
 def _textured(rng, shape):
     return cv2.GaussianBlur(rng.uniform(0, 255, shape).astype(np.float32), (0, 0), 1.5)
-
-
-@pytest.mark.parametrize("shape", [(120, 160), (31, 40), (8, 9)])
-@pytest.mark.parametrize("changed", [0.0, 0.002, 0.3])
-def test_a_levels_buffers_are_opencvs_border_gradients_and_dilated_difference(shape, changed):
-    """One compiled pass loads a level: against OpenCV's copyMakeBorder, spatialGradient and
-    the frames' absolute difference dilated by 3 x 3, bit for bit."""
-    rng = np.random.default_rng(int(changed * 1000) + shape[0])
-    I0 = rng.integers(0, 256, shape, dtype=np.uint8)
-    I1 = I0.copy()
-    hit = rng.random(shape) < changed
-    I1[hit] = I0[hit] + rng.integers(1, 256, hit.sum()).astype(np.uint8)  # every hit differs
-    h, w = shape
-    stride = 5
-    level = _Level(h, w, stride)
-    level.load(I0, I1, stride)
-
-    def view(buffer, rows, cols):
-        return buffer[: rows * ROW].reshape(rows, ROW)[:, :cols]
-
-    bordered = cv2.copyMakeBorder(I1, BORDER, BORDER, BORDER, BORDER, cv2.BORDER_REPLICATE)
-    np.testing.assert_array_equal(view(level.P0, h, w), I0)
-    np.testing.assert_array_equal(view(level.P1, h + 2 * BORDER, w + 2 * BORDER), bordered)
-    gx, gy = cv2.spatialGradient(I0)
-    np.testing.assert_array_equal(view(level.GX, h, w), gx)
-    np.testing.assert_array_equal(view(level.GY, h, w), gy)
-    dilated = cv2.dilate(cv2.absdiff(I0, I1), np.ones((3, 3), np.uint8))
-    rows, cols = level.active.shape
-    expected = [
-        [dilated[a * stride : a * stride + PATCH, b * stride : b * stride + PATCH].any() for b in range(cols)]
-        for a in range(rows)
-    ]
-    np.testing.assert_array_equal(level.active, expected)
-    assert level.active.any() == hit.any()
 
 
 def test_a_moved_square_gets_its_shift_and_the_unchanged_background_exactly_zero():
