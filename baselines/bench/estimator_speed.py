@@ -45,10 +45,15 @@ def _setup(
     """One configuration to time; ``options`` are estimator arguments (``label`` names them)."""
     J, p, flow, dq = _inputs(rng, height, width, nj)
     est = DenseJacobianEstimator(height, width, nj, transport=transport, **options)
+    if est.P is not None:  # the full covariance: p's variances on its diagonal
+        p = p[..., :, None] * np.eye(nj, dtype=np.float32)
 
     def restore():
         est.J[...] = J
-        est.p[...] = p
+        if est.P is None:
+            est.p[...] = p
+        else:
+            est.P[...] = p
 
     def fast():
         restore()
@@ -112,6 +117,7 @@ def bench_estimator_speed(
 VARIANTS = (
     ("fixed_point", "3 iterations", {"fixed_point_iterations": 3}),
     ("hybrid", "p left in place", {"transport_p": False}),
+    ("hybrid", "full covariance", {"covariance": "full"}),
 )
 
 
