@@ -73,3 +73,19 @@ def test_wrapper_copy_steps_alike_after_an_unseeded_reset():
     _same_steps(env, copies, 40, seed=1)  # past the first clustering (frame 15)
     for e in (env, *copies):
         e.close()
+
+
+def test_wrapper_copy_carries_the_full_covariance():
+    env = dije_gym.DIJEWrapper(
+        gym.make("DIJE/Reach-v0", distractor="walk"),
+        flow="dis_changed",
+        scale=2,
+        estimator_kwargs={"covariance": "full"},
+    )
+    env.reset(seed=2)
+    _same_steps(env, [], 15, seed=1)
+    twin = copy.deepcopy(env)
+    assert np.abs(twin.estimator.P[..., 0, 1]).max() > 0  # the joints' directions told apart
+    np.testing.assert_array_equal(twin.estimator.P, env.estimator.P)
+    _same_steps(env, [twin], 20, seed=2)
+    env.close()
