@@ -78,12 +78,6 @@ CONFIGS: dict[str, dict[str, Any]] = {
     },
     # the defaults with each pixel's full Nj x Nj covariance of J (recursive least squares)
     "dije_full_cov": {**_DEFAULTS, "estimator": {"covariance": "full"}},
-    # the same on 2 x 2 cells (the RL envs' pipeline, dije_half, with it)
-    "dije_half_full_cov": {
-        **_without(_DEFAULTS, "guided", "refute_box"),
-        "scale": 2,
-        "estimator": {"covariance": "full"},
-    },
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
     # the defaults with the still test on a 3 x 3 window
