@@ -9,6 +9,9 @@ predict p += q, update with the measured flow u_i and the measured joint displac
     J_i <- J_i + (u_i - J_i dq)(p_i * dq)^T / (p_i^T dq^2 + r)
     p_i <- p_i * (1 - p_i * dq^2 / (p_i^T dq^2 + r)),   p_i <= p_max
 
+(``covariance="full"``, an option: each pixel's full Nj x Nj covariance instead, the gain
+along P_i dq; ``estimator_reference`` has its equations.)
+
 Beyond the paper, ``evidence`` (H, W) px^2 records per pixel how much of the motion its J
 predicted the flow confirmed: each frame it gains |J_{k|k-1} dq|^2 - |u - J_{k|k-1} dq|^2 /
 ``evidence_ratio`` (clipped to +-``evidence_max``) and travels with J. The arm's pixels, whose J
