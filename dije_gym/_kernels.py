@@ -468,9 +468,10 @@ def step(
             if keep[u] > np.float32(0.5):
                 for k in range(m):
                     J_out[m * i + k] = J[m * i + k]
-                for j in range(nj):
-                    p_out[nj * i + j] = p[nj * i + j]
-                if P is not None:
+                if P is None:
+                    for j in range(nj):
+                        p_out[nj * i + j] = p[nj * i + j]
+                else:
                     for k in range(nn):
                         P_out[nn * i + k] = P[nn * i + k]
                     for j in range(nj):
@@ -508,15 +509,15 @@ def step(
                     else:
                         _bilinear(J, b00, b10, m, w00, w01, w10, w11, jt)
                     if transport_p:
-                        if nj <= 4:
+                        if P is not None:  # p is P's diagonal, written by the update
+                            _bilinear(P, b00, b10, nn, w00, w01, w10, w11, full_t)
+                        elif nj <= 4:
                             d0 = run2(p, nj * b00, dq)
                             d1 = run2(p, nj * b10, dq)
                             for j in range(nj):
                                 pt[j] = w00 * d0[j] + w01 * d0[nj + j] + w10 * d1[j] + w11 * d1[nj + j]
                         else:
                             _bilinear(p, b00, b10, nj, w00, w01, w10, w11, pt)
-                        if P is not None:
-                            _bilinear(P, b00, b10, nn, w00, w01, w10, w11, full_t)
                     # The record of the nearest source pixel: interpolating it would smear the
                     # arm's record onto the background its trailing edge uncovers.
                     top = w00 + w01 >= w10 + w11
