@@ -22,7 +22,9 @@ flow``) its end-point errors agree with ``dis_lean``'s to the third decimal (doc
 Speed: the frames are copied into float32 buffers whose row length is a compile-time constant
 (``ROW``), so that the 8 x 8 patch loops unroll into vector loads at constant offsets (with the
 row length a run-time value the same loops took about twice as long); each patch's
-densification is one bilinear sample with constant weights over its 8 x 8 pixels.
+densification is one bilinear sample with constant weights over its 8 x 8 pixels. A level's
+buffers, gradients and changed patches come from one compiled pass over its frames
+(``load_level``), and the finest level's densification writes the interleaved flow it returns.
 """
 
 from __future__ import annotations
@@ -60,17 +62,67 @@ UNUSED = {
 }
 
 
+@_inline
+def _reflect(k, n):
+    """Index k of a row or column of n px with OpenCV's default border (reflect 101)."""
+    return -k if k < 0 else (2 * n - 2 - k if k >= n else k)
+
+
+@_inline
+def _sobel(up, row, down, xm, x, xp):
+    """The 3 x 3 Sobel derivatives (x, y) at column x of a row, from the rows above and below and
+    the columns xm and xp beside x: sums of integers, exact in float32 (float arithmetic on the
+    uint8 loads vectorises)."""
+    f = np.float32
+    gx = (f(up[xp]) - f(up[xm])) + f(2.0) * (f(row[xp]) - f(row[xm])) + (f(down[xp]) - f(down[xm]))
+    gy = (f(down[xm]) - f(up[xm])) + f(2.0) * (f(down[x]) - f(up[x])) + (f(down[xp]) - f(up[xp]))
+    return gx, gy
+
+
 @_jit
-def active_patches(changed, stride, out):
-    """out[a, b]: whether patch (a, b) holds a nonzero pixel of ``changed``."""
-    hs, ws = out.shape
+def load_level(I0, I1, stride, P0, P1, GX, GY, active, area):
+    """One pass over the two uint8 frames of a level: P0 = I0 and P1 = I1 with ``BORDER`` px
+    replicated around it (float32, ``ROW`` floats a row); GX, GY = I0's 3 x 3 Sobel gradients
+    (``cv2.spatialGradient``'s, reflect-101 border); active[a, b] = whether patch (a, b) or a
+    pixel beside it changed (|I0 - I1| dilated by 3 x 3, the image's border adding nothing),
+    through ``area`` (h + 1, w + 1) int32, the changed pixels' summed-area table, whose first
+    row and column must be 0. Integer arithmetic throughout: the values are those of the
+    OpenCV calls the level took before (copies, ``copyMakeBorder``, ``spatialGradient``,
+    ``absdiff`` and ``dilate``), to the bit."""
+    h, w = I0.shape
+    for y in range(h):
+        up, row, down = I0[_reflect(y - 1, h)], I0[y], I0[_reflect(y + 1, h)]
+        o = y * ROW
+        for x in range(w):
+            P0[o + x] = np.float32(row[x])
+        # the interior in a loop without the border's branches, which the compiler vectorises
+        gx, gy = GX[o + 1 : o + w - 1], GY[o + 1 : o + w - 1]
+        for x in range(w - 2):
+            gx[x], gy[x] = _sobel(up, row, down, x, x + 1, x + 2)
+        for x in (0, w - 1):
+            GX[o + x], GY[o + x] = _sobel(up, row, down, _reflect(x - 1, w), x, _reflect(x + 1, w))
+    for yy in range(h + 2 * BORDER):
+        src = I1[min(max(yy - BORDER, 0), h - 1)]
+        o = yy * ROW + BORDER
+        for x in range(w):
+            P1[o + x] = np.float32(src[x])
+        for k in range(1, BORDER + 1):
+            P1[o - k] = np.float32(src[0])
+            P1[o + w - 1 + k] = np.float32(src[w - 1])
+    # a summed-area table of the changed pixels: a patch's window is then four reads
+    for y in range(h):
+        run = np.int32(0)
+        for x in range(w):
+            run += np.int32(I0[y, x] != I1[y, x])
+            area[y + 1, x + 1] = area[y, x + 1] + run
+    hs, ws = active.shape
     for a in range(hs):
+        y0 = max(a * stride - 1, 0)
+        y1 = min(a * stride + PATCH + 1, h)
         for b in range(ws):
-            hit = False
-            for p in range(PATCH):
-                for q in range(PATCH):
-                    hit |= changed[a * stride + p, b * stride + q] != 0
-            out[a, b] = hit
+            x0 = max(b * stride - 1, 0)
+            x1 = min(b * stride + PATCH + 1, w)
+            active[a, b] = area[y1, x1] - area[y0, x1] - area[y1, x0] + area[y0, x0] > 0
 
 
 @_inline
@@ -228,10 +280,11 @@ def _search(P0, P1, GX, GY, h, w, Ux, Uy, active, stride, iterations, Sx, Sy):
 
 
 @_jit
-def _densify(P0, P1, h, w, active, stride, Sx, Sy, acc, Ux, Uy):
-    """The dense flow (Ux, Uy): at each pixel the mean of the flows of the patches that cover it,
-    each weighed by 1 / max(1, |I1(x + u) - I0(x)|); the last row and column of patches reach
-    the border. An inactive patch (u = 0 on unchanged pixels) weighs 1."""
+def _densify(P0, P1, h, w, active, stride, Sx, Sy, acc, Ux, Uy, U):
+    """The dense flow (Ux, Uy), and interleaved in U (h, w, 2) unless None: at each pixel the
+    mean of the flows of the patches that cover it, each weighed by 1 / max(1, |I1(x + u) -
+    I0(x)|); the last row and column of patches reach the border. An inactive patch (u = 0 on
+    unchanged pixels) weighs 1."""
     hs, ws = active.shape
     su, sv, sc = acc[0], acc[1], acc[2]
     for i in range(h):
@@ -306,6 +359,13 @@ def _densify(P0, P1, h, w, active, stride, Sx, Sy, acc, Ux, Uy):
         for j in range(w):
             Ux[i, j] = su[i * ROW + j] / sc[i * ROW + j]
             Uy[i, j] = sv[i * ROW + j] / sc[i * ROW + j]
+    if U is None:
+        return
+    # a loop of its own: the divisions stored to U directly compile to other roundings
+    for i in range(h):
+        for j in range(w):
+            U[i, j, 0] = Ux[i, j]
+            U[i, j, 1] = Uy[i, j]
 
 
 class _Level:
@@ -320,21 +380,15 @@ class _Level:
         self.GY = np.zeros(height * ROW + ROW, np.float32)
         self.acc = np.zeros((3, height * ROW + ROW), np.float32)
         self.active = np.zeros((rows, cols), np.bool_)
+        self.area = np.zeros((height + 1, width + 1), np.int32)
         self.Sx = np.zeros((rows, cols), np.float32)
         self.Sy = np.zeros((rows, cols), np.float32)
 
     def view(self, buffer: np.ndarray, height: int, width: int) -> np.ndarray:
         return buffer[: height * ROW].reshape(height, ROW)[:, :width]
 
-    def load(self, I0: np.ndarray, I1: np.ndarray, stride: int, dilation: np.ndarray) -> None:
-        h, w = self.height, self.width
-        np.copyto(self.view(self.P0, h, w), I0, casting="unsafe")
-        bordered = cv2.copyMakeBorder(I1, BORDER, BORDER, BORDER, BORDER, cv2.BORDER_REPLICATE)
-        np.copyto(self.view(self.P1, h + 2 * BORDER, w + 2 * BORDER), bordered, casting="unsafe")
-        gx, gy = cv2.spatialGradient(I0)
-        np.copyto(self.view(self.GX, h, w), gx, casting="unsafe")
-        np.copyto(self.view(self.GY, h, w), gy, casting="unsafe")
-        active_patches(cv2.dilate(cv2.absdiff(I0, I1), dilation), stride, self.active)
+    def load(self, I0: np.ndarray, I1: np.ndarray, stride: int) -> None:
+        load_level(I0, I1, stride, self.P0, self.P1, self.GX, self.GY, self.active, self.area)
 
 
 def _accessors(cls):
@@ -357,7 +411,6 @@ class ChangedDIS:
     def __init__(self) -> None:
         self._settings = {**VARIABLE, **FIXED, **UNUSED}
         self._levels: dict[tuple[int, int], _Level] = {}
-        self._dilation = np.ones((3, 3), np.uint8)
 
     def _set(self, name: str, value) -> None:
         if name in FIXED and value != FIXED[name]:
@@ -397,18 +450,19 @@ class ChangedDIS:
             size = (frames0[-1].shape[1] // 2, frames0[-1].shape[0] // 2)
             frames0.append(cv2.resize(frames0[-1], size, interpolation=cv2.INTER_AREA))
             frames1.append(cv2.resize(frames1[-1], size, interpolation=cv2.INTER_AREA))
-        Ux = Uy = None
-        for a, b in zip(frames0[::-1], frames1[::-1], strict=True):
+        Ux = Uy = U = None
+        for k, (a, b) in enumerate(zip(frames0[::-1], frames1[::-1], strict=True)):
             h, w = a.shape
             if Ux is None:
                 Ux, Uy = np.zeros((h, w), np.float32), np.zeros((h, w), np.float32)
-            else:  # the coarser level's flow, at this level's pixels and scale
+            else:  # the coarser level's flow, at this level's pixels and scale (channel by
+                # channel: a two-channel resize rounds differently)
                 Ux = cv2.resize(Ux, (w, h)) * np.float32(2.0)
                 Uy = cv2.resize(Uy, (w, h)) * np.float32(2.0)
             level = self._levels.get((h, w))
             if level is None:
                 level = self._levels[(h, w)] = _Level(h, w, stride)
-            level.load(a, b, stride, self._dilation)
+            level.load(a, b, stride)
             iterations = self._settings["GradientDescentIterations"]
             _search(
                 level.P0,
@@ -425,8 +479,9 @@ class ChangedDIS:
                 level.Sx,
                 level.Sy,
             )
-            _densify(level.P0, level.P1, h, w, level.active, stride, level.Sx, level.Sy, level.acc, Ux, Uy)
-        out = np.stack([Ux, Uy], axis=-1)
+            if k == len(frames0) - 1:  # the finest level's flow, interleaved
+                U = np.empty((h, w, 2), np.float32)
+            _densify(level.P0, level.P1, h, w, level.active, stride, level.Sx, level.Sy, level.acc, Ux, Uy, U)
         if finest:
-            out = cv2.resize(out, (width, height)) * np.float32(1 << finest)
-        return out
+            U = cv2.resize(U, (width, height)) * np.float32(1 << finest)
+        return U
