@@ -7,7 +7,7 @@ import pytest
 
 from conftest import rollout
 from dije_gym import LABEL_ROBOT
-from dije_gym.changed_dis import MAX_WIDTH, ChangedDIS
+from dije_gym.changed_dis import BORDER, MAX_WIDTH, PATCH, ROW, ChangedDIS, _Level
 from dije_gym.flow import make_flow, to_grey
 from dije_gym.resolution import downsample_flow, downsample_image
 
@@ -110,3 +110,35 @@ def test_bad_frames_raise():
     wide = np.zeros((120, 2 * MAX_WIDTH + 4), np.uint8)
     with pytest.raises(ValueError, match=f"frames up to {MAX_WIDTH} px wide"):
         dis.calc(wide, wide)
+
+
+@pytest.mark.parametrize(("height", "width", "stride"), [(120, 160, 5), (37, 53, 4), (9, 8, 3)])
+def test_a_levels_load_is_the_opencv_calls(height, width, stride):
+    """The compiled level load against OpenCV's border, gradient, difference and dilation (the
+    calls it replaced), to the bit: random frames with a few changed pixels, one on the last
+    row (its patch and the one beside it only)."""
+    rng = np.random.default_rng(height)
+    I0 = rng.integers(0, 256, (height, width), dtype=np.uint8)
+    I1 = I0.copy()
+    I1.reshape(-1)[rng.choice(height * width, 3, replace=False)] ^= 1
+    I1[height - 1, width // 2] ^= 1
+    level = _Level(height, width, stride)
+    level.load(I0, I1, stride)
+
+    def rows(buffer, h, w):
+        return buffer[: h * ROW].reshape(h, ROW)[:, :w]
+
+    gx, gy = cv2.spatialGradient(I0)
+    bordered = cv2.copyMakeBorder(I1, BORDER, BORDER, BORDER, BORDER, cv2.BORDER_REPLICATE)
+    assert np.array_equal(rows(level.P0, height, width), I0)
+    assert np.array_equal(rows(level.P1, height + 2 * BORDER, width + 2 * BORDER), bordered)
+    assert np.array_equal(rows(level.GX, height, width), gx)
+    assert np.array_equal(rows(level.GY, height, width), gy)
+    changed = cv2.dilate(cv2.absdiff(I0, I1), np.ones((3, 3), np.uint8))
+    hs, ws = level.active.shape
+    expected = [
+        [changed[a * stride : a * stride + PATCH, b * stride : b * stride + PATCH].any() for b in range(ws)]
+        for a in range(hs)
+    ]
+    assert np.array_equal(level.active, expected)
+    assert level.active.any()
