@@ -86,9 +86,9 @@ def load_level(I0, I1, stride, P0, P1, GX, GY, active, area):
     (``cv2.spatialGradient``'s, reflect-101 border); active[a, b] = whether patch (a, b) or a
     pixel beside it changed (|I0 - I1| dilated by 3 x 3, the image's border adding nothing),
     through ``area`` (h + 1, w + 1) int32, the changed pixels' summed-area table, whose first
-    row and column must be 0. Integer arithmetic throughout: the values are those of the
-    OpenCV calls the level took before (copies, ``copyMakeBorder``, ``spatialGradient``,
-    ``absdiff`` and ``dilate``), to the bit."""
+    row and column must be 0. Exact arithmetic throughout (integers, and float32 sums of
+    them): the values are those of the OpenCV calls the level took before (copies,
+    ``copyMakeBorder``, ``spatialGradient``, ``absdiff`` and ``dilate``), to the bit."""
     h, w = I0.shape
     for y in range(h):
         up, row, down = I0[_reflect(y - 1, h)], I0[y], I0[_reflect(y + 1, h)]
@@ -383,9 +383,6 @@ class _Level:
         self.area = np.zeros((height + 1, width + 1), np.int32)
         self.Sx = np.zeros((rows, cols), np.float32)
         self.Sy = np.zeros((rows, cols), np.float32)
-
-    def view(self, buffer: np.ndarray, height: int, width: int) -> np.ndarray:
-        return buffer[: height * ROW].reshape(height, ROW)[:, :width]
 
     def load(self, I0: np.ndarray, I1: np.ndarray, stride: int) -> None:
         load_level(I0, I1, stride, self.P0, self.P1, self.GX, self.GY, self.active, self.area)
