@@ -104,6 +104,23 @@ def _as_float(field: np.ndarray) -> np.ndarray:
     return field.reshape(*field.shape[:2], -1)
 
 
+def _largest(values: np.ndarray) -> float:
+    """max |values| of a short vector (numpy's reduction costs more than the loop)."""
+    return max(map(abs, values.tolist()))
+
+
+def _square(vector) -> float:
+    """|vector|^2 of a 2-vector: the bits of numpy's sum of its squares, without the overhead
+    of numpy's calls on so short a vector (a tracker step made about a hundred)."""
+    x, y = float(vector[0]), float(vector[1])
+    return x * x + y * y
+
+
+def _length(vector) -> float:
+    """|vector| of a 2-vector: the bits of ``np.linalg.norm``."""
+    return math.sqrt(_square(vector))
+
+
 def _peak(values: np.ndarray, i: int) -> float:
     """Sub-pixel offset of a maximum at ``i`` from the parabola through it and its neighbours."""
     if not 0 < i < len(values) - 1:
@@ -321,7 +338,8 @@ class SelfPointTracker:
     def field_at(self, field: np.ndarray, point: np.ndarray, power: int = 1) -> np.ndarray:
         """``field`` (on the ``scale`` grid) sampled at the image pixel ``point``, in image
         pixels: a quantity in px^power per unit (J and flow 1, a variance of J 2)."""
-        return sample(field, point, self.scale) * float(self.scale) ** power
+        values = sample(field, point, self.scale)
+        return values if self.scale == 1 else values * float(self.scale) ** power
 
     def jacobian(self, J: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J (2, Nj) px/rad at the point and its column variances (Nj,) (px/rad)^2, from the
@@ -415,7 +433,7 @@ class SelfPointTracker:
             )
         s_obs = self._measure(flow, s_pred)
         if s_obs is not None:
-            d2 = float(np.sum((s_obs - s_pred) ** 2))
+            d2 = _square(s_obs - s_pred)
             if d2 > self.gate**2 * (variance + self.obs_var):  # not what the joints explain
                 s_obs = None
         self.accepted = s_obs is not None
@@ -434,18 +452,18 @@ class SelfPointTracker:
             # A new key only where the point moved (a key that stopped matching while the point
             # stood still saw the background change behind it: a person passing, not the limb
             # turning), made of the pixels that moved with it.
-            moved = bool(np.linalg.norm(s) >= self.key_motion) and self.key_motion > 0
+            moved = bool(_length(s) >= self.key_motion) and self.key_motion > 0
             rekey = self.accepted and (moved or not self.key_motion)
             matched = self._anchor(to_grey(image), rekey, label, (flow, s) if moved else None)
             self.unmatched = 0 if matched else self.unmatched + 1
             if matched:
                 self.unconfirmed = self.unconfirmed_rejected = 0
-            elif np.linalg.norm(self.point - start) >= UNCONFIRMED_MOTION:
+            elif _length(self.point - start) >= UNCONFIRMED_MOTION:
                 self.unconfirmed += 1
                 self.unconfirmed_rejected += not self.accepted
         dq, self._dq = self._dq, None
         # A still frame says nothing about J (and would shrink the residual).
-        if self._local is not None and dq is not None and np.any(dq) and (self.accepted or matched):
+        if self._local is not None and dq is not None and any(dq.tolist()) and (self.accepted or matched):
             self._local.update(dq, self.point - start, self._predictions)
         if self._home_shift is not None and self._still >= HOME_STILL_FRAMES:
             self._close_loop()
@@ -456,14 +474,14 @@ class SelfPointTracker:
         if not self.home_tolerance:
             return
         self._excursion = dq.copy() if self._excursion is None else self._excursion + dq
-        self._still = self._still + 1 if np.max(np.abs(dq)) < HOME_STILL_DQ else 0
-        within = np.max(np.abs(self._excursion)) < self.home_tolerance
+        self._still = self._still + 1 if _largest(dq) < HOME_STILL_DQ else 0
+        within = _largest(self._excursion) < self.home_tolerance
         self._home_shift = self.field_at(J, self._home) @ self._excursion if within else None
 
     def _close_loop(self) -> None:
         """Put the point back at its home, with its home key: the joints are there again."""
         point = self._home + self._home_shift
-        if np.linalg.norm(point - self.point) > HOME_LOST_PX:
+        if _length(point - self.point) > HOME_LOST_PX:
             self._local = None
         self.point = point
         self._key, self._key_mask, self._key_offset = self._home_key
@@ -506,7 +524,7 @@ class SelfPointTracker:
             flow, s = motion
             # The tool beside the point moves as the point does, give or take its rotation and
             # the flow's lag on thin parts; the background and a person do not.
-            tolerance = max(self.key_motion, MOTION_TOLERANCE * float(np.linalg.norm(s)))
+            tolerance = max(self.key_motion, MOTION_TOLERANCE * _length(s))
             yield np.linalg.norm(flow[np.ix_(rows, cols)] * self.scale - s, axis=-1) <= tolerance
         if label is not None:
             mask = (label() if callable(label) else label)[np.ix_(rows, cols)] > 0
@@ -530,7 +548,7 @@ class SelfPointTracker:
             return False
         region, centre = window
         scores = cv2.matchTemplate(region, self._key, cv2.TM_CCOEFF_NORMED, mask=self._key_mask)
-        iy, ix = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        iy, ix = divmod(int(scores.argmax()), scores.shape[1])
         score = float(scores[iy, ix]) if np.isfinite(scores[iy, ix]) else -np.inf
         if score < self.key_score and not rekey:
             return False
@@ -550,15 +568,14 @@ class SelfPointTracker:
     def _measure(self, flow: np.ndarray, s_pred: np.ndarray) -> np.ndarray | None:
         from dije_gym import _kernels
 
-        s = np.asarray(s_pred, np.float64)
-        x, y = (float(c) for c in self.point)
-        *s, finite = _kernels.flow_fixed_point(
-            _as_float(flow), x, y, float(s[0]), float(s[1]), self.scale, self.iterations
+        x, y = self.point.tolist()
+        sx, sy, finite = _kernels.flow_fixed_point(
+            _as_float(flow), x, y, float(s_pred[0]), float(s_pred[1]), self.scale, self.iterations
         )
         if not finite:
             return None
-        s = np.array(s)
-        if self.key_motion and not np.any(s) and np.linalg.norm(s_pred) >= self.key_motion:
+        s = np.array([sx, sy])
+        if self.key_motion and sx == 0 and sy == 0 and _length(s_pred) >= self.key_motion:
             # Exactly zero where the joints move the point: the flow's still test zeroed it (on
             # a thin tool tip the frames around the point can change less than DIS's blended
             # motion explains). That says nothing of the point; the prediction carries it.
@@ -566,7 +583,7 @@ class SelfPointTracker:
         target = self.point + s
         if not (0 <= target[0] <= self.width - 1 and 0 <= target[1] <= self.height - 1):
             return None  # the point left the view: no flow measures it
-        if np.linalg.norm(self.field_at(flow, target) - s) > self.consistency_px:
+        if _length(self.field_at(flow, target) - s) > self.consistency_px:
             return None
         return s
 
@@ -618,14 +635,14 @@ class _PointJacobian:
         predictions made for it (dense, its variance, own, its variance)."""
         dense, dense_var, local, local_var = predictions
         nis = [
-            0.5 * float(np.sum((displacement - x) ** 2)) / v if v > 0 else 1.0
+            0.5 * _square(displacement - x) / v if v > 0 else 1.0
             for x, v in ((dense, dense_var), (local, local_var))
         ]
         C = self.C / self.forget
         Cx = C @ dq
         gain = Cx / (float(dq @ Cx) + self.noise)
-        self.J += np.outer(displacement - self.J @ dq, gain)
-        self.C = C - np.outer(gain, Cx)
+        self.J += (displacement - self.J @ dq)[:, None] * gain  # np.outer's product, without its call
+        self.C = C - gain[:, None] * Cx
         residual = displacement - self.J @ dq
         rate = 1.0 - self.forget
         self._sums += rate * (np.array([*nis, 0.5 * float(residual @ residual)]) - self._sums)
