@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dije_gym.tracking import SelfPointTracker, sample
+from dije_gym.tracking import SelfPointTracker, _largest, _length, _square, sample
 
 
 def _numpy_sample(field, point, scale):
@@ -20,6 +20,18 @@ def _numpy_sample(field, point, scale):
     top = (1 - fu) * field[v0, u0].astype(np.float64) + fu * field[v0, u1]
     bottom = (1 - fu) * field[v1, u0].astype(np.float64) + fu * field[v1, u1]
     return (1 - fv) * top + fv * bottom
+
+
+def test_the_trackers_2_vector_arithmetic_gives_numpys_bits():
+    """``_square``, ``_length`` and ``_largest`` stand in for numpy's calls on the tracker's
+    2-vectors and joint rows: the same values to the bit, over magnitudes from 1e-6 to 1e6."""
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        vector = rng.standard_normal(2) * 10 ** rng.uniform(-6, 6)
+        joints = rng.standard_normal(4) * 10 ** rng.uniform(-6, 2)
+        assert _square(vector) == float(np.sum(vector**2))
+        assert _length(vector) == float(np.linalg.norm(vector))
+        assert _largest(joints) == float(np.max(np.abs(joints)))
 
 
 @pytest.mark.parametrize("shape", [(12, 16, 2, 4), (12, 16, 2), (12, 16), (1, 16, 3), (12, 1)])
