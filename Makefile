@@ -19,11 +19,11 @@ $(BIN)/dije-gym: pyproject.toml
 demo: $(BIN)/dije-gym
 	$(BIN)/dije-gym demo --out outputs
 
-# One worker per CPU (at most four), each test file in one worker: the Ray sweeps and the
+# One worker per logical CPU (at most four), each test file in one worker: the Ray sweeps and the
 # vector envs' subprocesses of a file never run beside each other (about 5 min on 2 cores,
 # 13 in one process).
 test: $(BIN)/dije-gym
-	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile
+	$(BIN)/python -m pytest -q -n logical --maxprocesses 4 --dist loadfile
 
 bench: $(BIN)/dije-gym
 	$(BIN)/dije-gym bench env
