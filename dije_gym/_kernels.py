@@ -45,10 +45,6 @@ NONE, OBSERVED, PREDICTED, FIXED_POINT, HYBRID = 0, 1, 2, 3, 4
 # Zero border of the fixed-point transport's predicted flow, px: clamping a sample into it reads
 # the 0 that the reference reads outside the image.
 PAD = 2
-# entering="moved": a pixel whose predicted source lies outside the image keeps its state only
-# where its flow along the predicted motion J dq is at least this share of it (the arm moved in;
-# a ghost the arm left at the edge sees no motion).
-ENTERED_SHARE = 0.5
 _FAST = {"contract", "reassoc", "nsz", "arcp"}
 _jit = numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
 _inline = numba.njit(nogil=True, fastmath=_FAST, error_model="numpy", inline="always")
@@ -369,7 +365,6 @@ def step(
     evidence_max,
     evidence_decay,
     keep_entering,
-    entering_moved,
     flow_prev,
     refuted,
     contradicted,
@@ -382,8 +377,7 @@ def step(
     innovation (H W 2); ``pred`` is ``padded_predicted_flow``'s output (fixed_point only). Flow
     that is not finite or longer than ``max_flow`` px leaves the pixel's state as it was (and
     its ``innovation`` 0), and so does, with ``keep_entering``, a pixel whose predicted source
-    x - J(x) dq lies outside the image (with ``entering_moved``, only where the flow along J dq
-    is at least ``ENTERED_SHARE`` of it); elsewhere ``innovation`` is u - J_{k|k-1} dq. With
+    x - J(x) dq lies outside the image; elsewhere ``innovation`` is u - J_{k|k-1} dq. With
     ``flow_prev`` (H W 2, the last frame's flow at the pixel; None: off), a pixel whose
     transported record is at most -``refuted`` gains only min(|J dq|^2, |J dq - flow_prev|^2).
     With ``contradicted`` > 0, a pixel whose flow goes against the motion J predicts (u . J dq
@@ -465,11 +459,7 @@ def step(
             if keep_entering:
                 ax = np.float32(u) - cx[u]
                 ay = np.float32(v) - cy[u]
-                inside = (ax >= np.float32(0.0)) & (ax <= last_u) & (ay >= np.float32(0.0)) & (ay <= last_v)
-                if entering_moved:  # an outside source counts only where the flow moved in
-                    along = fx * cx[u] + fy * cy[u]
-                    inside = inside | (along < np.float32(ENTERED_SHARE) * (cx[u] * cx[u] + cy[u] * cy[u]))
-                ok = ok & inside
+                ok = ok & (ax >= np.float32(0.0)) & (ax <= last_u) & (ay >= np.float32(0.0)) & (ay <= last_v)
             keep[u] = np.float32(0.0) if ok else np.float32(1.0)
         for u in range(width):
             i = row0 + u

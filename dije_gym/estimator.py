@@ -39,7 +39,7 @@ from dije_gym import _kernels
 from dije_gym.validation import check_count, check_number, is_int
 
 TRANSPORTS = ("hybrid", "fixed_point", "predicted", "observed", "none")
-ENTERING = ("keep", "prior", "moved")
+ENTERING = ("keep", "prior")
 COVARIANCES = ("diagonal", "full")
 _MODES = {
     "none": _kernels.NONE,
@@ -113,11 +113,7 @@ class DenseJacobianEstimator:
             evidence 0 (the paper's equations as written, the only rule up to version 0.2.0):
             the arm entered with J = 0 and negative evidence, so a band of the arm along the
             edge, as wide as its motion a frame, lost its label and learned J anew
-            (docs/estimator.md#the-arm-entering-the-view). ``"moved"``: as ``"keep"``, but
-            only where the flow moved in (its component along J dq at least
-            ``_kernels.ENTERED_SHARE`` of |J dq|); elsewhere the pixel is transported and
-            updated as inside, so that the arm's J and record left at the edge where the arm
-            went out of view are contradicted instead of kept (docs/estimator.md#the-arm-leaving-the-view).
+            (docs/estimator.md#the-arm-entering-the-view).
         min_dq: joint motion |dq| (rad/frame) below which a frame teaches J nothing (it is
             treated as dq = 0: J is carried, p grows, evidence judges the flow as unexplained).
         refuted_evidence: px^2; where > 0, a pixel whose record is at most -refuted_evidence
@@ -335,8 +331,7 @@ class DenseJacobianEstimator:
             np.float32(self.evidence_ratio),
             np.float32(self.evidence_max),
             np.float32(self.decay_for(dq)),
-            self.entering in ("keep", "moved") and mode != _kernels.NONE,
-            self.entering == "moved",
+            self.entering == "keep" and mode != _kernels.NONE,
             self.flow_prev.reshape(-1) if self.refuted_evidence else None,
             np.float32(self.refuted_evidence),
             np.float32(self.contradicted_evidence),

@@ -149,7 +149,6 @@ def reference_step(
     contradicted: float = 0.0,
     contradicted_motion: float = 1.0,
     forgiven: np.ndarray | None = None,
-    entering_moved: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One estimator step; returns the new (J, p) (p (H, W, Nj) variances, or (H, W, Nj, Nj)
     full covariances), the innovation u - J_{k|k-1} dq (0 where
@@ -224,13 +223,7 @@ def reference_step(
         y, x = np.mgrid[0:height, 0:width].astype(np.float64)
         predicted = J @ dq
         sx, sy = x - predicted[..., 0], y - predicted[..., 1]
-        inside = (sx >= 0) & (sx <= width - 1) & (sy >= 0) & (sy <= height - 1)
-        if entering_moved:  # kept only where the flow moved in with the prediction
-            from dije_gym._kernels import ENTERED_SHARE
-
-            along = np.sum(flow_safe * predicted, axis=-1)
-            inside |= along < ENTERED_SHARE * np.sum(predicted**2, axis=-1)
-        update = finite & inside
+        update = finite & (sx >= 0) & (sx <= width - 1) & (sy >= 0) & (sy <= height - 1)
     J_new = np.where(update[..., None, None], J_new, J)
     p_new = np.where(update.reshape(update.shape + (1,) * (p.ndim - 2)), p_new, p)
     e_new = np.where(update, e_new, evidence)
@@ -269,14 +262,13 @@ def reference_step_for(
         est.evidence_ratio,
         est.evidence_max,
         _decay(est, dq),
-        est.entering in ("keep", "moved"),
+        est.entering == "keep",
         flow_prev,
         est.refuted_evidence,
         unsourced,
         est.contradicted_evidence,
         est.contradicted_motion,
         None if est.carry_deficit else new_content(flow, flow_prev, est.max_flow),
-        est.entering == "moved",
     )
 
 

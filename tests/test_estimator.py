@@ -51,7 +51,7 @@ def test_fast_step_matches_the_reference_on_random_inputs(transport, transport_p
     rng = np.random.default_rng(seed)
     height, width, nj = 48, 64, 3
     decay = 0.3 if seed % 2 else 0.0  # the decaying record, on half the draws
-    entering = ENTERING[seed % len(ENTERING)]  # each border rule on one draw at least
+    entering = ENTERING[seed // 2]  # each border rule on half the draws
     est = DenseJacobianEstimator(
         height,
         width,
@@ -97,39 +97,14 @@ def test_a_limb_entering_across_the_image_edge_keeps_its_jacobian_and_record(tra
         est.evidence[limb] = 20.0
         est.step(flow, dq)
         results[entering] = (est.J[-3:].copy(), est.evidence[-3:].copy(), est.J[-6:-3].copy())
-    for kept in ("keep", "moved"):  # the flow moved in: "moved" keeps it too
-        J_kept, evidence_kept, J_inside = results[kept]
-        np.testing.assert_allclose(J_kept, np.broadcast_to(J_limb, J_kept.shape), atol=1e-3)
-        assert np.all(evidence_kept >= 20.0)
+    J_kept, evidence_kept, J_inside = results["keep"]
+    np.testing.assert_allclose(J_kept, np.broadcast_to(J_limb, J_kept.shape), atol=1e-3)
+    assert np.all(evidence_kept >= 20.0)
     J_prior, evidence_prior, _ = results["prior"]
     assert np.all(np.abs(J_prior[..., 0, 1] - J_limb[0, 1]) > 50)  # the unexcited column is lost
     assert np.all(evidence_prior <= 0.0)
     # Rows whose source is inside the image are transported alike by both rules.
     np.testing.assert_allclose(J_inside, results["prior"][2], atol=1e-4)
-
-
-@pytest.mark.parametrize("transport", ["hybrid", "predicted"])
-def test_what_the_arm_left_at_the_edge_is_kept_by_keep_and_contradicted_by_moved(transport):
-    # The arm has gone out of view below: the lower half still holds its learned J and record,
-    # the flow there is 0 (background), and dq would move it up 3 px a frame, from below the
-    # image for the last rows. "keep" keeps those rows (a ghost); "moved" transports and
-    # updates them as the rows inside, and the arm's record is gone from them.
-    height, width, nj = 32, 40, 2
-    J_limb = np.array([[0.0, 100.0], [-300.0, 50.0]], np.float32)
-    dq = np.array([0.01, 0.0], np.float32)
-    ghost = np.zeros((height, width), bool)
-    ghost[height // 2 :] = True
-    flow = np.zeros((height, width, 2), np.float32)
-    evidence = {}
-    for entering in ("keep", "moved"):
-        est = DenseJacobianEstimator(height, width, nj, transport=transport, entering=entering)
-        est.J[ghost] = J_limb
-        est.p[ghost] = 100.0
-        est.evidence[ghost] = 20.0
-        est.step(flow, dq)
-        evidence[entering] = est.evidence[-3:].copy()
-    assert np.all(evidence["keep"] == 20.0)
-    assert np.all(evidence["moved"] <= 0.0)
 
 
 @pytest.mark.parametrize("moved_before", [False, True])
@@ -167,7 +142,7 @@ def test_a_leading_edge_carries_its_sources_deficit_only_when_asked(carry_defici
 
 
 def test_an_unknown_entering_rule_is_refused():
-    with pytest.raises(ValueError, match="unknown entering 'zero'; valid: keep, prior, moved"):
+    with pytest.raises(ValueError, match="unknown entering 'zero'; valid: keep, prior"):
         DenseJacobianEstimator(8, 8, 2, entering="zero")
 
 

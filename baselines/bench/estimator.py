@@ -80,8 +80,6 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_full_cov": {**_DEFAULTS, "estimator": {"covariance": "full"}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)
     "dije_enter_prior": {**_DEFAULTS, "estimator": {"entering": "prior"}},
-    # the defaults with the entering rule kept only where the flow moved in (an option)
-    "dije_enter_moved": {**_DEFAULTS, "estimator": {"entering": "moved"}},
     # the defaults with the still test on a 3 x 3 window
     "dije_box3": {**_DEFAULTS, "still_box": 3},
     # the defaults without the refute test (before it was one of them)
