@@ -452,7 +452,7 @@ class SelfPointTracker:
             # A new key only where the point moved (a key that stopped matching while the point
             # stood still saw the background change behind it: a person passing, not the limb
             # turning), made of the pixels that moved with it.
-            moved = bool(_length(s) >= self.key_motion) and self.key_motion > 0
+            moved = _length(s) >= self.key_motion and self.key_motion > 0
             rekey = self.accepted and (moved or not self.key_motion)
             matched = self._anchor(to_grey(image), rekey, label, (flow, s) if moved else None)
             self.unmatched = 0 if matched else self.unmatched + 1
