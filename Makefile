@@ -20,7 +20,7 @@ demo: $(BIN)/dije-gym
 	$(BIN)/dije-gym demo --out outputs
 
 # One worker per logical CPU (at most four), each test file in one worker: the Ray sweeps and the
-# vector envs' subprocesses of a file never run beside each other (5-8 min on 2 cores, the
+# vector envs' subprocesses of a file never run beside each other (5-10 min on 2 cores, the
 # longer on a fresh clone, whose kernels compile first; 13 in one process).
 test: $(BIN)/dije-gym
 	$(BIN)/python -m pytest -q -n logical --maxprocesses 4 --dist loadfile
