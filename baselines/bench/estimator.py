@@ -94,6 +94,9 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_source_absolute": {**_DEFAULTS, "source_stayed": 0.0},
     # the defaults with the motion gate judging on its averages alone (before version 0.4)
     "dije_gate_avg": {**_DEFAULTS, "gate": {"moving_now": False}},
+    # the defaults with the motion gate letting the prediction miss up to half of the motion
+    # energy instead of a quarter (docs/estimator.md#the-motion-gates-ratio)
+    "dije_gate_half": {**_DEFAULTS, "gate": {"ratio": 0.5}},
     # the same on 2 x 2 cells, unguided, without the source test: a quarter of the pixels (the
     # RL envs' pipeline)
     "dije_half": {**_without(_DEFAULTS, "guided", "refute_box"), "scale": 2},
