@@ -26,10 +26,21 @@ def labelled_share(label: np.ndarray, part: np.ndarray) -> float:
     return float((label & part).sum() / count) if count else float("nan")
 
 
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    """Intersection over union of two boolean masks (NaN where both are empty)."""
-    union = (a | b).sum()
-    return float((a & b).sum() / union) if union else float("nan")
+def iou(label: np.ndarray, reference: np.ndarray) -> float:
+    """Intersection over union of a boolean ``label`` with the ``reference`` mask it should
+    cover; NaN where the reference is empty. There no label can overlap it: a handful of stray
+    pixels would score 0 and none NaN, so a frame without the reference (the arm out of view)
+    says nothing of the overlap, and the benchmarks count its labelled pixels instead
+    (``stray_pixels``)."""
+    if not reference.any():
+        return float("nan")
+    return float((label & reference).sum() / (label | reference).sum())
+
+
+def stray_pixels(label: np.ndarray, reference: np.ndarray) -> float:
+    """The pixels ``label`` holds where the ``reference`` is empty (NaN where it is not): what
+    ``iou`` leaves out."""
+    return float("nan") if reference.any() else float(label.sum())
 
 
 def j_error(J: np.ndarray, J_gt: np.ndarray, mask: np.ndarray) -> float:

@@ -88,6 +88,44 @@ def test_the_summary_weighs_the_regular_samples_and_compares_the_stillness_by_th
     np.testing.assert_allclose(row["still_dip"], (0.3, 0.3))
     np.testing.assert_allclose(row["still_drop"], (0.1, 0.1))
     assert "| 0.30 (0.30) | 0.10 (0.10) |" in format_summary([row])
+    # a result written before the stray-pixel metric existed: its column is empty
+    assert np.isnan(row["stray"][0]) and "| 0.80 (0.80) | - | 0.00 (0.00) |" in format_summary([row])
+
+
+def test_frames_with_the_arm_out_of_view_count_stray_pixels_not_a_zero_iou():
+    """Two seeds: one with the arm in view at IoU 0.6 on every frame; one where the arm is out
+    of view on the frames 20 and 30 with 4 and 8 pixels labelled, IoU 0.9 on the others."""
+    from dije_gym.baselines.metrics import iou, stray_pixels
+
+    reference = np.zeros((4, 5), bool)
+    label = np.zeros((4, 5), bool)
+    label[0, :3] = True
+    assert np.isnan(iou(label, reference)) and stray_pixels(label, reference) == 3
+    reference[0, 1:4] = True
+    assert iou(label, reference) == 0.5 and np.isnan(stray_pixels(label, reference))
+
+    frames = [10, 20, 30, 40]
+    nan = float("nan")
+
+    def run(iou_values, stray):
+        n = len(frames)
+        series = {"frame": frames, "iou": iou_values, "stray": stray, "j_error": [0.1] * n, "leak": [0.0] * n}
+        return {
+            "motion": "random",
+            "distractor": "walk",
+            "moving_frames": 40,
+            "fps": 10,
+            "every": 10,
+            "series": {"gt/dije": series},
+            "baseline": {"gt": {"frame": frames, "iou": [0.5] * n}},
+        }
+
+    (row,) = summarize(
+        [run([0.6] * 4, [nan] * 4), run([0.9, nan, nan, 0.9], [nan, 4.0, 8.0, nan])], measure_from=0.0
+    )
+    np.testing.assert_allclose(row["iou"], (0.75, 0.6))
+    assert row["stray"] == (6.0, 6.0)  # the one seed with such frames: 6 px on the mean
+    assert "| 0.75 (0.60) | 6 (6) |" in format_summary([row])
 
 
 def test_estimator_bench_rejects_unknown_names():

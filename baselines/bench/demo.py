@@ -37,6 +37,7 @@ import imageio.v2 as imageio
 import numpy as np
 from tqdm import tqdm
 
+from dije_gym.baselines.metrics import iou
 from dije_gym.labels import LABEL_ROBOT, LABEL_TOOL
 from dije_gym.viz import caption, draw_markers, overlay_labels, vectors_to_hsv
 
@@ -46,11 +47,6 @@ J_FULL_SCALE = 300.0  # px/rad at full brightness of the J panel (the wrist's la
 # first two, the tracker 6 px from the true wrist: just outside the 6 px tolerance).
 DEFAULT_SEED = 4
 EXPLORE_STILL_S = 0.5  # the exploration moment of the PNG, s after reset (exploration >= 1 s)
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    union = (a | b).sum()
-    return float((a & b).sum() / union) if union else float("nan")
 
 
 def demo_panels(env: gym.Env, obs: dict, info: dict, joint: int, exploring: bool) -> list[np.ndarray]:
@@ -76,8 +72,8 @@ def demo_panels(env: gym.Env, obs: dict, info: dict, joint: int, exploring: bool
     )
 
     gt = u.ground_truth().labels
-    iou = _iou(estimated, (gt == LABEL_ROBOT) | (gt == LABEL_TOOL))
-    truth = caption(overlay_labels(image, gt), f"ground truth  IoU(self label) {iou:.2f}")
+    overlap = iou(estimated, (gt == LABEL_ROBOT) | (gt == LABEL_TOOL))
+    truth = caption(overlay_labels(image, gt), f"ground truth  IoU(self label) {overlap:.2f}")
     return [camera, label, jacobian, truth]
 
 

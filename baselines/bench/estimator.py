@@ -10,7 +10,10 @@ estimator + self-recognizer per configuration (``CONFIGS``: all see the same fra
 
 - J error: median over the moving-robot mask (robot pixels with |J_gt|_F > 1 px/rad) of
   |J_est - J_gt|_F / |J_gt|_F;
-- self IoU: the configuration's self label against the moving-robot mask;
+- self IoU: the configuration's self label against the moving-robot mask, on frames where
+  that mask holds a pixel (``dije_gym.baselines.metrics.iou``);
+- px labelled with the arm out of view: on frames where it holds none, the pixels labelled
+  self (all of them false);
 - person labelled self: the share of the person's pixels labelled self;
 - the motion-magnitude baseline's IoU (|flow| > 0.5 px), per flow backend (with the still
   test, as the default pipeline sees it).
@@ -29,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from dije_gym.baselines.bench.jobs import run_jobs
-from dije_gym.baselines.metrics import iou, j_error, moving_mask
+from dije_gym.baselines.metrics import iou, j_error, moving_mask, stray_pixels
 from dije_gym.flow import REFUTE_BOX
 
 # Named configurations: transport, estimator and recognizer arguments, the motion gate (True, a
@@ -142,7 +145,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
 }
 DEFAULT_CONFIGS = ("dije", "fixed_point", "paper")
 FLOW_ORDER = ("dis_medium", "gt")
-METRICS = ("j_error", "iou", "leak")
+METRICS = ("j_error", "iou", "stray", "leak")
 # The servo family reaches for a new target every 3 s.
 SERVO_RETARGET = 90
 
@@ -321,6 +324,7 @@ def estimator_episode(
                     s["j_error"].append(j_error(upsample(J * np.float32(cell), cell), gt.jacobian, moving))
                     label = upsample(label, cell)
                     s["iou"].append(iou(label, moving))
+                    s["stray"].append(stray_pixels(label, moving))
                     s["leak"].append(float((label & person).sum() / max(person.sum(), 1)))
                 if record is not None and key == keys[0]:
                     writer = _record_frame(
@@ -490,7 +494,9 @@ def summarize(results: list[dict], measure_from: float = 10.0) -> list[dict]:
                     grid = [f % r.get("every", 1) == 0 for f in s["frame"]]  # the regular samples
                     frames = [f for f, g in zip(s["frame"], grid, strict=True) if g]
                     for metric in METRICS:
-                        values = [v for v, g in zip(s[metric], grid, strict=True) if g]
+                        # results written before a metric existed lack its series
+                        series = s.get(metric, [float("nan")] * len(grid))
+                        values = [v for v, g in zip(series, grid, strict=True) if g]
                         per_seed[metric].append(_window_mean(frames, values, measure_from * fps, end))
                     per_seed["before"].append(_window_mean(s["frame"], s["iou"], end - fps, end))
                     for name, start in (("first", end), ("after", last - fps)):
@@ -537,15 +543,18 @@ def format_summary(rows: list[dict], still_seconds: float = 2.0) -> str:
     (the last column of the drops is its last second)."""
     lines = [
         "| motion | distractor | flow / configuration | seeds | median J rel. error | self IoU | "
-        f"person labelled self | IoU drop, first s still | IoU drop after {still_seconds:g} s still | "
+        f"px labelled, arm out of view | person labelled self | IoU drop, first s still | IoU drop after {still_seconds:g} s still | "
         "motion-magnitude IoU |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = []
         for m in (*METRICS, "still_dip", "still_drop", "baseline"):
             mean, worst = r[m]
-            cells.append("-" if np.isnan(mean) else f"{mean:.2f} ({worst:.2f})")
+            if np.isnan(mean):
+                cells.append("-")
+            else:  # a pixel count in whole pixels
+                cells.append(f"{mean:.0f} ({worst:.0f})" if m == "stray" else f"{mean:.2f} ({worst:.2f})")
         lines.append(
             f"| {r['motion']} | {r['distractor']} | {r['config']} | {r['seeds']} | "
             + " | ".join(cells)
