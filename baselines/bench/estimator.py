@@ -543,8 +543,8 @@ def format_summary(rows: list[dict], still_seconds: float = 2.0) -> str:
     (the last column of the drops is its last second)."""
     lines = [
         "| motion | distractor | flow / configuration | seeds | median J rel. error | self IoU | "
-        f"px labelled, arm out of view | person labelled self | IoU drop, first s still | IoU drop after {still_seconds:g} s still | "
-        "motion-magnitude IoU |",
+        "px labelled, arm out of view | person labelled self | IoU drop, first s still | "
+        f"IoU drop after {still_seconds:g} s still | motion-magnitude IoU |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
