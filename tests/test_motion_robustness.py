@@ -1,6 +1,8 @@
 """Self-recognition that holds off the babbling protocol: smooth single-direction motion, ghosts
 of J left on still background, stillness, and a short episode of every motion family."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -440,7 +442,8 @@ def test_a_short_episode_of_each_motion_family(motion):
     again = estimator_episode(
         0, "walk", motion, seconds=4.0, still_seconds=1.0, flows=("gt",), configs=("dije",)
     )
-    assert result["series"] == again["series"]  # same seed, same numbers
+    # same seed, same numbers (NaN where a metric is undefined on a frame, in the same places)
+    assert json.dumps(result["series"]) == json.dumps(again["series"])
     (row,) = summarize([result], measure_from=2.0)
     max_error, min_iou = FLOORS[motion]
     assert row["j_error"][0] < max_error
