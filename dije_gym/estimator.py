@@ -144,9 +144,9 @@ class DenseJacobianEstimator:
             stop unlabelled. ``False`` carries such a record as 0 where the content is new at
             the pixel (its flow differs from the pixel's last by more than ``CHANGED_SHARE`` of
             itself: a moving body's inside, whose flow J may fit loosely, keeps its record); a
-            contradicted record (below -``evidence_max``) keeps its depth either way. Off by
-            default: a person's moving part covers background as a limb does
-            (docs/estimator.md#the-last-strips-a-slowing-arm-covers).
+            contradicted record (below -``evidence_max``) keeps its depth either way.
+            ``False`` is the default; ``True``, the earlier default, lets the last strips a
+            slowing arm covers stop unlabelled (docs/estimator.md#the-last-strips-a-slowing-arm-covers).
         covariance: ``"diagonal"`` (the paper's simplified filter): one variance per joint,
             the gain along p * dq. ``"full"``: each pixel's Nj x Nj covariance P (recursive
             least squares per pixel), transported as p is, P += q I a frame, the gain along
@@ -186,7 +186,7 @@ class DenseJacobianEstimator:
         refuted_evidence: float = 0.0,
         contradicted_evidence: float = 300.0,
         contradicted_motion: float = 1.0,
-        carry_deficit: bool = True,
+        carry_deficit: bool = False,
         covariance: str = "diagonal",
     ) -> None:
         check_count("height", height, "pixels")

@@ -71,14 +71,11 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "dije_uncontradicted": {**_DEFAULTS, "estimator": {"contradicted_evidence": 0.0}},
     # the defaults with a reversal of a smaller predicted motion (0.5 px a frame) contradicting J
     "dije_contradicted_small": {**_DEFAULTS, "estimator": {"contradicted_motion": 0.25}},
-    # the defaults with a leading edge's record carried without its source's deficit
-    "dije_edge_forgiven": {**_DEFAULTS, "estimator": {"carry_deficit": False}},
-    # the same with Algorithm 2 weighing every confirmed pixel's J in full
-    "dije_edge_forgiven_full": {
-        **_DEFAULTS,
-        "estimator": {"carry_deficit": False},
-        "recognizer": {"confirmed_in_full": True},
-    },
+    # the defaults with a leading edge's record carrying its source's deficit (the earlier
+    # default, carry_deficit=True)
+    "dije_deficit_carried": {**_DEFAULTS, "estimator": {"carry_deficit": True}},
+    # the defaults with Algorithm 2 weighing every confirmed pixel's J in full
+    "dije_edge_forgiven_full": {**_DEFAULTS, "recognizer": {"confirmed_in_full": True}},
     # the defaults with each pixel's full Nj x Nj covariance of J (recursive least squares)
     "dije_full_cov": {**_DEFAULTS, "estimator": {"covariance": "full"}},
     # the defaults with the paper's rule for content entering the view (before version 0.4)

@@ -66,6 +66,11 @@ RL_SCALE = 2
 # costs ~0.2 ms a step (the flow stage 1.87 ms with it, 1.66 without, in two bench_env runs).
 RL_FLOW_KWARGS: dict[str, Any] = {"guided": False, "source_test": False}
 RL_MAPS_FLOW_KWARGS: dict[str, Any] = {"guided": False, "source_test": True}
+# A leading edge's record carries its source's deficit, the estimator's earlier default: the
+# present one was measured at the camera's pixels, not on 2 x 2 cells, and the
+# RL envs' figures (their servo's, their speed) were measured with this rule
+# (docs/estimator.md#the-last-strips-a-slowing-arm-covers).
+RL_ESTIMATOR_KWARGS: dict[str, Any] = {"carry_deficit": True}
 
 
 def rl_flow_kwargs(obs_set: str) -> dict[str, Any]:
@@ -219,6 +224,7 @@ def wrap_rl_env(
             stride=MAP_STRIDE,
             include_dense=obs_set == "dije_maps",
             flow_kwargs=rl_flow_kwargs(obs_set) if flow_kwargs is None else flow_kwargs,
+            estimator_kwargs=RL_ESTIMATOR_KWARGS,
         )
     return RLObservation(env, obs_set)
 
