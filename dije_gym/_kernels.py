@@ -745,6 +745,26 @@ def motion_gate(
         out[i] = 0 if (now and energy > min_motion and un > ratio * energy) else kept
 
 
+@numba.njit(cache=True, nogil=True)  # no fastmath: the bits of the numpy expressions it replaced
+def usable_flow(flow, max_flow, flow_prev, changed_share_sq, usable, new):
+    """On flat (2 n) views: usable = the flow, 0 at a pixel whose components are not both within
+    +-``max_flow`` (NaN fails); with ``new`` (n uint8; None: not computed), 1 where
+    |usable - flow_prev|^2 > ``changed_share_sq`` |usable|^2, each squared length summed as
+    x^2 + y^2 in float32 (the estimator's ``carry_deficit=False`` test)."""
+    for i in range(usable.shape[0] // 2):
+        x = flow[2 * i]
+        y = flow[2 * i + 1]
+        ok = abs(x) <= max_flow and abs(y) <= max_flow
+        x = x if ok else np.float32(0.0)
+        y = y if ok else np.float32(0.0)
+        usable[2 * i] = x
+        usable[2 * i + 1] = y
+        if new is not None:
+            dx = x - flow_prev[2 * i]
+            dy = y - flow_prev[2 * i + 1]
+            new[i] = np.uint8(dx * dx + dy * dy > changed_share_sq * (x * x + y * y))
+
+
 @numba.njit(cache=True, nogil=True)
 def bilinear_at(field, x, y, scale):
     """``tracking.sample`` of a (H, W, K) field at the image pixel (x, y): the K values, float64.

@@ -248,6 +248,8 @@ class DenseJacobianEstimator:
         self._evidence_next = np.empty_like(self.evidence)
         # The last step's flow (0 where it had none), for ``refuted_evidence`` and ``carry_deficit``.
         self.flow_prev = np.zeros(shape + (2,), np.float32)
+        self._flow_next = np.zeros_like(self.flow_prev)  # the step's usable flow, then flow_prev
+        self._new = np.zeros(shape, np.uint8)  # where the content is new (carry_deficit=False)
         self.reset()
 
     def reset(self) -> None:
@@ -300,8 +302,18 @@ class DenseJacobianEstimator:
             # (a person), which would teach J u dq^T / |dq|^2, unbounded as dq -> 0.
             dq = np.zeros_like(dq)
         mode = _MODES[self.transport]
-        # the flow as the next step's flow_prev, where a rule needs it (computed once)
-        usable = self._usable(flow) if self.refuted_evidence or not self.carry_deficit else None
+        # the flow as the next step's flow_prev, where a rule needs it, and where the content is
+        # new at a pixel (carry_deficit=False): one compiled pass
+        usable = self.refuted_evidence or not self.carry_deficit
+        if usable:
+            _kernels.usable_flow(
+                flow.reshape(-1),
+                np.float32(self.max_flow),
+                self.flow_prev.reshape(-1),
+                np.float32(CHANGED_SHARE**2),
+                self._flow_next.reshape(-1),
+                None if self.carry_deficit else self._new.reshape(-1),
+            )
         dq_joints = tuple(np.float32(x) for x in dq)
         J = self.J.reshape(-1)
         if mode in (_kernels.FIXED_POINT, _kernels.HYBRID):
@@ -336,12 +348,12 @@ class DenseJacobianEstimator:
             np.float32(self.refuted_evidence),
             np.float32(self.contradicted_evidence),
             np.float32(self.contradicted_motion),
-            None if self.carry_deficit else self._new_content(usable).reshape(-1).view(np.uint8),
+            None if self.carry_deficit else self._new.reshape(-1),
             None if self.P is None else self.P.reshape(-1),
             None if self.P is None else self._P_next.reshape(-1),
         )
-        if usable is not None:
-            np.copyto(self.flow_prev, usable)
+        if usable:
+            self.flow_prev, self._flow_next = self._flow_next, self.flow_prev
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
         self.p, self._p_next = self._p_next, self.p
@@ -352,18 +364,6 @@ class DenseJacobianEstimator:
             np.minimum(self.evidence, np.float32(0.0), out=self.evidence, where=unsourced)
         self.frames += 1
         return self.J
-
-    def _usable(self, flow: np.ndarray) -> np.ndarray:
-        """The flow with 0 where it is not finite or longer than ``max_flow``."""
-        usable = np.all(np.abs(flow) <= self.max_flow, axis=-1, keepdims=True)  # False for NaN
-        return np.where(usable, flow, np.float32(0.0))
-
-    def _new_content(self, now: np.ndarray) -> np.ndarray:
-        """(H, W) bool: where the usable flow ``now`` differs from the last step's by more
-        than ``CHANGED_SHARE`` of itself: what moves at the pixel now is not what moved there
-        before (``carry_deficit``)."""
-        change = np.sum((now - self.flow_prev) ** 2, axis=-1)
-        return change > np.float32(CHANGED_SHARE**2) * np.sum(now**2, axis=-1)
 
     @property
     def lowest_record(self) -> float:
