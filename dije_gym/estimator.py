@@ -304,8 +304,8 @@ class DenseJacobianEstimator:
         mode = _MODES[self.transport]
         # the flow as the next step's flow_prev, where a rule needs it, and where the content is
         # new at a pixel (carry_deficit=False): one compiled pass
-        usable = self.refuted_evidence or not self.carry_deficit
-        if usable:
+        keeps_flow = bool(self.refuted_evidence) or not self.carry_deficit
+        if keeps_flow:
             _kernels.usable_flow(
                 flow.reshape(-1),
                 np.float32(self.max_flow),
@@ -352,7 +352,7 @@ class DenseJacobianEstimator:
             None if self.P is None else self.P.reshape(-1),
             None if self.P is None else self._P_next.reshape(-1),
         )
-        if usable:
+        if keeps_flow:
             self.flow_prev, self._flow_next = self._flow_next, self.flow_prev
         # Double buffering: the arrays swap roles each step (no copy); est.J is the new one.
         self.J, self._J_next = self._J_next, self.J
